@@ -1,0 +1,113 @@
+/* Segment checks against a voxel occupancy grid (Amanatides & Woo traversal).
+ *
+ * segments_free(occupancy, shape, origin, resolution, segments) -> bytes
+ *   occupancy : C-contiguous uint8 buffer of nx*ny*nz cells, index (ix*ny + iy)*nz + iz, nonzero = blocked
+ *   shape     : (nx, ny, nz)
+ *   origin    : (x0, y0, z0), the corner of cell (0, 0, 0)
+ *   segments  : C-contiguous float64 buffer of M*6 values (ax, ay, az, bx, by, bz)
+ * Returns M bytes, 1 where every cell the segment passes through is free and both ends
+ * lie inside the grid, 0 otherwise. Every point of the segment lies in one of the visited
+ * (closed) cells, so a free answer holds for the whole segment, not only its samples.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <stdint.h>
+
+static int inside(double u, Py_ssize_t n) { return u >= 0.0 && u < (double)n; }
+
+static int segment_free(const uint8_t *occ, Py_ssize_t nx, Py_ssize_t ny, Py_ssize_t nz, const double *a,
+                        const double *b) {
+    if (!inside(a[0], nx) || !inside(a[1], ny) || !inside(a[2], nz) || !inside(b[0], nx) || !inside(b[1], ny) ||
+        !inside(b[2], nz))
+        return 0;
+    Py_ssize_t n[3] = {nx, ny, nz};
+    Py_ssize_t cell[3], last[3], step[3];
+    double tmax[3], tdelta[3];
+    Py_ssize_t budget = 3;
+    for (int k = 0; k < 3; k++) {
+        cell[k] = (Py_ssize_t)floor(a[k]);
+        last[k] = (Py_ssize_t)floor(b[k]);
+        double d = b[k] - a[k];
+        if (d > 0) {
+            step[k] = 1;
+            tdelta[k] = 1.0 / d;
+            tmax[k] = ((double)(cell[k] + 1) - a[k]) / d;
+        } else if (d < 0) {
+            step[k] = -1;
+            tdelta[k] = -1.0 / d;
+            tmax[k] = (a[k] - (double)cell[k]) / -d;
+        } else {
+            step[k] = 0;
+            tdelta[k] = INFINITY;
+            tmax[k] = INFINITY;
+        }
+        budget += last[k] > cell[k] ? last[k] - cell[k] : cell[k] - last[k];
+    }
+    for (;;) {
+        if (occ[(cell[0] * ny + cell[1]) * nz + cell[2]]) return 0;
+        if (cell[0] == last[0] && cell[1] == last[1] && cell[2] == last[2]) return 1;
+        if (--budget < 0) break; /* rounding near a tie: finish by checking the end cell */
+        double t = fmin(tmax[0], fmin(tmax[1], tmax[2]));
+        if (t > 1.0) break;
+        /* Axes that tie exactly are crossed together: the segment passes through the shared
+         * edge or corner, which lies in the closed boxes of the cells before and after it. */
+        for (int k = 0; k < 3; k++) {
+            if (tmax[k] != t) continue;
+            cell[k] += step[k];
+            if (cell[k] < 0 || cell[k] >= n[k]) return 0;
+            tmax[k] += tdelta[k];
+        }
+    }
+    return occ[(last[0] * ny + last[1]) * nz + last[2]] == 0;
+}
+
+static PyObject *py_segments_free(PyObject *self, PyObject *args) {
+    Py_buffer occ, seg;
+    Py_ssize_t nx, ny, nz;
+    double ox, oy, oz, res;
+    if (!PyArg_ParseTuple(args, "y*(nnn)(ddd)dy*", &occ, &nx, &ny, &nz, &ox, &oy, &oz, &res, &seg)) return NULL;
+    PyObject *result = NULL;
+    if (nx <= 0 || ny <= 0 || nz <= 0 || occ.len != nx * ny * nz) {
+        PyErr_SetString(PyExc_ValueError, "occupancy buffer does not match shape");
+        goto done;
+    }
+    if (!(res > 0)) {
+        PyErr_SetString(PyExc_ValueError, "resolution must be positive");
+        goto done;
+    }
+    if (seg.len % (6 * (Py_ssize_t)sizeof(double)) != 0) {
+        PyErr_SetString(PyExc_ValueError, "segments buffer must hold M*6 float64 values");
+        goto done;
+    }
+    Py_ssize_t m = seg.len / (6 * (Py_ssize_t)sizeof(double));
+    result = PyBytes_FromStringAndSize(NULL, m);
+    if (!result) goto done;
+    uint8_t *out = (uint8_t *)PyBytes_AS_STRING(result);
+    const double *s = (const double *)seg.buf;
+    const uint8_t *grid = (const uint8_t *)occ.buf;
+    double origin[3] = {ox, oy, oz};
+    Py_BEGIN_ALLOW_THREADS;
+    for (Py_ssize_t i = 0; i < m; i++) {
+        double a[3], b[3];
+        for (int k = 0; k < 3; k++) {
+            a[k] = (s[6 * i + k] - origin[k]) / res;
+            b[k] = (s[6 * i + 3 + k] - origin[k]) / res;
+        }
+        out[i] = (uint8_t)segment_free(grid, nx, ny, nz, a, b);
+    }
+    Py_END_ALLOW_THREADS;
+done:
+    PyBuffer_Release(&occ);
+    PyBuffer_Release(&seg);
+    return result;
+}
+
+static PyMethodDef methods[] = {
+    {"segments_free", py_segments_free, METH_VARARGS, "Which segments pass only through free cells."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_raycast", "Voxel segment traversal.", -1, methods};
+
+PyMODINIT_FUNC PyInit__raycast(void) { return PyModule_Create(&module); }

@@ -1,0 +1,342 @@
+"""Buildings (footprints with vertical extents) and mission end points from GeoJSON.
+
+Accepts RFC 7946 FeatureCollection, Feature or bare geometry roots; Polygon and
+MultiPolygon footprints (holes and either winding); heights as ``geo.heights`` reads
+them. Every feature that is not used is accounted for: non-polygon features are counted,
+rejected ones are listed with their index and reason, repaired ones with what was wrong.
+A file that cannot be used at all raises ``GeoJSONError`` with one clear message.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import shapely
+from shapely.geometry import shape
+from shapely.geometry.base import BaseGeometry
+
+from geo.frame import LocalFrame
+from geo.heights import HeightError, HeightRules, vertical_extent
+
+POLYGONAL = ("Polygon", "MultiPolygon")
+_GEOGRAPHIC_CRS = ("CRS84", "EPSG::4326", "EPSG:4326", "CRS:84")
+
+
+class GeoJSONError(ValueError):
+    """The input cannot be used as a city at all; the message says why."""
+
+
+@dataclass(frozen=True)
+class EndPoint:
+    """A start or goal given in the file: lon/lat degrees, altitude above home if given."""
+
+    lat: float
+    lon: float
+    alt: float | None
+    feature_index: int
+
+
+@dataclass
+class LoadReport:
+    features: int = 0
+    buildings: int = 0
+    skipped_non_polygon: int = 0
+    rejected: list[tuple[int, str]] = field(default_factory=list)
+    repaired: list[tuple[int, str]] = field(default_factory=list)
+    height_sources: dict[str, int] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "features": self.features,
+            "buildings": self.buildings,
+            "skipped_non_polygon": self.skipped_non_polygon,
+            "rejected": [{"feature": i, "reason": r} for i, r in self.rejected],
+            "repaired": [{"feature": i, "reason": r} for i, r in self.repaired],
+            "height_sources": dict(self.height_sources),
+        }
+
+
+@dataclass
+class Buildings:
+    """Footprints (shapely, in the coordinates they were given in) with bottoms and tops in metres."""
+
+    footprints: npt.NDArray[np.object_]
+    bottoms: npt.NDArray[np.float64]
+    tops: npt.NDArray[np.float64]
+    feature_index: npt.NDArray[np.int64]
+    names: list[str | None]
+
+    def __len__(self) -> int:
+        return len(self.footprints)
+
+    def projected(self, frame: LocalFrame) -> Buildings:
+        """The same buildings with footprints in the frame's east/north metres."""
+        return Buildings(
+            footprints=shapely.transform(self.footprints, frame.transform_coords),
+            bottoms=self.bottoms,
+            tops=self.tops,
+            feature_index=self.feature_index,
+            names=self.names,
+        )
+
+    def describe(self, i: int) -> str:
+        name = self.names[i]
+        label = f"building #{int(self.feature_index[i])}"
+        return f"{label} ({name})" if name else label
+
+
+@dataclass
+class City:
+    buildings: Buildings  # lon/lat footprints
+    bbox: tuple[float, float, float, float]  # lon_min, lat_min, lon_max, lat_max covered by the data
+    start: EndPoint | None
+    goal: EndPoint | None
+    report: LoadReport
+    source: str
+
+
+def load_city(source: str | os.PathLike[str] | Mapping[str, Any], rules: HeightRules | None = None) -> City:
+    """Read a GeoJSON file (path) or an already parsed GeoJSON object (dict)."""
+    rules = rules or HeightRules()
+    if isinstance(source, Mapping):
+        return _parse(source, rules, "<dict>")
+    path = Path(source)
+    return _parse(_read_json(path), rules, str(path))
+
+
+def _read_json(path: Path) -> Any:
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise GeoJSONError(f"cannot read {path}: {exc.strerror or exc}") from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise GeoJSONError(f"{path} is not UTF-8 text (byte {exc.start}); GeoJSON must be UTF-8") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        where = f"line {exc.lineno}, column {exc.colno}"
+        if not text.strip():
+            raise GeoJSONError(f"{path} is empty, not GeoJSON") from None
+        if exc.pos >= len(text.rstrip()):
+            raise GeoJSONError(
+                f"{path} is not valid JSON: it ends at {where} before the JSON is closed "
+                f"({exc.msg}); the file looks truncated"
+            ) from None
+        raise GeoJSONError(f"{path} is not valid JSON: {exc.msg} at {where}") from None
+
+
+def _parse(doc: Any, rules: HeightRules, source: str) -> City:
+    if not isinstance(doc, Mapping):
+        raise GeoJSONError(f"{source} is not GeoJSON: the top level is a {type(doc).__name__}, not an object")
+    _check_crs(doc, source)
+    features = _features_of(doc, source)
+
+    report = LoadReport(features=len(features))
+    geoms: list[BaseGeometry] = []
+    bottoms: list[float] = []
+    tops: list[float] = []
+    indices: list[int] = []
+    names: list[str | None] = []
+    ends: dict[str, EndPoint] = {}
+
+    for index, feature in enumerate(features):
+        geometry, props = _geometry_and_properties(feature)
+        gtype = geometry.get("type") if isinstance(geometry, Mapping) else None
+        if gtype == "Point" and props.get("role") in ("start", "goal"):
+            _take_end_point(ends, index, geometry, props, source)
+            continue
+        if gtype not in POLYGONAL:
+            report.skipped_non_polygon += 1
+            continue
+        try:
+            footprint = _footprint(geometry, index, report)
+            if _is_underground(props):
+                raise HeightError("underground, no obstacle to flight")
+            extent = vertical_extent(props, rules)
+        except (HeightError, _RejectedFeature) as exc:
+            report.rejected.append((index, str(exc)))
+            continue
+        geoms.append(footprint)
+        bottoms.append(extent.bottom)
+        tops.append(extent.top)
+        indices.append(index)
+        names.append(_name_of(props))
+        report.height_sources[extent.source] = report.height_sources.get(extent.source, 0) + 1
+
+    report.buildings = len(geoms)
+    if not geoms:
+        detail = f"{report.features} features"
+        if report.rejected:
+            first = report.rejected[0]
+            detail += f", {len(report.rejected)} rejected (first: feature {first[0]}: {first[1]})"
+        raise GeoJSONError(f"{source} has no usable building polygons ({detail})")
+
+    footprints = np.empty(len(geoms), dtype=object)
+    footprints[:] = geoms
+    _check_lonlat(footprints, ends, source)
+    buildings = Buildings(
+        footprints=footprints,
+        bottoms=np.asarray(bottoms, float),
+        tops=np.asarray(tops, float),
+        feature_index=np.asarray(indices, np.int64),
+        names=names,
+    )
+    return City(
+        buildings=buildings,
+        bbox=_covered_bbox(doc, footprints, ends),
+        start=ends.get("start"),
+        goal=ends.get("goal"),
+        report=report,
+        source=source,
+    )
+
+
+class _RejectedFeature(Exception):
+    pass
+
+
+def _check_crs(doc: Mapping[str, Any], source: str) -> None:
+    crs = doc.get("crs")
+    if not isinstance(crs, Mapping):
+        return
+    name = str((crs.get("properties") or {}).get("name", ""))
+    if name and not any(name.upper().endswith(tag) for tag in _GEOGRAPHIC_CRS):
+        raise GeoJSONError(
+            f"{source} declares crs {name!r}; GeoJSON must be lon/lat degrees (EPSG:4326): "
+            "reproject it first, e.g. ogr2ogr -t_srs EPSG:4326"
+        )
+
+
+def _features_of(doc: Mapping[str, Any], source: str) -> list[Any]:
+    kind = doc.get("type")
+    if kind == "FeatureCollection":
+        features = doc.get("features")
+        if not isinstance(features, list):
+            raise GeoJSONError(f"{source}: the FeatureCollection has no 'features' list")
+        if not features:
+            raise GeoJSONError(f"{source}: the FeatureCollection has no features")
+        return features
+    if kind == "Feature":
+        return [doc]
+    if kind in POLYGONAL or kind in ("Point", "MultiPoint", "LineString", "MultiLineString", "GeometryCollection"):
+        return [{"type": "Feature", "geometry": doc, "properties": {}}]
+    if kind is None:
+        raise GeoJSONError(f"{source} is not GeoJSON: the top-level object has no 'type'")
+    raise GeoJSONError(f"{source} is not GeoJSON: unknown type {kind!r}")
+
+
+def _geometry_and_properties(feature: Any) -> tuple[Any, Mapping[str, Any]]:
+    if not isinstance(feature, Mapping):
+        return None, {}
+    props = feature.get("properties")
+    return feature.get("geometry"), props if isinstance(props, Mapping) else {}
+
+
+def _footprint(geometry: Mapping[str, Any], index: int, report: LoadReport) -> BaseGeometry:
+    try:
+        geom = shape(geometry)
+    except Exception as exc:  # shapely raises several types for malformed coordinates
+        raise _RejectedFeature(f"malformed {geometry.get('type')} coordinates ({exc})") from None
+    if geom.is_empty:
+        raise _RejectedFeature("empty geometry")
+    if geom.has_z:
+        geom = shapely.force_2d(geom)
+    if not geom.is_valid:
+        why = shapely.is_valid_reason(geom)
+        repaired = _polygonal_part(shapely.make_valid(geom))
+        if repaired.is_empty or repaired.area <= 0:
+            raise _RejectedFeature(f"invalid polygon ({why}) with no area left after repair")
+        report.repaired.append((index, f"invalid polygon ({why}) repaired with make_valid"))
+        geom = repaired
+    if geom.area <= 0:
+        raise _RejectedFeature("polygon with no area")
+    return geom
+
+
+def _polygonal_part(geom: BaseGeometry) -> BaseGeometry:
+    if geom.geom_type in POLYGONAL:
+        return geom
+    parts = [g for g in getattr(geom, "geoms", []) if g.geom_type in POLYGONAL]
+    return shapely.union_all(parts) if parts else shapely.Polygon()
+
+
+def _is_underground(props: Mapping[str, Any]) -> bool:
+    return props.get("is_underground") is True or props.get("location") == "underground"
+
+
+def _name_of(props: Mapping[str, Any]) -> str | None:
+    for key in ("name", "id", "@id"):
+        value = props.get(key)
+        if isinstance(value, str) and value:
+            return value
+    names = props.get("names")
+    if isinstance(names, Mapping) and isinstance(names.get("primary"), str):
+        return str(names["primary"])
+    return None
+
+
+def _take_end_point(
+    ends: dict[str, EndPoint], index: int, geometry: Mapping[str, Any], props: Mapping[str, Any], source: str
+) -> None:
+    role = str(props["role"])
+    coords = geometry.get("coordinates")
+    try:
+        lon, lat = float(coords[0]), float(coords[1])  # type: ignore[index]
+    except (TypeError, ValueError, IndexError):
+        raise GeoJSONError(f"{source}: feature {index} ({role} point) has malformed coordinates") from None
+    alt_value = props.get("alt", props.get("altitude"))
+    try:
+        alt = None if alt_value is None else float(alt_value)
+    except (TypeError, ValueError):
+        raise GeoJSONError(f"{source}: feature {index} ({role} point) has alt {alt_value!r}, not a number") from None
+    if role in ends:
+        raise GeoJSONError(
+            f"{source}: two Point features have role {role!r} (features {ends[role].feature_index} and {index})"
+        )
+    ends[role] = EndPoint(lat=lat, lon=lon, alt=alt, feature_index=index)
+
+
+def _check_lonlat(footprints: npt.NDArray[np.object_], ends: Mapping[str, EndPoint], source: str) -> None:
+    coords = shapely.get_coordinates(footprints)
+    lon, lat = coords[:, 0], coords[:, 1]
+    bad = ~((np.abs(lon) <= 180.0) & (np.abs(lat) <= 90.0))
+    if bad.any():
+        x, y = coords[np.argmax(bad)]
+        raise GeoJSONError(
+            f"{source}: coordinates such as ({x:.6g}, {y:.6g}) are not lon/lat degrees "
+            "(projected metres, e.g. Web Mercator EPSG:3857?); GeoJSON must be EPSG:4326 lon/lat: "
+            "reproject it first, e.g. ogr2ogr -t_srs EPSG:4326"
+        )
+    for role, end in ends.items():
+        if not (abs(end.lon) <= 180.0 and abs(end.lat) <= 90.0):
+            raise GeoJSONError(f"{source}: the {role} point ({end.lon:.6g}, {end.lat:.6g}) is not lon/lat degrees")
+
+
+def _covered_bbox(
+    doc: Mapping[str, Any], footprints: npt.NDArray[np.object_], ends: Mapping[str, EndPoint]
+) -> tuple[float, float, float, float]:
+    """The area the data speaks for: the file's own ``bbox`` if it has one, else all features' extent."""
+    declared = doc.get("bbox")
+    if isinstance(declared, list) and len(declared) in (4, 6):
+        try:
+            values = [float(v) for v in declared]
+        except (TypeError, ValueError):
+            values = []
+        if values and all(math.isfinite(v) for v in values):
+            half = len(values) // 2
+            return values[0], values[1], values[half], values[half + 1]
+    lon_min, lat_min, lon_max, lat_max = shapely.total_bounds(footprints)
+    for end in ends.values():
+        lon_min, lon_max = min(lon_min, end.lon), max(lon_max, end.lon)
+        lat_min, lat_max = min(lat_min, end.lat), max(lat_max, end.lat)
+    return float(lon_min), float(lat_min), float(lon_max), float(lat_max)
