@@ -1,0 +1,129 @@
+"""Turning a planner's path into flyable waypoints, and checking the mission's constraints.
+
+Every change made here is checked on the voxel map before it is kept, so it can only
+make the path shorter or smoother, never less safe. What cannot be met is reported as
+a violation with its reason; nothing is bent to fit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from geo.voxels import VoxelMap
+from missionplan.metrics import interior_angles_deg, path_length
+
+FloatArray = npt.NDArray[np.float64]
+CHAMFER_FRACTIONS = (0.5, 0.35, 0.25, 0.15, 0.1, 0.05)
+
+
+@dataclass(frozen=True)
+class Limits:
+    min_turn_angle_deg: float = 30.0
+    max_range_m: float = 200.0
+    min_alt_m: float = 2.0
+    max_alt_m: float = 120.0
+    safety_distance_m: float = 1.0
+
+
+def prune(path: npt.ArrayLike, space: VoxelMap) -> FloatArray:
+    """Line-of-sight pruning: from each kept waypoint jump to the farthest one still in view."""
+    pts = np.asarray(path, float)
+    pts = pts[np.r_[True, np.any(np.diff(pts, axis=0) != 0, axis=1)]]  # drop repeated points
+    if len(pts) <= 2:
+        return pts
+    keep = [0]
+    i = 0
+    while i < len(pts) - 1:
+        visible = space.segments_free(pts[i], pts[i + 1 :])
+        # the planner's own next step is free by contract, even if a rounding tie says otherwise
+        j = i + 1 + (int(np.flatnonzero(visible)[-1]) if visible.any() else 0)
+        keep.append(j)
+        i = j
+    return pts[keep]
+
+
+def tighten(path: npt.ArrayLike, space: VoxelMap, passes: int = 40, tolerance_m: float = 1e-3) -> FloatArray:
+    """Pull the pruned path taut, off the voxel centres: an any-angle shortening.
+
+    Each interior waypoint slides toward the nearest point of the segment joining its
+    neighbours, as far as both its legs stay free (bisection). Along that line the sum
+    of the two legs only decreases (it is convex, with its minimum on that segment), so
+    every pass shortens the path; waypoints whose neighbours come into view are dropped.
+    """
+    pts = np.asarray(path, float).copy()
+    for _ in range(passes):
+        before = path_length(pts)
+        for i in range(1, len(pts) - 1):
+            a, p, b = pts[i - 1], pts[i], pts[i + 1]
+            ab = b - a
+            t = float(np.clip((p - a) @ ab / max(float(ab @ ab), 1e-12), 0.0, 1.0))
+            target = a + t * ab
+            lo, hi = 0.0, 1.0
+            for _step in range(10):
+                candidate = p + hi * (target - p)
+                if space.segment_free(a, candidate) and space.segment_free(candidate, b):
+                    lo = hi
+                    break
+                hi = (lo + hi) / 2
+            if lo > 0.0:
+                pts[i] = p + lo * (target - p)
+        pts = prune(pts, space)
+        if before - path_length(pts) < tolerance_m:
+            break
+    return pts
+
+
+def relieve_sharp_turns(path: npt.ArrayLike, space: VoxelMap, min_turn_angle_deg: float) -> FloatArray:
+    """Cut each corner sharper than the limit with a short free chamfer (two gentler turns).
+
+    The chamfer joins two points on the corner's legs, so the new turns are both
+    (180° + θ) / 2 ≥ 90°. It is kept only where the map says the chamfer is free.
+    """
+    pts = [np.asarray(p, float) for p in np.asarray(path, float)]
+    i = 1
+    while i < len(pts) - 1:
+        angle = interior_angles_deg(np.array(pts[i - 1 : i + 2]))[0]
+        if angle >= min_turn_angle_deg:
+            i += 1
+            continue
+        u, v = pts[i - 1] - pts[i], pts[i + 1] - pts[i]
+        reach = min(np.linalg.norm(u), np.linalg.norm(v))
+        u, v = u / np.linalg.norm(u), v / np.linalg.norm(v)
+        for fraction in CHAMFER_FRACTIONS:
+            a, b = pts[i] + u * reach * fraction, pts[i] + v * reach * fraction
+            if space.segment_free(a, b):
+                pts[i : i + 1] = [a, b]
+                break
+        i += 1  # past the chamfer (or the corner that could not be cut; the check reports it)
+    return np.array(pts)
+
+
+def violations(path: npt.ArrayLike, limits: Limits, min_clearance_m: float) -> list[str]:
+    """Every constraint the waypoints break, each as a sentence with the figures."""
+    pts = np.asarray(path, float)
+    found = []
+    interior = interior_angles_deg(pts)
+    sharp = np.flatnonzero(interior < limits.min_turn_angle_deg)
+    if len(sharp):
+        worst = sharp[np.argmin(interior[sharp])]
+        found.append(
+            f"sharp turn: {len(sharp)} waypoint(s) with an interior angle under {limits.min_turn_angle_deg:g}°, "
+            f"smallest {interior[worst]:.1f}° at waypoint {worst + 1}"
+        )
+    length = path_length(pts)
+    if length > limits.max_range_m:
+        found.append(f"range: the path is {length:.1f} m, over the {limits.max_range_m:g} m flight range")
+    low, high = pts[:, 2].min(), pts[:, 2].max()
+    if low < limits.min_alt_m - 1e-9:
+        found.append(f"altitude: a waypoint at {low:.1f} m is below the {limits.min_alt_m:g} m minimum")
+    if high > limits.max_alt_m + 1e-9:
+        found.append(f"altitude: a waypoint at {high:.1f} m is above the {limits.max_alt_m:g} m ceiling")
+    if min_clearance_m < limits.safety_distance_m - 1e-9:
+        found.append(
+            f"clearance: the path passes {min_clearance_m:.2f} m from a building, "
+            f"closer than the {limits.safety_distance_m:g} m safety distance"
+        )
+    return found

@@ -1,0 +1,336 @@
+"""The planning pipeline, one direction: city → frame → voxel map → planner → waypoints → checks.
+
+``plan()`` is the Python API that the CLI and ground-station scripts share.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import shapely
+
+from geo.clearance import Clearance, path_clearance, point_clearance
+from geo.frame import LocalFrame
+from geo.geojson import Buildings, City, GeoJSONError, load_city
+from geo.heights import HeightRules
+from geo.voxels import DEFAULT_VOXEL_BUDGET, Region, VoxelMap, build_voxel_map, choose_resolution
+from missionplan.constraints import Limits, prune, relieve_sharp_turns, tighten, violations
+from missionplan.errors import BadInput, Infeasible, NoPath
+from missionplan.metrics import Metrics, compute_metrics
+from missionplan.planners import NoPathFound, Progress, make_planner
+
+FloatArray = npt.NDArray[np.float64]
+LatLonAlt = Sequence[float]
+
+
+@dataclass(frozen=True)
+class PlanParams:
+    """Every knob of a plan, with the paper's values as defaults (DESIGN.md)."""
+
+    resolution: float | None = None  # metres; None: finest of 1, 2, 4, ... m within the voxel budget
+    safety_distance: float = 1.0
+    min_turn_angle: float = 30.0
+    max_range: float = 200.0
+    min_alt: float = 2.0
+    max_alt: float = 120.0
+    default_height: float = 10.0
+    meters_per_level: float = 3.0
+    default_alt: float = 10.0  # altitude of a start or goal given without one
+    margin: float = 60.0  # map extends this far around start and goal (within range and data)
+    heuristic: str = "octile"
+    seed: int | None = None
+    voxel_budget: int = DEFAULT_VOXEL_BUDGET
+
+    def check(self) -> None:
+        positive = {"safety distance": self.safety_distance >= 0, "max range": self.max_range > 0}
+        positive["resolution"] = self.resolution is None or self.resolution > 0
+        positive["meters per level"] = self.meters_per_level > 0
+        positive["default height"] = self.default_height > 0
+        positive["margin"] = self.margin >= 0
+        for what, ok in positive.items():
+            if not ok:
+                raise BadInput(f"{what} must be positive")
+        if not 0 <= self.min_turn_angle < 180:
+            raise BadInput("min turn angle must be between 0 and 180 degrees")
+        if not 0 <= self.min_alt < self.max_alt:
+            raise BadInput(
+                f"min altitude {self.min_alt:g} m must be at least 0 and below max altitude {self.max_alt:g} m"
+            )
+
+    @property
+    def limits(self) -> Limits:
+        return Limits(self.min_turn_angle, self.max_range, self.min_alt, self.max_alt, self.safety_distance)
+
+
+@dataclass
+class MapInfo:
+    resolution: float
+    resolution_chosen: bool  # True when picked automatically
+    shape: tuple[int, int, int]
+    region: Region
+    build_time_s: float
+
+
+@dataclass
+class PlanResult:
+    algorithm: str
+    params: PlanParams
+    frame: LocalFrame
+    start: FloatArray  # ENU
+    goal: FloatArray
+    waypoints: FloatArray  # (N, 3) ENU, start and goal included
+    raw_path: FloatArray  # the planner's own path, before pruning
+    metrics: Metrics
+    clearance: Clearance
+    violations: list[str]
+    planner_stats: dict[str, float | int | str]
+    map_info: MapInfo
+    city: City
+    timings: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return not self.violations
+
+    @property
+    def waypoints_lla(self) -> FloatArray:
+        """(N, 3) lat, lon, altitude above home."""
+        return self.frame.to_lla(self.waypoints)
+
+    def to_dict(self) -> dict[str, Any]:
+        lla = self.waypoints_lla
+        start_lla, goal_lla = self.frame.to_lla(np.vstack([self.start, self.goal]))
+        building = self.clearance.building
+        return {
+            "algorithm": self.algorithm,
+            "params": asdict(self.params),
+            "frame": {
+                "origin": {"lat": self.frame.lat0, "lon": self.frame.lon0},
+                "horizontal": self.frame.proj_string,
+                "vertical": "metres above home's ground (MAVLink relative altitude)",
+                "axes": "e = east, n = north, u = up, metres",
+            },
+            "start": _point_dict(start_lla, self.start),
+            "goal": _point_dict(goal_lla, self.goal),
+            "metrics": self.metrics.to_dict(),
+            "constraints": {"ok": self.ok, "violations": list(self.violations)},
+            "waypoints": [_point_dict(g, e) for g, e in zip(lla, self.waypoints, strict=False)],
+            "clearance": {
+                "min_m": round(self.clearance.distance, 6),
+                "nearest_building": self.city.buildings.describe(building) if building >= 0 else None,
+                "segment": self.clearance.segment,
+                "safety_distance_m": self.params.safety_distance,
+            },
+            "planner": dict(self.planner_stats),
+            "map": {
+                "resolution_m": self.map_info.resolution,
+                "resolution_chosen_automatically": self.map_info.resolution_chosen,
+                "shape": list(self.map_info.shape),
+                "voxels": int(np.prod(self.map_info.shape)),
+                "region_enu": asdict(self.map_info.region),
+                "build_time_s": round(self.map_info.build_time_s, 6),
+            },
+            "input": {"source": self.city.source, **self.city.report.to_dict()},
+            "timings_s": {k: round(v, 6) for k, v in self.timings.items()},
+        }
+
+
+def _point_dict(lla: FloatArray, enu: FloatArray) -> dict[str, float]:
+    return {
+        "lat": round(float(lla[0]), 9),
+        "lon": round(float(lla[1]), 9),
+        "alt": round(float(lla[2]), 3),
+        "e": round(float(enu[0]), 3),
+        "n": round(float(enu[1]), 3),
+        "u": round(float(enu[2]), 3),
+    }
+
+
+def plan(
+    geojson: str | os.PathLike[str] | Mapping[str, Any],
+    start: LatLonAlt | None = None,
+    goal: LatLonAlt | None = None,
+    algo: str = "astar",
+    *,
+    params: PlanParams | None = None,
+    progress: Progress | None = None,
+    **overrides: Any,
+) -> PlanResult:
+    """Plan a verified path over a GeoJSON city (file path or parsed dict).
+
+    ``start`` and ``goal`` are (lat, lon) or (lat, lon, alt above home); when omitted they
+    come from Point features with ``"role": "start"`` / ``"goal"``. Keyword overrides
+    set ``PlanParams`` fields, e.g. ``plan(city, s, g, resolution=2, max_range=400)``.
+    Raises ``BadInput`` (exit 2), ``NoPath`` (3) or ``Infeasible`` (4, when no path can
+    be tried at all); a path that breaks a constraint comes back with ``result.ok`` False.
+    """
+    params = _params(params, overrides)
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    try:
+        city = load_city(geojson, HeightRules(params.meters_per_level, params.default_height))
+    except GeoJSONError as exc:
+        raise BadInput(str(exc)) from None
+    start_lla = _end_point("start", start, city, params)
+    goal_lla = _end_point("goal", goal, city, params)
+    frame = LocalFrame(start_lla[0], start_lla[1])
+    buildings = city.buildings.projected(frame)
+    s, g = frame.to_enu(np.vstack([start_lla, goal_lla]))
+    timings["load_s"] = time.perf_counter() - t0
+
+    covered = _covered_region(city, frame)
+    for name, p in (("start", s), ("goal", g)):
+        _check_end_point(name, p, covered, buildings, params)
+    straight = float(np.linalg.norm(g - s))
+    if straight > params.max_range:
+        raise Infeasible(
+            f"range: the goal is {straight:.1f} m from the start in a straight line, "
+            f"beyond the {params.max_range:g} m flight range"
+        )
+
+    t0 = time.perf_counter()
+    region = _mission_region(s, g, params).intersection(covered).including(np.vstack([s, g])[:, :2], pad=1.0)
+    resolution = params.resolution or choose_resolution(region, params.max_alt, params.voxel_budget)
+    try:
+        space = build_voxel_map(buildings, region, resolution, params.safety_distance, params.min_alt, params.max_alt)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    map_info = MapInfo(resolution, params.resolution is None, space.shape, region, time.perf_counter() - t0)
+    timings["map_s"] = map_info.build_time_s
+    for name, p in (("start", s), ("goal", g)):
+        _check_cell_free(name, p, space)
+
+    planner = make_planner(algo, heuristic=params.heuristic, seed=params.seed)
+    t0 = time.perf_counter()
+    try:
+        output = planner.solve(space, s, g, progress)
+    except NoPathFound as exc:
+        raise NoPath(f"no path: {exc} (map {_describe_region(region)}; a larger --margin may help)") from None
+    planning_time = time.perf_counter() - t0
+    timings["plan_s"] = planning_time
+
+    t0 = time.perf_counter()
+    waypoints = relieve_sharp_turns(tighten(prune(output.path, space), space), space, params.min_turn_angle)
+    timings["prune_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    clearance = path_clearance(waypoints, buildings)
+    found = violations(waypoints, params.limits, clearance.distance)
+    if not space.path_free(waypoints):
+        found.append("map: a waypoint leg crosses an occupied voxel")
+    timings["verify_s"] = time.perf_counter() - t0
+
+    return PlanResult(
+        algorithm=algo,
+        params=params,
+        frame=frame,
+        start=s,
+        goal=g,
+        waypoints=waypoints,
+        raw_path=output.path,
+        metrics=compute_metrics(waypoints, planning_time, clearance.distance),
+        clearance=clearance,
+        violations=found,
+        planner_stats=output.stats,
+        map_info=map_info,
+        city=city,
+        timings=timings,
+    )
+
+
+def _params(params: PlanParams | None, overrides: Mapping[str, Any]) -> PlanParams:
+    params = params or PlanParams()
+    known = set(PlanParams.__dataclass_fields__)
+    unknown = set(overrides) - known
+    if unknown:
+        raise TypeError(f"unknown plan parameter(s): {', '.join(sorted(unknown))}")
+    params = replace(params, **{k: v for k, v in overrides.items() if v is not None})
+    params.check()
+    return params
+
+
+def _end_point(role: str, given: LatLonAlt | None, city: City, params: PlanParams) -> FloatArray:
+    if given is not None:
+        values = [float(v) for v in given]
+        if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
+            raise BadInput(f"{role} must be LAT,LON or LAT,LON,ALT (finite numbers), got {given!r}")
+        lat, lon = values[0], values[1]
+        alt = values[2] if len(values) == 3 else params.default_alt
+    else:
+        end = city.start if role == "start" else city.goal
+        if end is None:
+            raise BadInput(
+                f'no {role}: give --{role} LAT,LON[,ALT] or add a Point feature with "role": "{role}" to the GeoJSON'
+            )
+        lat, lon = end.lat, end.lon
+        alt = end.alt if end.alt is not None else params.default_alt
+    if not (abs(lat) <= 90 and abs(lon) <= 180):
+        raise BadInput(f"{role} {lat:g},{lon:g} is not a latitude,longitude in degrees")
+    return np.array([lat, lon, alt])
+
+
+def _covered_region(city: City, frame: LocalFrame) -> Region:
+    lon0, lat0, lon1, lat1 = city.bbox
+    outline = shapely.segmentize(shapely.box(lon0, lat0, lon1, lat1), 0.0005)
+    x0, y0, x1, y1 = shapely.bounds(shapely.transform(outline, frame.transform_coords))
+    return Region(float(x0), float(y0), float(x1), float(y1))
+
+
+def _check_end_point(name: str, p: FloatArray, covered: Region, buildings: Buildings, params: PlanParams) -> None:
+    if not covered.contains(p[0], p[1]):
+        dx = max(covered.xmin - p[0], 0.0, p[0] - covered.xmax)
+        dy = max(covered.ymin - p[1], 0.0, p[1] - covered.ymax)
+        raise BadInput(
+            f"{name} is off the map: {math.hypot(dx, dy):.0f} m outside the area the GeoJSON covers, "
+            "where buildings are unknown"
+        )
+    if p[2] > params.max_alt:
+        raise BadInput(f"{name} altitude {p[2]:g} m is above the {params.max_alt:g} m ceiling (--max-alt)")
+    if p[2] < params.min_alt:
+        raise BadInput(f"{name} altitude {p[2]:g} m is below the {params.min_alt:g} m minimum (--min-alt)")
+    dist, nearest = point_clearance(p, buildings)
+    if dist[0] <= 0.0:
+        raise BadInput(f"{name} is inside {buildings.describe(int(nearest[0]))}")
+    if dist[0] < params.safety_distance:
+        raise BadInput(
+            f"{name} is {dist[0]:.2f} m from {buildings.describe(int(nearest[0]))}, "
+            f"closer than the {params.safety_distance:g} m safety distance"
+        )
+
+
+def _check_cell_free(name: str, p: FloatArray, space: VoxelMap) -> None:
+    if not space.is_free(p)[0]:
+        raise BadInput(
+            f"{name} keeps the safety distance, but its {space.resolution:g} m voxel does not "
+            "(the map inflates whole voxels); use a finer --resolution or move the point a little"
+        )
+
+
+def _mission_region(s: FloatArray, g: FloatArray, params: PlanParams) -> Region:
+    """Start and goal plus the margin, cut to where a path within the flight range can reach.
+
+    A path no longer than R stays inside the ellipsoid with foci s and g and major axis R.
+    """
+    lo = np.minimum(s, g)[:2] - params.margin
+    hi = np.maximum(s, g)[:2] + params.margin
+    a = params.max_range / 2
+    c = float(np.linalg.norm(g - s)) / 2
+    if a > c:
+        b = math.sqrt(a * a - c * c)
+        u = (g - s) / (2 * c) if c > 0 else np.zeros(3)
+        centre = (s + g) / 2
+        half = np.sqrt(a * a * u[:2] ** 2 + b * b * (1 - u[:2] ** 2))
+        lo = np.maximum(lo, centre[:2] - half)
+        hi = np.minimum(hi, centre[:2] + half)
+    return Region(float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+
+
+def _describe_region(region: Region) -> str:
+    return f"{region.width:.0f} m x {region.height:.0f} m"

@@ -1,0 +1,58 @@
+"""A* on the voxel map's 26-connected grid (compiled core in ``_astar.c``).
+
+Optimal on the grid with either heuristic. ``euclidean`` is the paper's; ``octile`` (the
+default) is the exact obstacle-free distance on the 26-grid, so it is still admissible
+and consistent but tighter, and expands far fewer nodes for the same path cost.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from geo.voxels import VoxelMap
+from missionplan.planners import _astar  # type: ignore[attr-defined]
+from missionplan.planners.base import FloatArray, NoPathFound, PlannerOutput, Progress
+
+HEURISTICS = {"euclidean": 0, "octile": 1}
+
+
+@dataclass
+class AStar:
+    heuristic: str = "octile"
+    progress_every: int = 1 << 18
+    name: str = "astar"
+
+    def __post_init__(self) -> None:
+        if self.heuristic not in HEURISTICS:
+            raise ValueError(f"unknown A* heuristic {self.heuristic!r}; choose from {', '.join(HEURISTICS)}")
+
+    def solve(self, space: VoxelMap, start: FloatArray, goal: FloatArray, progress: Progress | None) -> PlannerOutput:
+        s_cell, g_cell = space.cell_of(np.vstack([start, goal]))
+        report = None if progress is None else (lambda n: progress(f"A*: {n:,} nodes expanded"))
+        cells, cost, expanded = _astar.search(
+            space.occupied,
+            space.shape,
+            tuple(int(v) for v in s_cell),
+            tuple(int(v) for v in g_cell),
+            HEURISTICS[self.heuristic],
+            report,
+            self.progress_every,
+        )
+        if cells is None:
+            raise NoPathFound(f"A* expanded {expanded:,} nodes and no free path connects start and goal on the map")
+        centres = space.center_of(np.asarray(cells, np.int64).reshape(-1, 3))
+        # start -> its own cell centre stays inside that cell; likewise at the goal.
+        path = np.vstack([start, centres, goal])
+        grid_cost = float(cost) * space.resolution
+        ends = float(np.linalg.norm(centres[0] - start) + np.linalg.norm(goal - centres[-1]))
+        return PlannerOutput(
+            path=path,
+            stats={
+                "heuristic": self.heuristic,
+                "nodes_expanded": int(expanded),
+                "grid_path_cost_m": grid_cost + ends,
+                "grid_path_cells": len(centres),
+            },
+        )

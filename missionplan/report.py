@@ -1,0 +1,66 @@
+"""The human-readable plan report printed by the CLI."""
+
+from __future__ import annotations
+
+from missionplan.pipeline import PlanResult
+
+
+def format_report(result: PlanResult) -> str:
+    m = result.metrics
+    info = result.map_info
+    load = result.city.report
+    p = result.params
+    nx, ny, nz = info.shape
+    how = "chosen automatically" if info.resolution_chosen else "as given"
+    stats = result.planner_stats
+    lines = [
+        f"missionplan: {result.algorithm} over {result.city.source}",
+        f"  buildings   {load.buildings} used of {load.features} features"
+        + (f", {load.skipped_non_polygon} non-polygon skipped" if load.skipped_non_polygon else "")
+        + (f", {len(load.rejected)} rejected" if load.rejected else "")
+        + (f", {len(load.repaired)} repaired" if load.repaired else ""),
+        f"  frame       aeqd centred on home {result.frame.lat0:.7f}, {result.frame.lon0:.7f}; altitudes above home",
+        f"  map         {nx} x {ny} x {nz} voxels at {info.resolution:g} m ({how}), "
+        f"{info.region.width:.0f} m x {info.region.height:.0f} m x {p.max_alt:g} m, built in {info.build_time_s:.2f} s",
+        f"  planner     {_stats(stats)}",
+        "",
+        "metrics (pruned path)",
+        f"  path length          {m.path_length_m:10.1f} m",
+        f"  turning-angle sum    {m.turn_sum_rad:10.3f} rad over {m.turn_count} turn(s)",
+        f"  smallest interior    {m.min_interior_angle_deg:10.1f} deg (limit {p.min_turn_angle:g})",
+        f"  planning time        {m.planning_time_s:10.3f} s",
+        f"  min clearance        {m.min_clearance_m:10.2f} m to the buildings "
+        f"(exact geometry; safety distance {p.safety_distance:g} m)",
+        f"  waypoints            {m.waypoint_count:10d}",
+        f"  max altitude         {m.max_altitude_m:10.1f} m (limits {p.min_alt:g}-{p.max_alt:g} m)",
+        "",
+    ]
+    if result.ok:
+        lines.append(
+            f"constraints: OK (turn >= {p.min_turn_angle:g} deg, range <= {p.max_range:g} m, altitude, clearance)"
+        )
+    else:
+        lines.append("constraints: VIOLATED, the mission is infeasible:")
+        lines += [f"  - {v}" for v in result.violations]
+    lines += ["", "waypoints (lat, lon, alt above home; e, n, u in metres)"]
+    for i, (g, e) in enumerate(zip(result.waypoints_lla, result.waypoints, strict=False)):
+        lines.append(f"  {i:3d}  {g[0]:12.7f} {g[1]:12.7f} {g[2]:7.1f}   {e[0]:9.1f} {e[1]:9.1f} {e[2]:7.1f}")
+    if load.rejected:
+        lines += ["", "rejected features"] + [f"  feature {i}: {why}" for i, why in load.rejected[:20]]
+        if len(load.rejected) > 20:
+            lines.append(f"  ... and {len(load.rejected) - 20} more (all in --json)")
+    if load.repaired:
+        lines += ["", "repaired features"] + [f"  feature {i}: {why}" for i, why in load.repaired[:20]]
+    return "\n".join(lines)
+
+
+def _stats(stats: dict[str, float | int | str]) -> str:
+    parts = []
+    for key, value in stats.items():
+        if isinstance(value, float):
+            parts.append(f"{key.replace('_', ' ')} {value:.1f}")
+        elif isinstance(value, int):
+            parts.append(f"{key.replace('_', ' ')} {value:,}")
+        else:
+            parts.append(f"{key.replace('_', ' ')} {value}")
+    return ", ".join(parts)
