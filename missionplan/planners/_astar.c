@@ -11,8 +11,8 @@
  *
  * Why it is fast: a one-cell blocked border removes bounds checks from the inner loop,
  * neighbour offsets and step costs are precomputed, per-cell state is one byte plus a
- * parent direction byte and a double g, the open list is a binary heap with lazy
- * deletion, and ties on f go to the larger g (the node nearer the goal), which keeps
+ * parent direction byte and a double g, the open list is a bucketed heap (below) with
+ * lazy deletion, and ties on f go to the larger g (the node nearer the goal), which keeps
  * the search from widening across plateaus of equal f.
  */
 #define PY_SSIZE_T_CLEAN
@@ -24,54 +24,158 @@
 
 #define BLOCKED 1
 #define CLOSED 2
+#define SEEN 4 /* g and parent are set; an unseen cell's g is infinite (g is never cleared) */
 #define NO_PARENT 255
 
 typedef struct {
     double f;
-    double h;
-    int64_t cell;
+    float h;
+    uint32_t cell;
 } Entry;
 
 typedef struct {
     Entry *items;
     size_t size, capacity;
-} Heap;
+} Vec;
 
-static inline int before(const Entry *a, const Entry *b) { return a->f < b->f || (a->f == b->f && a->h < b->h); }
-
-static int heap_push(Heap *heap, Entry e) {
-    if (heap->size == heap->capacity) {
-        size_t cap = heap->capacity ? heap->capacity * 2 : 1024;
-        Entry *items = realloc(heap->items, cap * sizeof(Entry));
+static int vec_push(Vec *v, Entry e) {
+    if (v->size == v->capacity) {
+        size_t cap = v->capacity ? v->capacity * 2 : 64;
+        Entry *items = realloc(v->items, cap * sizeof(Entry));
         if (!items) return -1;
-        heap->items = items;
-        heap->capacity = cap;
+        v->items = items;
+        v->capacity = cap;
     }
-    size_t i = heap->size++;
-    while (i > 0) {
-        size_t parent = (i - 1) / 2;
-        if (!before(&e, &heap->items[parent])) break;
-        heap->items[i] = heap->items[parent];
-        i = parent;
-    }
-    heap->items[i] = e;
+    v->items[v->size++] = e;
     return 0;
 }
 
-static Entry heap_pop(Heap *heap) {
-    Entry top = heap->items[0];
-    Entry last = heap->items[--heap->size];
-    size_t i = 0, n = heap->size;
+static inline int before(const Entry *a, const Entry *b) { return a->f < b->f || (a->f == b->f && a->h < b->h); }
+
+/* Binary heap over a Vec, for the entries of the current bucket only. */
+static void sift_up(Entry *items, size_t i) {
+    Entry e = items[i];
+    while (i > 0) {
+        size_t parent = (i - 1) / 2;
+        if (!before(&e, &items[parent])) break;
+        items[i] = items[parent];
+        i = parent;
+    }
+    items[i] = e;
+}
+
+static void sift_down(Entry *items, size_t n, size_t i) {
+    Entry e = items[i];
     for (;;) {
         size_t child = 2 * i + 1;
         if (child >= n) break;
-        if (child + 1 < n && before(&heap->items[child + 1], &heap->items[child])) child++;
-        if (!before(&heap->items[child], &last)) break;
-        heap->items[i] = heap->items[child];
+        if (child + 1 < n && before(&items[child + 1], &items[child])) child++;
+        if (!before(&items[child], &e)) break;
+        items[i] = items[child];
         i = child;
     }
-    if (n) heap->items[i] = last;
-    return top;
+    items[i] = e;
+}
+
+/* The open list. With a consistent heuristic the popped f never decreases, so entries are
+ * kept in buckets of f (width BUCKET_WIDTH cells, counted from the start's f) and only
+ * entries of the lowest non-empty bucket are ordered: that bucket is sorted once when it
+ * becomes current (sequential, cache-friendly), and entries pushed into it meanwhile go to
+ * a small heap beside it; a pop takes the smaller of the two heads. Order stays exact, ties
+ * included, and entries beyond the final cost are only ever appended. */
+#define BUCKET_WIDTH 0.002
+typedef struct {
+    Vec *buckets;
+    size_t count, current;
+    size_t next; /* entries of the current bucket's sorted run not yet popped start here */
+    Vec late;    /* heap of entries pushed into the current bucket after it was sorted */
+    double f0;
+} Open;
+
+/* Quicksort (median of three, insertion sort below 16) with the comparison inlined:
+ * qsort's callback per comparison cost more than the search itself. */
+static void sort_entries(Entry *a, size_t n) {
+    while (n > 16) {
+        size_t mid = n / 2, last = n - 1;
+        if (before(&a[mid], &a[0])) { Entry t = a[mid]; a[mid] = a[0]; a[0] = t; }
+        if (before(&a[last], &a[0])) { Entry t = a[last]; a[last] = a[0]; a[0] = t; }
+        if (before(&a[last], &a[mid])) { Entry t = a[last]; a[last] = a[mid]; a[mid] = t; }
+        Entry pivot = a[mid];
+        size_t i = 0, j = last;
+        for (;;) {
+            while (before(&a[i], &pivot)) i++;
+            while (before(&pivot, &a[j])) j--;
+            if (i >= j) break;
+            Entry t = a[i]; a[i] = a[j]; a[j] = t;
+            i++, j--;
+        }
+        /* recurse into the smaller part, loop on the larger */
+        if (j + 1 < n - j - 1) {
+            sort_entries(a, j + 1);
+            a += j + 1, n -= j + 1;
+        } else {
+            sort_entries(a + j + 1, n - j - 1);
+            n = j + 1;
+        }
+    }
+    for (size_t i = 1; i < n; i++) {
+        Entry e = a[i];
+        size_t j = i;
+        while (j > 0 && before(&e, &a[j - 1])) { a[j] = a[j - 1]; j--; }
+        a[j] = e;
+    }
+}
+
+static int open_push(Open *o, Entry e) {
+    double k = (e.f - o->f0) / BUCKET_WIDTH;
+    size_t b = k <= (double)o->current ? o->current : (size_t)k;
+    if (b == o->current && o->count) {
+        if (vec_push(&o->late, e) < 0) return -1;
+        sift_up(o->late.items, o->late.size - 1);
+        return 0;
+    }
+    if (b >= o->count) {
+        size_t count = o->count ? o->count : 1024;
+        while (count <= b) count *= 2;
+        Vec *buckets = realloc(o->buckets, count * sizeof(Vec));
+        if (!buckets) return -1;
+        memset(buckets + o->count, 0, (count - o->count) * sizeof(Vec));
+        o->buckets = buckets;
+        o->count = count;
+    }
+    return vec_push(&o->buckets[b], e);
+}
+
+/* Pops the smallest entry into *e; returns 0 when the open list is empty. */
+static int open_pop(Open *o, Entry *e) {
+    for (;;) {
+        Vec *run = o->current < o->count ? &o->buckets[o->current] : NULL;
+        int have_run = run && o->next < run->size;
+        if (have_run || o->late.size) {
+            if (have_run && (!o->late.size || !before(&o->late.items[0], &run->items[o->next]))) {
+                *e = run->items[o->next++];
+            } else {
+                *e = o->late.items[0];
+                o->late.items[0] = o->late.items[--o->late.size];
+                if (o->late.size) sift_down(o->late.items, o->late.size, 0);
+            }
+            return 1;
+        }
+        if (!run) return 0;
+        free(run->items);
+        *run = (Vec){NULL, 0, 0};
+        o->next = 0;
+        if (++o->current < o->count) {
+            run = &o->buckets[o->current];
+            sort_entries(run->items, run->size);
+        }
+    }
+}
+
+static void open_free(Open *o) {
+    for (size_t i = 0; i < o->count; i++) free(o->buckets[i].items);
+    free(o->buckets);
+    free(o->late.items);
 }
 
 static const double SQRT2 = 1.4142135623730951;
@@ -99,7 +203,7 @@ static PyObject *py_search(PyObject *self, PyObject *args) {
     PyObject *result = NULL;
     uint8_t *state = NULL, *parent = NULL;
     double *g = NULL;
-    Heap heap = {NULL, 0, 0};
+    Open open = {NULL, 0, 0, 0, {NULL, 0, 0}, 0.0};
 
     if (nx <= 0 || ny <= 0 || nz <= 0 || occ.len != nx * ny * nz) {
         PyErr_SetString(PyExc_ValueError, "occupancy buffer does not match shape");
@@ -119,6 +223,10 @@ static PyObject *py_search(PyObject *self, PyObject *args) {
     /* Padded grid: cell (x, y, z) lives at ((x+1)*PY + (y+1))*PZ + (z+1). */
     const int64_t PY = ny + 2, PZ = nz + 2, PX = nx + 2;
     const int64_t total = PX * PY * PZ;
+    if (total >= (int64_t)UINT32_MAX) {
+        PyErr_SetString(PyExc_ValueError, "grid too large for A* (over 4 billion cells)");
+        goto done;
+    }
     state = malloc((size_t)total);
     parent = malloc((size_t)total);
     g = malloc((size_t)total * sizeof(double));
@@ -155,16 +263,17 @@ static PyObject *py_search(PyObject *self, PyObject *args) {
     long long expanded = 0;
     int found = 0;
     if (!(state[start] & BLOCKED) && !(state[goal] & BLOCKED)) {
-        for (int64_t i = 0; i < total; i++) g[i] = INFINITY;
         g[start] = 0.0;
+        state[start] |= SEEN;
         parent[start] = NO_PARENT;
         double h0 = heuristic(kind, gx - sx, gy - sy, gz - sz);
-        if (heap_push(&heap, (Entry){h0, h0, start}) < 0) {
+        open.f0 = h0;
+        if (open_push(&open, (Entry){h0, (float)h0, (uint32_t)start}) < 0) {
             PyErr_NoMemory();
             goto done;
         }
-        while (heap.size) {
-            Entry e = heap_pop(&heap);
+        Entry e;
+        while (open_pop(&open, &e)) {
             int64_t cell = e.cell;
             if (state[cell] & CLOSED) continue;
             state[cell] |= CLOSED;
@@ -184,13 +293,15 @@ static PyObject *py_search(PyObject *self, PyObject *args) {
             const double gc = g[cell];
             for (int k = 0; k < 26; k++) {
                 int64_t nb = cell + offset[k];
-                if (state[nb]) continue; /* blocked or closed */
+                const uint8_t st = state[nb];
+                if (st & (BLOCKED | CLOSED)) continue;
                 double ng = gc + step[k];
-                if (ng < g[nb]) {
+                if (!(st & SEEN) || ng < g[nb]) {
+                    state[nb] = st | SEEN;
                     g[nb] = ng;
                     parent[nb] = (uint8_t)k;
                     double h = heuristic(kind, gx - (cx + dxs[k]), gy - (cy + dys[k]), gz - (cz + dzs[k]));
-                    if (heap_push(&heap, (Entry){ng + h, h, nb}) < 0) {
+                    if (open_push(&open, (Entry){ng + h, (float)h, (uint32_t)nb}) < 0) {
                         PyErr_NoMemory();
                         goto done;
                     }
@@ -224,7 +335,7 @@ done:
     free(state);
     free(parent);
     free(g);
-    free(heap.items);
+    open_free(&open);
     PyBuffer_Release(&occ);
     return result;
 }
