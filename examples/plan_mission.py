@@ -24,8 +24,10 @@ def main() -> int:
         print(f"cannot plan: {exc}", file=sys.stderr)
         return exc.exit_code
     m = result.metrics
-    print(f"{m.waypoint_count} waypoints, {m.path_length_m:.1f} m, {m.turn_sum_rad:.2f} rad of turns, "
-          f"clearance {m.min_clearance_m:.2f} m, planned in {m.planning_time_s * 1000:.0f} ms")
+    print(
+        f"{m.waypoint_count} waypoints, {m.path_length_m:.1f} m, {m.turn_sum_rad:.2f} rad of turns, "
+        f"clearance {m.min_clearance_m:.2f} m, planned in {m.planning_time_s * 1000:.0f} ms"
+    )
     for lat, lon, alt in result.waypoints_lla:
         print(f"  {lat:.7f} {lon:.7f} {alt:5.1f} m")
     if not result.ok:

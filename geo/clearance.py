@@ -23,6 +23,7 @@ import shapely
 from geo.geojson import Buildings
 
 FloatArray = npt.NDArray[np.float64]
+TINY = 1e-9  # metres: a horizontal extent below this is a vertical segment or a point
 
 
 @dataclass(frozen=True)
@@ -56,7 +57,7 @@ def path_clearance(path: npt.ArrayLike, buildings: Buildings) -> Clearance:
     best = Clearance(float("inf"), -1, -1)
     lines = shapely.linestrings(np.stack([pts[:-1, :2], pts[1:, :2]], axis=1))
     for s, line in enumerate(lines):
-        if pts[s, 0] == pts[s + 1, 0] and pts[s, 1] == pts[s + 1, 1]:
+        if _flat_length(pts[s], pts[s + 1]) < TINY:
             line = shapely.Point(pts[s, 0], pts[s, 1])
         lower_bounds = shapely.distance(line, buildings.footprints)  # 2D distance never exceeds 3D
         for b in np.argsort(lower_bounds, kind="stable"):
@@ -90,7 +91,7 @@ def _split_by_height(
 ) -> list[tuple[FloatArray, FloatArray, str]]:
     cuts = [0.0, 1.0]
     dz = b[2] - a[2]
-    if dz != 0.0:
+    if abs(dz) > 1e-12:
         for level in (bottom, top):
             t = (level - a[2]) / dz
             if 0.0 < t < 1.0:
@@ -105,8 +106,12 @@ def _split_by_height(
     return pieces
 
 
+def _flat_length(p: FloatArray, q: FloatArray) -> float:
+    return float(np.hypot(q[0] - p[0], q[1] - p[1]))
+
+
 def _planar_distance(p: FloatArray, q: FloatArray, footprint: shapely.Geometry) -> float:
-    if p[0] == q[0] and p[1] == q[1]:
+    if _flat_length(p, q) < TINY:
         return float(shapely.distance(shapely.Point(p[0], p[1]), footprint))
     return float(shapely.distance(shapely.LineString([p[:2], q[:2]]), footprint))
 
@@ -116,7 +121,7 @@ def _face_distance(p: FloatArray, q: FloatArray, footprint: shapely.Geometry, le
     best = float("inf")
     d = q[:2] - p[:2]
     length2 = float(d @ d)
-    if length2 == 0.0:
+    if length2 < TINY * TINY:
         if shapely.intersects_xy(footprint, p[0], p[1]):
             best = min(abs(p[2] - level), abs(q[2] - level))
     else:

@@ -57,10 +57,12 @@ def format_report(result: PlanResult) -> str:
 def _stats(stats: dict[str, float | int | str]) -> str:
     parts = []
     for key, value in stats.items():
+        unit = " m" if key.endswith("_m") else ""
+        name = key.removesuffix("_m").replace("_", " ")
         if isinstance(value, float):
-            parts.append(f"{key.replace('_', ' ')} {value:.1f}")
+            parts.append(f"{name} {value:.1f}{unit}")
         elif isinstance(value, int):
-            parts.append(f"{key.replace('_', ' ')} {value:,}")
+            parts.append(f"{name} {value:,}{unit}")
         else:
-            parts.append(f"{key.replace('_', ' ')} {value}")
+            parts.append(f"{name} {value}")
     return ", ".join(parts)

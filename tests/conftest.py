@@ -1,0 +1,52 @@
+"""Shared fixtures: the bundled example city and the real cities in ../shared/data/cities."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "examples" / "city.geojson"
+CITIES = Path(os.environ.get("MISSIONPLAN_CITIES", ROOT.parent / "shared" / "data" / "cities"))
+
+
+def _city(relative: str) -> Path:
+    path = CITIES / relative
+    if not path.exists():
+        pytest.skip(f"real city file {path} not found (set MISSIONPLAN_CITIES to the cities folder)")
+    return path
+
+
+@pytest.fixture
+def example_city() -> Path:
+    return EXAMPLE
+
+
+@pytest.fixture
+def boston() -> Path:
+    return _city("boston-overture/boston_repaired.geojson")
+
+
+@pytest.fixture
+def boston_truncated() -> Path:
+    return _city("boston-overture/boston.geojson")
+
+
+@pytest.fixture
+def busan() -> Path:
+    return _city("busan-osm/export.geojson")
+
+
+def square(lon: float, lat: float, size_deg: float = 0.0002) -> list[list[float]]:
+    """A closed counter-clockwise ring, about 20 m across at mid latitudes."""
+    return [[lon, lat], [lon + size_deg, lat], [lon + size_deg, lat + size_deg], [lon, lat + size_deg], [lon, lat]]
+
+
+def feature(geometry: dict, **props: object) -> dict:
+    return {"type": "Feature", "geometry": geometry, "properties": props}
+
+
+def collection(*features: dict) -> dict:
+    return {"type": "FeatureCollection", "features": list(features)}

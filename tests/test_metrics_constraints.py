@@ -1,0 +1,79 @@
+import numpy as np
+import pytest
+
+from geo import VoxelMap
+from missionplan.constraints import Limits, prune, relieve_sharp_turns, tighten, violations
+from missionplan.metrics import compute_metrics, interior_angles_deg, path_length, turn_angles
+
+SQUARE = np.array([[0, 0, 10], [10, 0, 10], [10, 10, 10], [0, 10, 10]], float)
+
+
+def test_paper_metrics_on_a_known_path() -> None:
+    assert path_length(SQUARE) == pytest.approx(30.0)
+    assert turn_angles(SQUARE) == pytest.approx([np.pi / 2, np.pi / 2])
+    m = compute_metrics(SQUARE, 0.25, 3.0)
+    assert (m.turn_count, m.waypoint_count) == (2, 4)
+    assert m.turn_sum_rad == pytest.approx(np.pi)
+    assert m.min_interior_angle_deg == pytest.approx(90.0)
+    assert (m.max_altitude_m, m.min_clearance_m, m.planning_time_s) == (10.0, 3.0, 0.25)
+    straight = compute_metrics(np.array([[0, 0, 5], [5, 0, 5], [9, 0, 5]], float), 0, 1)
+    assert (straight.turn_count, straight.turn_sum_rad, straight.min_interior_angle_deg) == (0, 0.0, 180.0)
+
+
+def open_space(nx: int = 40, ny: int = 40, nz: int = 20) -> VoxelMap:
+    occ = np.zeros((nx, ny, nz), np.uint8)
+    occ[:, :, :2] = 1
+    return VoxelMap(occ, np.zeros(3), 1.0, 1.0, 2.0, float(nz))
+
+
+def test_prune_keeps_only_the_corners_the_obstacles_force() -> None:
+    space = open_space()
+    space.occupied[20, 0:30, :] = 1  # a wall with a gap at y >= 30
+    path = np.array([[5.5, 5.5, 5.5]] + [[5.5 + i, 5.5 + i * 1.0, 5.5] for i in range(1, 26)] + [[35.5, 35.5, 5.5]])
+    path = np.vstack([[[5.5, 5.5, 5.5]], [[x, 31.5, 5.5] for x in np.arange(5.5, 36, 1.0)], [[35.5, 5.5, 5.5]]])
+    assert space.path_free(path)
+    pruned = prune(path, space)
+    assert len(pruned) < len(path)
+    assert space.path_free(pruned)
+    assert (pruned[0] == path[0]).all() and (pruned[-1] == path[-1]).all()
+    tight = tighten(pruned, space)
+    assert space.path_free(tight)
+    assert path_length(tight) <= path_length(pruned) + 1e-9
+
+
+def test_sharp_turn_is_cut_by_a_free_chamfer() -> None:
+    space = open_space()
+    hairpin = np.array([[5.5, 5.5, 5.5], [30.5, 8.5, 5.5], [5.5, 11.5, 5.5]])
+    assert interior_angles_deg(hairpin)[0] < 30
+    relieved = relieve_sharp_turns(hairpin, space, 30.0)
+    assert len(relieved) == 4
+    assert interior_angles_deg(relieved).min() >= 90.0 - 1e-9
+    assert space.path_free(relieved)
+
+
+class NothingFree(VoxelMap):
+    """A map double on which no new segment is free, so no chamfer can be placed."""
+
+    def segment_free(self, a, b) -> bool:  # type: ignore[no-untyped-def]
+        return False
+
+
+def test_sharp_turn_that_cannot_be_cut_is_kept_and_reported() -> None:
+    base = open_space()
+    space = NothingFree(base.occupied, base.origin, 1.0, 1.0, 2.0, 20.0)
+    hairpin = np.array([[5.5, 5.5, 5.5], [30.5, 8.5, 5.5], [5.5, 11.5, 5.5]])
+    relieved = relieve_sharp_turns(hairpin, space, 30.0)
+    assert (relieved == hairpin).all()
+    found = violations(relieved, Limits(), 5.0)
+    assert any(v.startswith("sharp turn") and "13.7°" in v for v in found), found
+
+
+def test_each_constraint_is_named_with_its_figures() -> None:
+    path = np.array([[0, 0, 1.0], [150, 0, 130.0], [300, 0, 10.0]])
+    found = violations(path, Limits(max_range_m=200, min_alt_m=2, max_alt_m=120, safety_distance_m=1), 0.4)
+    text = "\n".join(found)
+    assert "over the 200 m flight range" in text
+    assert "below the 2 m minimum" in text
+    assert "above the 120 m ceiling" in text
+    assert "0.40 m from a building" in text
+    assert violations(SQUARE, Limits(), 2.0) == []

@@ -1,0 +1,117 @@
+"""End to end through the Python API, on the example and the real cities."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+import missionplan
+from geo import LocalFrame, load_city, path_clearance
+from missionplan.metrics import path_length
+
+
+def independent_clearance(city_file: Path | dict, result: missionplan.PlanResult) -> float:
+    """Clearance of the planned waypoints, recomputed from a fresh read of the original polygons."""
+    buildings = load_city(city_file).buildings.projected(LocalFrame(result.frame.lat0, result.frame.lon0))
+    enu = result.frame.to_enu(result.waypoints_lla)
+    return path_clearance(enu, buildings).distance
+
+
+def check_flyable(city_file: Path, result: missionplan.PlanResult) -> None:
+    p = result.params
+    assert result.ok, result.violations
+    assert independent_clearance(city_file, result) >= p.safety_distance
+    assert result.metrics.min_clearance_m >= p.safety_distance
+    assert result.metrics.path_length_m <= p.max_range
+    assert result.metrics.min_interior_angle_deg >= p.min_turn_angle
+    assert p.min_alt <= result.waypoints[:, 2].min() and result.waypoints[:, 2].max() <= p.max_alt
+    assert np.allclose(result.waypoints[0], result.start) and np.allclose(result.waypoints[-1], result.goal)
+
+
+def test_example_city_plans_a_verified_path(example_city: Path) -> None:
+    result = missionplan.plan(example_city)
+    check_flyable(example_city, result)
+    assert result.metrics.waypoint_count >= 3, "the example is meant to need turns"
+    assert result.metrics.path_length_m == pytest.approx(path_length(result.waypoints))
+    assert result.planner_stats["grid_path_cost_m"] >= result.metrics.path_length_m - 1e-6
+    assert result.map_info.resolution == 1.0 and result.map_info.resolution_chosen
+
+
+@pytest.mark.parametrize(
+    ("start", "goal"),
+    [
+        ((42.361666, -71.0640138, 10.0), (42.3612796, -71.0656314, 20.0)),
+        ((42.3551396, -71.0599947, 10.0), (42.3563636, -71.0595893, 20.0)),
+    ],
+)
+def test_boston_overture_heights(boston: Path, start: tuple, goal: tuple) -> None:
+    result = missionplan.plan(boston, start, goal)
+    check_flyable(boston, result)
+    assert result.metrics.turn_count >= 2
+
+
+@pytest.mark.parametrize(
+    ("start", "goal"),
+    [
+        ((35.1364934, 129.101345, 10.0), (35.1376841, 129.1018536, 20.0)),
+        ((35.1394218, 129.1019371, 10.0), (35.1387978, 129.1032724, 20.0)),
+    ],
+)
+def test_busan_osm_level_strings(busan: Path, start: tuple, goal: tuple) -> None:
+    result = missionplan.plan(busan, start, goal, meters_per_level=3.0)
+    check_flyable(busan, result)
+    taller = missionplan.plan(busan, start, goal, meters_per_level=4.0)
+    check_flyable(busan, taller)
+
+
+def test_same_inputs_same_path(example_city: Path) -> None:
+    a, b = missionplan.plan(example_city), missionplan.plan(example_city)
+    assert np.array_equal(a.waypoints, b.waypoints)
+
+
+def test_resolution_and_safety_distance_are_honoured(example_city: Path) -> None:
+    result = missionplan.plan(example_city, resolution=2.0, safety_distance=2.5)
+    check_flyable(example_city, result)
+    assert result.map_info.resolution == 2.0 and not result.map_info.resolution_chosen
+    assert result.metrics.min_clearance_m >= 2.5
+
+
+def test_range_too_short_for_the_detour_is_reported_not_bent(example_city: Path) -> None:
+    result = missionplan.plan(example_city)
+    straight = float(np.linalg.norm(result.goal - result.start))
+    limit = (straight + result.metrics.path_length_m) / 2  # the goal is in range, the path is not
+    tight = missionplan.plan(example_city, max_range=limit)
+    assert not tight.ok
+    assert any("flight range" in v for v in tight.violations)
+    with pytest.raises(missionplan.Infeasible, match="straight line"):
+        missionplan.plan(example_city, max_range=straight - 1)
+
+
+def test_unknown_parameter_is_a_type_error(example_city: Path) -> None:
+    with pytest.raises(TypeError, match="unknown plan parameter"):
+        missionplan.plan(example_city, resolutoin=2)
+
+
+_example = load_city(Path(__file__).resolve().parents[1] / "examples" / "city.geojson")
+_lon0, _lat0, _lon1, _lat1 = _example.bbox
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@given(
+    s=st.tuples(st.floats(_lat0, _lat1), st.floats(_lon0, _lon1), st.floats(3, 60)),
+    g=st.tuples(st.floats(_lat0, _lat1), st.floats(_lon0, _lon1), st.floats(3, 60)),
+)
+def test_property_random_feasible_pairs_keep_the_safety_distance(s: tuple, g: tuple) -> None:
+    example = Path(__file__).resolve().parents[1] / "examples" / "city.geojson"
+    try:
+        result = missionplan.plan(example, s, g)
+    except (missionplan.BadInput, missionplan.Infeasible, missionplan.NoPath):
+        assume(False)
+        return
+    assert independent_clearance(example, result) >= result.params.safety_distance
+    if result.ok:
+        check_flyable(example, result)
+    else:  # only the range or turn limits may fail; safety never does
+        assert not any(v.startswith(("clearance", "map", "altitude")) for v in result.violations)
