@@ -1,0 +1,150 @@
+"""A ground-station link to one vehicle over pymavlink: connect, find the autopilot, read home.
+
+Connection strings are pymavlink's (``udp:`` / ``udpin:`` listen, ``udpout:`` send, ``tcp:``,
+serial ``/dev/ttyUSB0,57600``). The link speaks MAVLink 2 (mission types, signing), sends a
+GCS heartbeat once a second while it waits, and only listens to the vehicle it found.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import Any
+
+os.environ.setdefault("MAVLINK20", "1")  # before pymavlink reads it
+
+from pymavlink import mavutil  # noqa: E402
+
+from missionplan.errors import MissionPlanError  # noqa: E402
+
+mavlink = mavutil.mavlink
+GCS_SYSTEM_ID = 255
+GCS_COMPONENT_ID = mavlink.MAV_COMP_ID_MISSIONPLANNER
+AUTOPILOT_NAMES = {
+    mavlink.MAV_AUTOPILOT_GENERIC: "generic (spec)",
+    mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA: "ArduPilot",
+    mavlink.MAV_AUTOPILOT_PX4: "PX4",
+}
+
+
+class LinkError(MissionPlanError):
+    """The vehicle could not be reached or did not answer."""
+
+    exit_code = 5
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    system: int
+    component: int
+    autopilot: int
+    vehicle_type: int
+
+    @property
+    def autopilot_name(self) -> str:
+        return AUTOPILOT_NAMES.get(self.autopilot, f"autopilot {self.autopilot}")
+
+
+@dataclass(frozen=True)
+class Home:
+    lat: float
+    lon: float
+    alt_amsl: float
+    source: str  # HOME_POSITION, or the fallback message it came from
+
+
+class Link:
+    def __init__(self, url: str, *, baud: int = 57600, signing_key: bytes | None = None) -> None:
+        self.url = url
+        try:
+            self.conn: Any = mavutil.mavlink_connection(
+                url, baud=baud, source_system=GCS_SYSTEM_ID, source_component=GCS_COMPONENT_ID, autoreconnect=False
+            )
+        except Exception as exc:  # pymavlink raises OSError, ValueError, serial errors...
+            raise LinkError(f"cannot open {url}: {exc}") from None
+        if signing_key is not None:
+            self.conn.setup_signing(signing_key, sign_outgoing=True)
+        self.vehicle: Vehicle | None = None
+        self._last_heartbeat = 0.0
+
+    def close(self) -> None:
+        try:
+            self.conn.close()
+        except Exception:  # closing a dead link must not hide the real error
+            pass
+
+    def __enter__(self) -> Link:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def mav(self) -> Any:
+        return self.conn.mav
+
+    @property
+    def target(self) -> tuple[int, int]:
+        if self.vehicle is None:
+            raise LinkError("no vehicle found yet")
+        return self.vehicle.system, self.vehicle.component
+
+    def heartbeat(self, force: bool = False) -> None:
+        now = time.monotonic()
+        if force or now - self._last_heartbeat >= 1.0:
+            self.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            self._last_heartbeat = now
+
+    def recv(self, types: Iterable[str], timeout: float) -> Any:
+        """The next message of one of these types from the vehicle, or None after ``timeout`` s."""
+        wanted = list(types)
+        deadline = time.monotonic() + timeout
+        while True:
+            self.heartbeat()
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return None
+            msg = self.conn.recv_match(type=wanted, blocking=True, timeout=min(left, 0.05))
+            if msg is None or msg.get_type() == "BAD_DATA":
+                continue
+            if self.vehicle is not None and msg.get_srcSystem() != self.vehicle.system:
+                continue
+            return msg
+
+    def wait_vehicle(self, timeout: float = 10.0) -> Vehicle:
+        """The first autopilot that sends a HEARTBEAT (GCS and companion heartbeats are ignored)."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.heartbeat()
+            msg = self.conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.1)
+            if msg is None:
+                continue
+            if msg.type == mavlink.MAV_TYPE_GCS or msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID:
+                continue
+            self.vehicle = Vehicle(msg.get_srcSystem(), msg.get_srcComponent(), msg.autopilot, msg.type)
+            self.conn.target_system, self.conn.target_component = self.target
+            return self.vehicle
+        raise LinkError(f"no vehicle heartbeat on {self.url} within {timeout:g} s")
+
+    def read_home(self, timeout: float = 5.0, warn: Any = None) -> Home:
+        """HOME_POSITION, asked for with MAV_CMD_REQUEST_MESSAGE; else the vehicle's GPS position."""
+        ts, tc = self.target
+        deadline = time.monotonic() + timeout
+        asked = 0.0
+        while time.monotonic() < deadline:
+            if time.monotonic() - asked > 1.0:
+                self.mav.command_long_send(
+                    ts, tc, mavlink.MAV_CMD_REQUEST_MESSAGE, 0, mavlink.MAVLINK_MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0
+                )
+                asked = time.monotonic()
+            msg = self.recv(["HOME_POSITION"], 0.2)
+            if msg is not None and (msg.latitude or msg.longitude):
+                return Home(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0, "HOME_POSITION")
+        msg = self.recv(["GLOBAL_POSITION_INT", "GPS_RAW_INT"], 2.0)
+        if msg is not None and (msg.lat or msg.lon):
+            if warn:
+                warn(f"vehicle sent no HOME_POSITION; using its current {msg.get_type()} position as home")
+            return Home(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0, msg.get_type())
+        raise LinkError("the vehicle reported no home position (HOME_POSITION) nor a GPS position")
