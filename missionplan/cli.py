@@ -15,14 +15,19 @@ import math
 import sys
 import time
 from collections.abc import Sequence
+from dataclasses import asdict
 from typing import Any, TextIO
 
 from missionplan import __version__
 from missionplan.citygen import DEFAULT_ORIGIN, CitySpec, add_end_points, generate_city
-from missionplan.errors import EXIT_INFEASIBLE, EXIT_OK, BadInput, MissionPlanError
-from missionplan.pipeline import PlanParams, plan
+from missionplan.errors import EXIT_INFEASIBLE, EXIT_OK, BadInput, Infeasible, MissionPlanError
+from missionplan.mission import END_ACTIONS, Autopilot, MissionError, build_mission
+from missionplan.missionfiles import write_plan, write_waypoints
+from missionplan.pipeline import PlanParams, PlanResult, plan
 from missionplan.planners import ALGORITHMS
-from missionplan.report import format_report
+from missionplan.report import format_report, format_upload
+from missionplan.vehicle.transfer import TransferSettings
+from missionplan.vehicle.upload import AUTOPILOTS, BACKENDS, UploadFailed, UploadReport, open_session, upload_mission
 
 
 class TerminalProgress:
@@ -109,6 +114,36 @@ def plan_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, help="random seed for the sampling planners")
     p.add_argument("--json", metavar="PATH|-", help="write the result as JSON ('-' for stdout, report suppressed)")
     p.add_argument("--quiet", action="store_true", help="no report or progress, only errors")
+    m = p.add_argument_group("mission and upload")
+    m.add_argument(
+        "--upload",
+        metavar="URL",
+        help="vehicle link (pymavlink syntax: udp:HOST:PORT, udpout:, tcp:, "
+        "/dev/ttyUSB0,57600), or sitl / sitl:px4 / sitl:ardupilot for the bundled emulator",
+    )
+    m.add_argument("--backend", choices=BACKENDS, default="pymavlink", help="MAVLink library (default pymavlink)")
+    m.add_argument(
+        "--autopilot",
+        choices=tuple(AUTOPILOTS),
+        default="auto",
+        help="mission layout; auto: from the vehicle's HEARTBEAT",
+    )
+    m.add_argument("--end", choices=END_ACTIONS, default="land", help="end action at the goal (default land)")
+    m.add_argument("--acceptance-radius", type=_positive, metavar="M", help="waypoint acceptance radius")
+    m.add_argument("--speed", type=_positive, metavar="M/S", help="cruise speed (DO_CHANGE_SPEED)")
+    m.add_argument(
+        "--timeout",
+        type=_positive,
+        default=TransferSettings().timeout,
+        metavar="S",
+        help="seconds of vehicle silence before resending (default 1.5; raise it for slow radios)",
+    )
+    m.add_argument("--retries", type=int, default=TransferSettings().retries, metavar="N")
+    m.add_argument("--connect-timeout", type=_positive, default=10.0, metavar="S")
+    m.add_argument("--force", action="store_true", help="upload even if the mission violates a constraint")
+    m.add_argument("--signing-key", metavar="KEY", help="MAVLink 2 signing: 64 hex digits, or a passphrase (SHA-256)")
+    m.add_argument("--plan-out", metavar="FILE", help="write a QGroundControl .plan")
+    m.add_argument("--waypoints-out", metavar="FILE", help="write a QGC WPL 110 .waypoints file")
     return p
 
 
@@ -144,21 +179,198 @@ def run_plan(args: argparse.Namespace) -> int:
     to_stdout = args.json == "-"
     quiet = args.quiet or to_stdout
     progress = TerminalProgress(sys.stderr) if not quiet and sys.stderr.isatty() else None
+
+    def warn(message: str) -> None:
+        if not quiet:
+            print(f"missionplan: warning: {message}", file=sys.stderr)
+
     params = {name: getattr(args, name) for name in PlanParams.__dataclass_fields__ if hasattr(args, name)}
-    try:
-        result = plan(args.geojson, args.start, args.goal, args.algo, progress=progress, **params)
-    except MissionPlanError as exc:
+    doc: dict[str, Any] = {}
+    with _Vehicle(args, warn) as vehicle:
+        try:
+            start = args.start if args.start is not None or not args.upload else vehicle.home_start(args.geojson)
+            result = plan(args.geojson, start, args.goal, args.algo, progress=progress, **params)
+        except MissionPlanError as exc:
+            if progress:
+                progress.done()
+            _fail(exc, args.json)
+            return exc.exit_code
         if progress:
             progress.done()
-        _fail(exc, args.json)
+        if not quiet:
+            print(format_report(result))
+        doc = result.to_dict()
+        code = EXIT_OK if result.ok else EXIT_INFEASIBLE
+        try:
+            if args.upload or args.plan_out or args.waypoints_out:
+                code = max(code, _mission_step(args, result, vehicle, doc, quiet, progress, warn))
+        finally:
+            if progress:
+                progress.done()
+            if args.json:
+                _write_json(doc, args.json)
+    return code
+
+
+def _mission_step(
+    args: argparse.Namespace,
+    result: PlanResult,
+    vehicle: _Vehicle,
+    doc: dict[str, Any],
+    quiet: bool,
+    progress: TerminalProgress | None,
+    warn: Any,
+) -> int:
+    """Build the mission, write its files, and upload it if asked; returns the exit code."""
+    try:
+        mission = build_mission(result.waypoints_lla, end=args.end, acceptance_radius=args.acceptance_radius,
+                                speed=args.speed)  # fmt: skip
+    except MissionError as exc:
+        _fail(BadInput(f"mission: {exc}"), None)
+        return BadInput.exit_code
+    doc["mission"] = {"end": args.end, "items": [asdict(it) for it in mission.items]}
+    autopilot = AUTOPILOTS[args.autopilot]
+    layout = autopilot if autopilot is not None else Autopilot.PX4
+    if args.plan_out:
+        write_plan(args.plan_out, mission, layout, vehicle.home_alt)
+    if args.waypoints_out:
+        write_waypoints(args.waypoints_out, mission, vehicle.home_alt)
+    if not args.upload:
+        return EXIT_OK
+    if not result.ok and not args.force:
+        refusal = Infeasible("not uploaded: the mission violates its constraints (above); --force uploads it anyway")
+        _fail(refusal, None)
+        return refusal.exit_code
+    if not result.ok:
+        warn("uploading a mission that violates its constraints (--force)")
+    settings = TransferSettings(timeout=args.timeout, retries=args.retries)
+    report: UploadReport | None = None
+    try:
+        session = vehicle.session()
+        report = upload_mission(session, mission, autopilot=autopilot, home_alt_amsl=vehicle.home_alt,
+                                settings=settings, progress=_upload_progress(progress))  # fmt: skip
+    except UploadFailed as exc:
+        report = exc.report
+        _fail(exc, None)
         return exc.exit_code
-    if progress:
-        progress.done()
+    except MissionPlanError as exc:
+        _fail(exc, None)
+        return exc.exit_code
+    finally:
+        if progress:
+            progress.done()
+        if report is not None:
+            doc["upload"] = report.to_dict()
     if not quiet:
-        print(format_report(result))
-    if args.json:
-        _write_json(result.to_dict(), args.json)
-    return EXIT_OK if result.ok else EXIT_INFEASIBLE
+        print(format_upload(report))
+    return EXIT_OK
+
+
+def _upload_progress(progress: TerminalProgress | None) -> Any:
+    if progress is None:
+        return None
+    return lambda what, done, total: progress(f"{what}: {done}/{total} items")
+
+
+class _Vehicle:
+    """The vehicle link for one run, opened when first needed; starts the emulator for ``sitl``."""
+
+    def __init__(self, args: argparse.Namespace, warn: Any) -> None:
+        self.args = args
+        self.warn = warn
+        self._session: Any = None
+        self._emulator: Any = None
+        self.home_alt = 0.0
+        self.url = args.upload
+
+    def __enter__(self) -> _Vehicle:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._session is not None:
+            self._session.close()
+        if self._emulator is not None:
+            self._emulator.stop()
+
+    def session(self) -> Any:
+        if self._session is None:
+            if self.url and self.url.split(":")[0] == "sitl":
+                self._start_emulator()
+            key = _signing_key(self.args.signing_key) if self.args.signing_key else None
+            settings = TransferSettings(timeout=self.args.timeout, retries=self.args.retries)
+            self._session = open_session(self.url, self.args.backend, connect_timeout=self.args.connect_timeout,
+                                         settings=settings, signing_key=key, warn=self.warn)  # fmt: skip
+            if self.args.start is not None:
+                self.home_alt = self._read_home_alt()
+        return self._session
+
+    def _read_home_alt(self) -> float:
+        try:
+            return float(self._session.read_home(3.0).alt_amsl)
+        except MissionPlanError:
+            return 0.0
+
+    def home_start(self, geojson: str) -> list[float]:
+        """Plan from the vehicle's home; the start altitude from the file's start point, else the default."""
+        from geo import GeoJSONError, HeightRules, load_city
+
+        try:
+            city = load_city(geojson, HeightRules(self.args.meters_per_level, self.args.default_height))
+        except GeoJSONError as exc:
+            raise BadInput(str(exc)) from None
+        self._file_start = city.start
+        session = self.session()
+        home = session.read_home(5.0, self.warn)
+        self.home_alt = home.alt_amsl
+        alt = city.start.alt if city.start is not None and city.start.alt is not None else self.args.default_alt
+        self.warn_if_far(city, home)
+        return [home.lat, home.lon, alt]
+
+    def warn_if_far(self, city: Any, home: Any) -> None:
+        if city.start is None:
+            return
+        from geo import LocalFrame
+
+        e, n, _ = LocalFrame(home.lat, home.lon).to_enu([[city.start.lat, city.start.lon, 0.0]])[0]
+        if math.hypot(e, n) > 5.0:
+            self.warn(f"the file's start point is {math.hypot(e, n):.0f} m from the vehicle's home; planning from home")
+
+    def _start_emulator(self) -> None:
+        from geo import GeoJSONError, load_city
+        from sitl.emulator import VehicleEmulator
+
+        dialect = self.url.partition(":")[2] or "px4"
+        if dialect not in ("px4", "ardupilot"):
+            raise BadInput(f"unknown emulator dialect {dialect!r}: use sitl, sitl:px4 or sitl:ardupilot")
+        if self.args.start is not None:
+            lat, lon = self.args.start[0], self.args.start[1]
+        else:
+            try:
+                city = load_city(self.args.geojson)
+            except GeoJSONError as exc:
+                raise BadInput(str(exc)) from None
+            if city.start is None:
+                raise BadInput("--upload sitl needs a home: give --start or a start Point in the GeoJSON")
+            lat, lon = city.start.lat, city.start.lon
+        port = _free_udp_port()
+        self._emulator = VehicleEmulator(f"udpout:127.0.0.1:{port}", dialect, (lat, lon, 0.0)).start()
+        self.url = f"udpin:127.0.0.1:{port}"
+
+
+def _free_udp_port() -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+def _signing_key(text: str) -> bytes:
+    import hashlib
+
+    if len(text) == 64 and all(c in "0123456789abcdefABCDEF" for c in text):
+        return bytes.fromhex(text)
+    return hashlib.sha256(text.encode()).digest()
 
 
 def run_city(args: argparse.Namespace) -> int:

@@ -104,7 +104,7 @@ class Mission:
 
 
 def to_e7(degrees: float) -> int:
-    return int(round(degrees * 1e7))
+    return round(degrees * 1e7)
 
 
 def build_mission(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from missionplan.pipeline import PlanResult
+from missionplan.vehicle.upload import UploadReport
 
 
 def format_report(result: PlanResult) -> str:
@@ -66,3 +67,16 @@ def _stats(stats: dict[str, float | int | str]) -> str:
         else:
             parts.append(f"{name} {value}")
     return ", ".join(parts)
+
+
+def format_upload(report: UploadReport) -> str:
+    lines = [
+        "",
+        f"upload ({report.backend}) to {report.autopilot} system {report.system_id} on {report.url}",
+        f"  sent {report.items_sent} items in {report.seconds:.2f} s ({report.resends} resends)"
+        + (f", plan id {report.opaque_id}" if report.opaque_id else ""),
+        f"  read back and compared: {report.vehicle_holds}" if report.verified else f"  {report.vehicle_holds}",
+    ]
+    lines += [f"  note: {n}" for n in report.notes]
+    lines += [f"  vehicle said: {t}" for t in report.vehicle_said]
+    return "\n".join(lines)

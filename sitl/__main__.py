@@ -23,7 +23,9 @@ def _home(text: str) -> tuple[float, float, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m sitl", description="MAVLink vehicle emulator (PX4 or ArduPilot dialect)")
+    p = argparse.ArgumentParser(
+        prog="python -m sitl", description="MAVLink vehicle emulator (PX4 or ArduPilot dialect)"
+    )
     p.add_argument("--dialect", choices=DIALECTS, default="px4")
     p.add_argument("--url", default="udpout:127.0.0.1:14550", help="pymavlink connection string of the vehicle side")
     p.add_argument("--home", type=_home, default=(47.3769, 8.5417, 488.0), metavar="LAT,LON,ALT_AMSL")

@@ -22,21 +22,18 @@ rejected item, silence mid-upload) can be injected to test ground stations again
 
 from __future__ import annotations
 
+import contextlib
 import math
-import os
 import random
 import threading
 import time
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-os.environ.setdefault("MAVLINK20", "1")
-
-from pymavlink import mavutil  # noqa: E402
-
-from geo.frame import LocalFrame  # noqa: E402
-from missionplan.mission import Cmd, Frame, MissionItem, to_e7  # noqa: E402
-from missionplan.vehicle.opaque_id import with_opaque_id  # noqa: E402
+from geo.frame import LocalFrame
+from missionplan.mission import Cmd, Frame, MissionItem, to_e7
+from missionplan.vehicle.link import mavutil  # MAVLink 2, whichever module imported pymavlink first
+from missionplan.vehicle.opaque_id import with_opaque_id
 
 mav = mavutil.mavlink
 DIALECTS = ("ardupilot", "px4")
@@ -94,6 +91,7 @@ class VehicleEmulator:
         cruise_speed: float = 5.0,
         climb_rate: float = 2.5,
         rtl_altitude: float = 15.0,
+        signing_key: bytes | None = None,
     ) -> None:
         if dialect not in DIALECTS:
             raise ValueError(f"dialect must be one of {DIALECTS}")
@@ -107,6 +105,8 @@ class VehicleEmulator:
         self.rtl_altitude = rtl_altitude
         self.frame = LocalFrame(home[0], home[1])
         self.conn: Any = mavutil.mavlink_connection(url, source_system=system_id, source_component=component_id)
+        if signing_key is not None:  # then unsigned messages, and those signed with another key, are dropped
+            self.conn.setup_signing(signing_key, sign_outgoing=True)
         self.rng = random.Random(self.faults.seed)
         self.mission: list[MissionItem] = [self._home_item()] if dialect == "ardupilot" else []
         self.opaque_id = 0
@@ -136,10 +136,8 @@ class VehicleEmulator:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=5)
-        try:
+        with contextlib.suppress(Exception):
             self.conn.close()
-        except Exception:
-            pass
 
     def __enter__(self) -> VehicleEmulator:
         return self.start()
@@ -193,10 +191,8 @@ class VehicleEmulator:
         due = [m for t, m in self._outbox if t <= now]
         self._outbox = [(t, m) for t, m in self._outbox if t > now]
         for msg in due:
-            try:
-                self.conn.mav.send(msg)
-            except OSError:
-                pass  # no GCS address yet (udpin) or the GCS went away
+            with contextlib.suppress(OSError):  # no GCS address yet (udpin) or the GCS went away
+                self.conn.mav.send(msg)  # no GCS address yet (udpin) or the GCS went away
 
     def _heartbeat(self) -> None:
         autopilot = mav.MAV_AUTOPILOT_ARDUPILOTMEGA if self.dialect == "ardupilot" else mav.MAV_AUTOPILOT_PX4
@@ -213,9 +209,16 @@ class VehicleEmulator:
         amsl = self.home[2] + rel
         self._send(
             self.conn.mav.global_position_int_encode(
-                int(self.sim_time * 1000) & 0xFFFFFFFF, to_e7(lat), to_e7(lon), int(amsl * 1000), int(rel * 1000),
-                0, 0, 0, 65535,
-            )  # fmt: skip
+                int(self.sim_time * 1000) & 0xFFFFFFFF,
+                to_e7(lat),
+                to_e7(lon),
+                int(amsl * 1000),
+                int(rel * 1000),
+                0,
+                0,
+                0,
+                65535,
+            )
         )
 
     def _status(self, text: str, severity: int = mav.MAV_SEVERITY_INFO) -> None:
@@ -339,23 +342,23 @@ class VehicleEmulator:
         """The error a real autopilot would answer for this item, or None."""
         if self.dialect == "px4":
             if item.frame in (Frame.LOCAL_NED, Frame.GLOBAL_TERRAIN_ALT, Frame.GLOBAL_TERRAIN_ALT_INT):
-                return mav.MAV_MISSION_UNSUPPORTED_FRAME
+                return int(mav.MAV_MISSION_UNSUPPORTED_FRAME)
             if item.command == Cmd.NAV_RETURN_TO_LAUNCH and item.frame != Frame.MISSION:
-                return mav.MAV_MISSION_UNSUPPORTED
+                return int(mav.MAV_MISSION_UNSUPPORTED)
             return None  # PX4 checks no ranges (latitude 95°, NaN: accepted)
         if item.command not in KNOWN_COMMANDS:
-            return mav.MAV_MISSION_UNSUPPORTED
+            return int(mav.MAV_MISSION_UNSUPPORTED)
         if item.frame == Frame.LOCAL_NED:
-            return mav.MAV_MISSION_UNSUPPORTED_FRAME
+            return int(mav.MAV_MISSION_UNSUPPORTED_FRAME)
         if not math.isfinite(item.param1):
-            return mav.MAV_MISSION_INVALID_PARAM1
+            return int(mav.MAV_MISSION_INVALID_PARAM1)
         if item.frame != Frame.MISSION:
             if abs(item.x) > 900_000_000:
-                return mav.MAV_MISSION_INVALID_PARAM5_X
+                return int(mav.MAV_MISSION_INVALID_PARAM5_X)
             if abs(item.y) > 1_800_000_000:
-                return mav.MAV_MISSION_INVALID_PARAM6_Y
+                return int(mav.MAV_MISSION_INVALID_PARAM6_Y)
         if not math.isfinite(item.z) or abs(item.z) > 83_000:
-            return mav.MAV_MISSION_INVALID_PARAM7
+            return int(mav.MAV_MISSION_INVALID_PARAM7)
         return None
 
     def _mission_timers(self, now: float) -> None:
@@ -397,18 +400,44 @@ class VehicleEmulator:
         if msg.get_type() == "MISSION_REQUEST_INT":
             self._send(
                 self.conn.mav.mission_item_int_encode(
-                    src[0], src[1], item.seq, item.frame, item.command, 0, item.autocontinue,
-                    item.param1, item.param2, item.param3, item.param4, item.x, item.y, item.z, 0,
-                )  # fmt: skip
+                    src[0],
+                    src[1],
+                    item.seq,
+                    item.frame,
+                    item.command,
+                    0,
+                    item.autocontinue,
+                    item.param1,
+                    item.param2,
+                    item.param3,
+                    item.param4,
+                    item.x,
+                    item.y,
+                    item.z,
+                    0,
+                )
             )
             return
         if self.dialect == "ardupilot":
             self._status("got MISSION_REQUEST; use MISSION_REQUEST_INT!", mav.MAV_SEVERITY_WARNING)
         self._send(
             self.conn.mav.mission_item_encode(
-                src[0], src[1], item.seq, item.frame, item.command, 0, item.autocontinue,
-                item.param1, item.param2, item.param3, item.param4, item.x / 1e7, item.y / 1e7, item.z, 0,
-            )  # fmt: skip
+                src[0],
+                src[1],
+                item.seq,
+                item.frame,
+                item.command,
+                0,
+                item.autocontinue,
+                item.param1,
+                item.param2,
+                item.param3,
+                item.param4,
+                item.x / 1e7,
+                item.y / 1e7,
+                item.z,
+                0,
+            )
         )
 
     def _on_clear(self, msg: Any, src: tuple[int, int]) -> None:

@@ -50,3 +50,32 @@ def feature(geometry: dict, **props: object) -> dict:
 
 def collection(*features: dict) -> dict:
     return {"type": "FeatureCollection", "features": list(features)}
+
+
+def free_udp_port() -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+@pytest.fixture
+def mavsdk_vehicle():  # type: ignore[no-untyped-def]
+    """MAVSDK's own vehicle-side mission server (MissionRawServer): an implementation not ours."""
+    from types import SimpleNamespace
+
+    from mavsdk import ComponentType, Configuration, Mavsdk
+    from mavsdk.plugins.mission_raw_server import MissionRawServer
+
+    from missionplan.vehicle.mavsdk_backend import silence_mavsdk_logs
+
+    silence_mavsdk_logs()
+    port = free_udp_port()
+    vehicle = Mavsdk(Configuration.create_with_component_type(ComponentType.AUTOPILOT))
+    assert int(vehicle.add_any_connection(f"udpout://127.0.0.1:{port}")) == 0
+    server = MissionRawServer(vehicle.server_component())
+    received: list = []
+    server.subscribe_incoming_mission(lambda result, plan, *_: received.append((result, plan)))
+    yield SimpleNamespace(url=f"udpin:127.0.0.1:{port}", received=received)
+    vehicle.destroy()

@@ -7,6 +7,7 @@ GCS heartbeat once a second while it waits, and only listens to the vehicle it f
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 from collections.abc import Iterable
@@ -15,10 +16,13 @@ from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")  # before pymavlink reads it
 
-from pymavlink import mavutil  # noqa: E402
+from pymavlink import mavutil as mavutil  # re-exported: MAVLink 2 whoever imported pymavlink first
 
-from missionplan.errors import MissionPlanError  # noqa: E402
+from missionplan.errors import MissionPlanError
 
+if mavutil.mavlink.WIRE_PROTOCOL_VERSION != "2.0":
+    # pymavlink was imported before MAVLINK20 was set: reload its dialect as MAVLink 2
+    mavutil.set_dialect(mavutil.current_dialect)
 mavlink = mavutil.mavlink
 GCS_SYSTEM_ID = 255
 GCS_COMPONENT_ID = mavlink.MAV_COMP_ID_MISSIONPLANNER
@@ -70,10 +74,8 @@ class Link:
         self._last_heartbeat = 0.0
 
     def close(self) -> None:
-        try:
+        with contextlib.suppress(Exception):  # closing a dead link must not hide the real error
             self.conn.close()
-        except Exception:  # closing a dead link must not hide the real error
-            pass
 
     def __enter__(self) -> Link:
         return self

@@ -73,7 +73,7 @@ class TransferSettings:
     timeout: float = 1.5  # seconds of vehicle silence before we send again
     retries: int = 5
     retry_interval: float = 0.25  # download: ask again for an item after this long
-    busy_wait: float = 7.0  # how long to wait out a busy PX4 (its stalled transfers time out at 5 s)
+    busy_wait: float = 12.0  # how long to wait out a busy PX4 (its stalled transfers time out at 5 s)
     window: int = 5  # download: requests in flight
 
 
@@ -135,6 +135,16 @@ class Quirks:
 
 
 SEND_AHEAD = 2  # items sent unasked after the one the vehicle is waiting for
+PX4_TRANSFER_TIMEOUT = 5.0  # PX4 drops a transfer this long after its last message
+
+
+def _wait_quietly(link: Link, seconds: float) -> None:
+    """Listen without answering (a busy vehicle's requests belong to another transfer)."""
+    deadline = time.monotonic() + seconds
+    while (left := deadline - time.monotonic()) > 0:
+        msg = link.recv(["STATUSTEXT"], left)
+        if msg is not None and "timeout" in str(msg.text).lower():
+            return
 
 
 def upload(
@@ -238,13 +248,18 @@ def upload(
             return outcome
         if msg.type == INVALID_SEQUENCE:
             continue  # ArduPilot: the transfer goes on, it asks again
-        if msg.type == ERROR and not requested:
-            # PX4 rejects everything while a stalled transfer times out: wait it out, then retry
+        if msg.type == ERROR and (busy_since is None or now - busy_since < settings.busy_wait):
+            # PX4 answers MAV_MISSION_ERROR to everything while another (or a stalled) transfer
+            # runs, and times that one out 5 s after its last message: stop answering its
+            # requests, wait that long, then start again.
             busy_since = busy_since if busy_since is not None else now
-            if now - busy_since < settings.busy_wait:
-                time.sleep(min(1.0, settings.timeout))
-                send_count()
-                continue
+            outcome.vehicle_said.append("vehicle busy (MAV_MISSION_ERROR); waiting for its transfer to time out")
+            _wait_quietly(link, PX4_TRANSFER_TIMEOUT + 0.5)
+            current, sent_last, retried = None, False, False
+            requested.clear()
+            last_heard = time.monotonic()
+            send_count()
+            continue
         raise TransferError(
             "the vehicle rejected the upload"
             + (f" at item {max(requested)}" if requested else "")

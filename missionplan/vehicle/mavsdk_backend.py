@@ -1,0 +1,131 @@
+"""The same upload and read-back through MAVSDK 4 (the ctypes binding) and its ``mission_raw`` plugin.
+
+MAVSDK runs the mission protocol itself (its own timeouts and retries, ArduPilot's
+MISSION_REQUEST converted internally); we hand it the items laid out for the autopilot and
+compare what it reads back exactly as for the pymavlink back end.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+from missionplan.mission import Autopilot, MissionItem
+from missionplan.vehicle.link import Home, LinkError, Vehicle
+from missionplan.vehicle.transfer import ProgressFn, TransferError
+
+_AUTOPILOT = {1: Autopilot.PX4, 2: Autopilot.ARDUPILOTMEGA, 3: Autopilot.GENERIC}
+_MAVSDK_LOGS_SILENCED = False
+
+
+def mavsdk_url(url: str) -> str:
+    """pymavlink's connection string → MAVSDK's (``udp:h:p`` listens, as in pymavlink)."""
+    if "://" in url:
+        return url
+    scheme, _, rest = url.partition(":")
+    mapping = {"udp": "udpin", "udpin": "udpin", "udpout": "udpout", "tcp": "tcpout", "tcpin": "tcpin"}
+    if scheme in mapping and rest:
+        return f"{mapping[scheme]}://{rest}"
+    if url.startswith("/dev/") or url.upper().startswith("COM"):
+        port, _, baud = url.partition(",")
+        return f"serial://{port}:{baud or 57600}"
+    raise LinkError(f"cannot translate {url!r} into a MAVSDK connection URL")
+
+
+def silence_mavsdk_logs(forward: Callable[[str], None] | None = None) -> None:
+    """MAVSDK prints to the console by default; keep its warnings and errors, through ``forward``."""
+    global _MAVSDK_LOGS_SILENCED
+    from mavsdk import LogLevel, log_subscribe
+
+    def handler(level: Any, message: str, file: str | None, line: int) -> bool:
+        if forward is not None and level >= LogLevel.WARN:
+            forward(f"MAVSDK: {message}")
+        return True
+
+    log_subscribe(handler)
+    _MAVSDK_LOGS_SILENCED = True
+
+
+class MavsdkSession:
+    def __init__(self, url: str, timeout: float = 10.0, warn: Callable[[str], None] | None = None) -> None:
+        try:
+            from mavsdk import ComponentType, Configuration, Mavsdk
+            from mavsdk.plugins.mission_raw import MissionRaw
+        except ImportError as exc:  # pragma: no cover - mavsdk is a dependency
+            raise LinkError(f"the MAVSDK back end needs the mavsdk package: {exc}") from None
+        silence_mavsdk_logs(warn)
+        self.url = mavsdk_url(url)
+        self._mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+        result = self._mavsdk.add_any_connection(self.url)
+        if int(result) != 0:
+            self.close()
+            raise LinkError(f"MAVSDK cannot open {self.url}: {result!r}")
+        self._system = self._mavsdk.first_autopilot(timeout)
+        if self._system is None:
+            self.close()
+            raise LinkError(f"no vehicle heartbeat on {self.url} within {timeout:g} s (MAVSDK)")
+        self._mission = MissionRaw(self._system)
+        autopilot = _AUTOPILOT.get(int(self._system.autopilot_type()), Autopilot.GENERIC)
+        self.vehicle = Vehicle(self._system.get_system_id(), 1, int(autopilot), int(self._system.vehicle_type()))
+
+    def close(self) -> None:
+        mavsdk, self._mavsdk = getattr(self, "_mavsdk", None), None
+        if mavsdk is not None:
+            mavsdk.destroy()
+
+    def read_home(self, timeout: float = 5.0, warn: Callable[[str], None] | None = None) -> Home:
+        from mavsdk.plugins.telemetry import Telemetry
+
+        telemetry = Telemetry(self._system)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            home = telemetry.home()
+            if home.latitude_deg or home.longitude_deg:
+                return Home(home.latitude_deg, home.longitude_deg, home.absolute_altitude_m, "HOME_POSITION")
+            time.sleep(0.2)
+        raise LinkError("the vehicle reported no home position (MAVSDK telemetry)")
+
+    def upload(self, items: list[MissionItem], timeout: float, progress: ProgressFn | None = None) -> float:
+        from mavsdk.plugins.mission_raw import MissionItem as RawItem
+        from mavsdk.plugins.mission_raw import MissionRawResult
+
+        raw = [RawItem(**{name: getattr(it, name) for name in _FIELDS}) for it in items]
+        done = threading.Event()
+        outcome: dict[str, Any] = {}
+
+        def on_progress(result: Any, data: Any, _user: Any = None) -> None:
+            if result == MissionRawResult.NEXT:
+                if progress and data is not None and data.progress is not None:
+                    progress("upload", round(float(data.progress) * len(items)), len(items))
+                return
+            outcome["result"] = result
+            done.set()
+
+        from mavsdk.plugins.mission_raw import MissionPlan
+
+        started = time.monotonic()
+        self._mission.upload_mission_with_progress_async(MissionPlan(raw), on_progress)
+        if not done.wait(timeout):
+            self._mission.cancel_mission_upload()
+            raise TransferError(f"MAVSDK upload did not finish within {timeout:g} s")
+        if outcome["result"] != MissionRawResult.SUCCESS:
+            raise TransferError(f"MAVSDK upload failed: {outcome['result'].name}")
+        return time.monotonic() - started
+
+    def download(self) -> list[MissionItem]:
+        from mavsdk.plugins.mission_raw import MissionRawError
+
+        try:
+            raw = self._mission.download_mission()
+        except MissionRawError as exc:
+            raise TransferError(f"MAVSDK download failed: {exc.result.name}") from None
+        return [
+            MissionItem(**{name: getattr(r, name) for name in _FIELDS})  # type: ignore[arg-type]
+            for r in raw
+        ]
+
+
+_FIELDS = ("seq", "frame", "command", "current", "autocontinue", "param1", "param2", "param3", "param4",
+           "x", "y", "z", "mission_type")  # fmt: skip
