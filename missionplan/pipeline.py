@@ -225,6 +225,7 @@ def plan(
     found = violations(waypoints, params.limits, clearance.distance)
     if not space.path_free(waypoints):
         found.append("map: a waypoint leg crosses an occupied voxel")
+    found += _ground_column_violations(s, g, buildings, params.safety_distance)
     timings["verify_s"] = time.perf_counter() - t0
 
     return PlanResult(
@@ -303,6 +304,20 @@ def _check_end_point(name: str, p: FloatArray, covered: Region, buildings: Build
             f"{name} is {dist[0]:.2f} m from {buildings.describe(int(nearest[0]))}, "
             f"closer than the {params.safety_distance:g} m safety distance"
         )
+
+
+def _ground_column_violations(s: FloatArray, g: FloatArray, buildings: Buildings, safety: float) -> list[str]:
+    """The mission climbs straight up from home to the start and lands straight down at the goal."""
+    found = []
+    for what, top in (("takeoff: the climb from the ground at home", s), ("landing: the descent at the goal", g)):
+        column = np.array([[top[0], top[1], 0.0], top])
+        near = path_clearance(column, buildings)
+        if near.distance < safety:
+            found.append(
+                f"{what} passes {near.distance:.2f} m from {buildings.describe(near.building)}, "
+                f"closer than the {safety:g} m safety distance"
+            )
+    return found
 
 
 def _check_cell_free(name: str, p: FloatArray, space: VoxelMap) -> None:

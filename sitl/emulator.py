@@ -111,7 +111,7 @@ class VehicleEmulator:
         self.mission: list[MissionItem] = [self._home_item()] if dialect == "ardupilot" else []
         self.opaque_id = 0
         self.upload: _Upload | None = None
-        self.gcs_uses_int = False
+        self.gcs_uses_int = True  # PX4 starts in int mode (_int_mode{true}); MAVSDK relies on it
         self.silenced = False
         self.flight = FlightState(speed=cruise_speed)
         self.track: list[tuple[float, float, float, float]] = []  # (sim time, e, n, u)

@@ -115,3 +115,19 @@ def test_property_random_feasible_pairs_keep_the_safety_distance(s: tuple, g: tu
         check_flyable(example, result)
     else:  # only the range or turn limits may fail; safety never does
         assert not any(v.startswith(("clearance", "map", "altitude")) for v in result.violations)
+
+
+def test_takeoff_beside_a_low_roof_is_reported(tmp_path: Path) -> None:
+    from tests.conftest import collection, feature, square
+
+    lon, lat = 8.54, 47.37
+    shed = feature({"type": "Polygon", "coordinates": [square(lon, lat, 0.0002)]}, height=5)
+    # start 0.5 m west of the shed's west wall at 12 m: 7 m from its roof edge, but the climb
+    # from the ground passes 0.5 m from its wall
+    start = (lat + 0.0001, lon - 0.5 / 75_400, 12.0)
+    goal = (lat + 0.0001, lon - 0.0008, 12.0)
+    city = collection(shed)
+    city["bbox"] = [lon - 0.002, lat - 0.001, lon + 0.001, lat + 0.001]  # the area the data speaks for
+    result = missionplan.plan(city, start, goal)
+    assert not result.ok
+    assert any(v.startswith("takeoff: the climb from the ground at home passes 0.50 m") for v in result.violations)

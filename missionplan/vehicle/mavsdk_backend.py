@@ -7,6 +7,7 @@ compare what it reads back exactly as for the pymavlink back end.
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -82,7 +83,8 @@ class MavsdkSession:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             home = telemetry.home()
-            if home.latitude_deg or home.longitude_deg:
+            known = math.isfinite(home.latitude_deg) and math.isfinite(home.longitude_deg)
+            if known and (home.latitude_deg or home.longitude_deg):
                 return Home(home.latitude_deg, home.longitude_deg, home.absolute_altitude_m, "HOME_POSITION")
             time.sleep(0.2)
         raise LinkError("the vehicle reported no home position (MAVSDK telemetry)")

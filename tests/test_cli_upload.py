@@ -1,0 +1,87 @@
+"""missionplan --upload as a user runs it, against the emulator: plan, report, upload, verify."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from geo import LocalFrame
+from sitl import Faults, VehicleEmulator
+from tests.conftest import free_udp_port
+
+
+def run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "missionplan", *args], capture_output=True, text=True, timeout=timeout)
+
+
+def example_start(example_city: Path) -> tuple[float, float]:
+    doc = json.loads(run("--geojson", str(example_city), "--json", "-").stdout)
+    return doc["start"]["lat"], doc["start"]["lon"]
+
+
+def test_upload_to_the_bundled_emulator_both_dialects_and_back_ends(example_city: Path) -> None:
+    for target, backend in (("sitl", "pymavlink"), ("sitl:ardupilot", "pymavlink"), ("sitl:px4", "mavsdk")):
+        proc = run("--geojson", str(example_city), "--algo", "astar", "--upload", target, "--backend", backend)
+        assert proc.returncode == 0, proc.stderr
+        report, _, upload = proc.stdout.partition("\nupload (")
+        assert "constraints: OK" in report, "metrics and constraints are printed before the upload"
+        assert "read back and compared: the vehicle holds exactly the" in upload
+        assert "Traceback" not in proc.stderr
+
+
+def test_infeasible_mission_is_not_uploaded_unless_forced(example_city: Path, tmp_path: Path) -> None:
+    doc = json.loads(run("--geojson", str(example_city), "--json", "-").stdout)
+    tight = str(doc["metrics"]["path_length_m"] - 1)
+    proc = run("--geojson", str(example_city), "--max-range", tight, "--upload", "sitl")
+    assert proc.returncode == 4
+    assert "not uploaded" in proc.stderr and "--force" in proc.stderr
+    assert "\nupload (" not in proc.stdout
+    forced = run("--geojson", str(example_city), "--max-range", tight, "--upload", "sitl", "--force")
+    assert forced.returncode == 4, "still infeasible, though uploaded"
+    assert "holds exactly" in forced.stdout and "--force" in forced.stderr
+
+
+def test_no_vehicle_exits_5(example_city: Path) -> None:
+    url = f"udpin:127.0.0.1:{free_udp_port()}"
+    proc = run("--geojson", str(example_city), "--upload", url, "--connect-timeout", "1")
+    assert proc.returncode == 5
+    assert "no vehicle heartbeat" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_home_is_taken_from_the_vehicle(example_city: Path) -> None:
+    lat, lon = example_start(example_city)
+    home_lon, home_lat = LocalFrame(lat, lon).en_to_lonlat(4.0, 0.0)  # 4 m east, along the street
+    port = free_udp_port()
+    with VehicleEmulator(f"udpout:127.0.0.1:{port}", "px4", (float(home_lat), float(home_lon), 420.0)):
+        proc = run("--geojson", str(example_city), "--upload", f"udpin:127.0.0.1:{port}", "--json", "-")
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(proc.stdout)
+    assert (
+        abs(doc["start"]["lat"] - home_lat) <= 1e-7 and abs(doc["start"]["lon"] - home_lon) <= 1e-7
+    )  # HOME_POSITION is in 1e-7 deg
+    assert doc["start"]["alt"] == 12.0, "the start altitude still comes from the file's start point"
+    assert doc["upload"]["verified"] is True and doc["upload"]["autopilot"] == "PX4"
+
+
+def test_failed_upload_exits_6_says_what_the_vehicle_holds_and_keeps_the_plan(example_city: Path) -> None:
+    lat, lon = example_start(example_city)
+    port = free_udp_port()
+    faults = Faults(reject_seq=3, reject_result=3)  # MAV_MISSION_UNSUPPORTED at item 3
+    with VehicleEmulator(f"udpout:127.0.0.1:{port}", "ardupilot", (lat, lon, 420.0), faults=faults):
+        proc = run("--geojson", str(example_city), "--upload", f"udpin:127.0.0.1:{port}", "--json", "-")
+    assert proc.returncode == 6
+    assert "MAV_MISSION_UNSUPPORTED" in proc.stderr and "The vehicle now holds" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    doc = json.loads(proc.stdout)
+    assert doc["upload"]["verified"] is False and doc["upload"]["vehicle_holds"]
+    assert doc["waypoints"] and doc["mission"]["items"], "the planned mission is never lost"
+
+
+def test_mission_files_without_a_vehicle(example_city: Path, tmp_path: Path) -> None:
+    plan, wpl = tmp_path / "m.plan", tmp_path / "m.waypoints"
+    proc = run("--geojson", str(example_city), "--plan-out", str(plan), "--waypoints-out", str(wpl), "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(plan.read_text())["fileType"] == "Plan"
+    assert wpl.read_text().startswith("QGC WPL 110\n")

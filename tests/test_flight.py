@@ -1,0 +1,67 @@
+"""Plan → upload → fly on the emulator: the track the vehicle reports keeps the safety distance."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import missionplan
+from geo import LocalFrame, load_city, point_clearance
+from missionplan.mission import build_mission
+from missionplan.vehicle.link import mavlink
+from missionplan.vehicle.upload import open_session, upload_mission
+from sitl import VehicleEmulator
+from tests.conftest import free_udp_port
+
+
+def fly_and_record(session, timeout: float = 30.0) -> list[tuple[float, float, float]]:  # type: ignore[no-untyped-def]
+    link = session.link
+    ts, tc = link.target
+    link.mav.command_long_send(ts, tc, mavlink.MAV_CMD_MISSION_START, 0, 0, 0, 0, 0, 0, 0, 0)
+    track, reached = [], []
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        msg = link.recv(["GLOBAL_POSITION_INT", "MISSION_ITEM_REACHED", "MISSION_CURRENT"], 1.0)
+        if msg is None:
+            continue
+        if msg.get_type() == "GLOBAL_POSITION_INT":
+            track.append((msg.lat / 1e7, msg.lon / 1e7, msg.relative_alt / 1000.0))
+        elif msg.get_type() == "MISSION_ITEM_REACHED":
+            reached.append(msg.seq)
+        elif msg.mission_state == mavlink.MISSION_STATE_COMPLETE and reached:
+            settle = time.monotonic() + 0.5  # the last positions, on the ground
+            while (left := settle - time.monotonic()) > 0:
+                msg = link.recv(["GLOBAL_POSITION_INT"], left)
+                if msg is not None:
+                    track.append((msg.lat / 1e7, msg.lon / 1e7, msg.relative_alt / 1000.0))
+            return track
+    pytest.fail(f"the flight did not complete in {timeout} s (reached {reached})")
+
+
+@pytest.mark.parametrize("dialect", ["px4", "ardupilot"])
+def test_flown_track_keeps_the_safety_distance(example_city: Path, dialect: str) -> None:
+    result = missionplan.plan(example_city)
+    assert result.ok
+    mission = build_mission(result.waypoints_lla, end="land")
+    port = free_udp_port()
+    home = (result.frame.lat0, result.frame.lon0, 400.0)
+    with VehicleEmulator(f"udpout:127.0.0.1:{port}", dialect, home, speedup=25.0):
+        session = open_session(f"udpin:127.0.0.1:{port}", connect_timeout=5)
+        try:
+            assert upload_mission(session, mission, home_alt_amsl=400.0).verified
+            track = fly_and_record(session)
+        finally:
+            session.close()
+    frame = LocalFrame(result.frame.lat0, result.frame.lon0)
+    enu = frame.to_enu(np.array(track))
+    buildings = load_city(example_city).buildings.projected(frame)
+    airborne = enu[enu[:, 2] > 0.5]
+    assert len(airborne) > 50, "the vehicle reported its flight"
+    clearance, _ = point_clearance(airborne, buildings)
+    assert clearance.min() >= result.params.safety_distance
+    goal = result.waypoints[-1]
+    assert np.hypot(*(enu[-1, :2] - goal[:2])) < 0.5 and enu[-1, 2] < 0.1, "landed at the goal"
+    assert enu[:, 2].max() <= result.metrics.max_altitude_m + 0.1
