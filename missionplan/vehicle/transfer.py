@@ -197,9 +197,10 @@ def upload(
                 continue
             silence += 1
             last_heard = now
-            if sent_last and silence >= 2:
-                # Every item was asked for and sent, and the vehicle has gone quiet: its ACK was
-                # probably lost. The read-back that follows every upload decides.
+            if sent_last and silence >= 1:
+                # Every item has gone out and the vehicle has been quiet for a whole timeout (it would
+                # have asked again for a missing one): its ACK was probably lost. The read-back that
+                # follows every upload decides.
                 outcome.seconds = now - started
                 outcome.ack_missing = True
                 outcome.round_trip_s = timer.srtt

@@ -161,7 +161,7 @@ def _send_and_read_back(
         report.seconds, report.opaque_id, report.resends = outcome.seconds, outcome.opaque_id, outcome.resends
         report.vehicle_said = outcome.vehicle_said
         if outcome.ack_missing:
-            report.notes.append("the vehicle's final ACK never came; the read-back below decides")
+            report.notes.append("the vehicle's final ACK never came; the read-back decided")
         held, plan_id = transfer.download(session.link, settings, 0, progress, outcome.round_trip_s)
         if outcome.opaque_id and plan_id and plan_id != outcome.opaque_id:
             report.mismatches.append(f"plan id changed from {outcome.opaque_id} to {plan_id} (another upload?)")
