@@ -92,6 +92,7 @@ class VehicleEmulator:
         climb_rate: float = 2.5,
         rtl_altitude: float = 15.0,
         signing_key: bytes | None = None,
+        sends_home: bool = True,
     ) -> None:
         if dialect not in DIALECTS:
             raise ValueError(f"dialect must be one of {DIALECTS}")
@@ -108,6 +109,8 @@ class VehicleEmulator:
         if signing_key is not None:  # then unsigned messages, and those signed with another key, are dropped
             self.conn.setup_signing(signing_key, sign_outgoing=True)
         self.rng = random.Random(self.faults.seed)
+        self.sends_home = sends_home  # False: a vehicle with no HOME_POSITION (GCS must fall back to GPS)
+        self._first_client: Any = None
         self.mission: list[MissionItem] = [self._home_item()] if dialect == "ardupilot" else []
         self.opaque_id = 0
         self.upload: _Upload | None = None
@@ -153,6 +156,7 @@ class VehicleEmulator:
             dt, last = (now - last) * self.speedup, now
             self.sim_time += dt
             while (msg := self.conn.recv_match(blocking=False)) is not None:
+                self._latch_first_client()
                 if msg.get_type() != "BAD_DATA" and self.rng.random() >= self.faults.loss_in:
                     with self._lock:
                         self._handle(msg)
@@ -170,6 +174,16 @@ class VehicleEmulator:
                 next_position = now + max(0.1 / max(self.speedup, 1.0), 0.02)
             self._flush(now)
             time.sleep(0.002)
+
+    def _latch_first_client(self) -> None:
+        """PX4 over UDP answers only the first ground station it heard from, for its lifetime."""
+        clients = getattr(self.conn, "clients", None)
+        if self.dialect != "px4" or not clients:
+            return
+        if self._first_client is None:
+            self._first_client = next(iter(clients))
+        if len(clients) > 1:
+            self.conn.clients = {self._first_client}
 
     # ---- output with faults --------------------------------------------------------------
 
@@ -200,6 +214,8 @@ class VehicleEmulator:
         self._send(self.conn.mav.heartbeat_encode(mav.MAV_TYPE_QUADROTOR, autopilot, 0, 0, state))
 
     def _send_home(self) -> None:
+        if not self.sends_home:
+            return
         lat, lon, alt = self.home
         q = [1.0, 0.0, 0.0, 0.0]
         self._send(self.conn.mav.home_position_encode(to_e7(lat), to_e7(lon), int(alt * 1000), 0, 0, 0, q, 0, 0, 0))

@@ -223,3 +223,28 @@ def test_signed_link_uploads_and_a_wrong_key_hears_nothing() -> None:
         finally:
             session.close()
     assert report.verified
+
+
+def test_px4_answers_only_the_first_udp_client() -> None:
+    port = free_udp_port()
+    with VehicleEmulator(f"udpin:127.0.0.1:{port}", "px4", HOME):
+        first = open_session(f"udpout:127.0.0.1:{port}", connect_timeout=5)
+        try:
+            with pytest.raises(LinkError, match="only the first ground station"):
+                open_session(f"udpout:127.0.0.1:{port}", connect_timeout=1.5)
+            assert upload_mission(first, MISSION).verified
+        finally:
+            first.close()
+
+
+def test_home_falls_back_to_the_gps_position_with_a_warning() -> None:
+    port = free_udp_port()
+    with VehicleEmulator(f"udpout:127.0.0.1:{port}", "ardupilot", HOME, sends_home=False):
+        session = open_session(f"udpin:127.0.0.1:{port}", connect_timeout=5)
+        warnings: list[str] = []
+        try:
+            home = session.read_home(1.0, warnings.append)
+        finally:
+            session.close()
+    assert home.source == "GLOBAL_POSITION_INT" and home.lat == pytest.approx(HOME[0], abs=1e-7)
+    assert warnings and "no HOME_POSITION" in warnings[0]

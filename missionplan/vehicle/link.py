@@ -128,7 +128,13 @@ class Link:
             self.vehicle = Vehicle(msg.get_srcSystem(), msg.get_srcComponent(), msg.autopilot, msg.type)
             self.conn.target_system, self.conn.target_component = self.target
             return self.vehicle
-        raise LinkError(f"no vehicle heartbeat on {self.url} within {timeout:g} s")
+        hint = ""
+        if self.url.startswith("udpout:"):
+            hint = (
+                " (a PX4 answers only the first ground station it heard from over UDP: close the other one, "
+                "or listen with udp:HOST:PORT where the vehicle sends)"
+            )
+        raise LinkError(f"no vehicle heartbeat on {self.url} within {timeout:g} s{hint}")
 
     def read_home(self, timeout: float = 5.0, warn: Any = None) -> Home:
         """HOME_POSITION, asked for with MAV_CMD_REQUEST_MESSAGE; else the vehicle's GPS position."""
