@@ -62,6 +62,99 @@ static int segment_free(const uint8_t *occ, Py_ssize_t nx, Py_ssize_t ny, Py_ssi
     return occ[(last[0] * ny + last[1]) * nz + last[2]] == 0;
 }
 
+/* Length (in cell units) of the part of segment a-b that lies in blocked cells or outside the
+ * grid: a smooth measure of how badly a path collides, for optimisers such as PSO. */
+static double blocked_length(const uint8_t *occ, Py_ssize_t nx, Py_ssize_t ny, Py_ssize_t nz, const double *a,
+                             const double *b) {
+    Py_ssize_t n[3] = {nx, ny, nz};
+    double d[3], length = 0.0;
+    for (int k = 0; k < 3; k++) {
+        d[k] = b[k] - a[k];
+        length += d[k] * d[k];
+    }
+    length = sqrt(length);
+    if (length == 0.0) {
+        for (int k = 0; k < 3; k++)
+            if (!inside(a[k], n[k])) return 0.0;
+        return 0.0;
+    }
+    /* clip to the grid box (slabs); what lies outside counts as blocked */
+    double t0 = 0.0, t1 = 1.0;
+    for (int k = 0; k < 3; k++) {
+        if (d[k] == 0.0) {
+            if (!inside(a[k], n[k])) return length;
+            continue;
+        }
+        double ta = (0.0 - a[k]) / d[k], tb = ((double)n[k] - a[k]) / d[k];
+        if (ta > tb) { double t = ta; ta = tb; tb = t; }
+        if (ta > t0) t0 = ta;
+        if (tb < t1) t1 = tb;
+    }
+    if (t0 >= t1) return length;
+    double blocked = (t0 + (1.0 - t1)) * length;
+    Py_ssize_t cell[3], step[3];
+    double tmax[3], tdelta[3];
+    for (int k = 0; k < 3; k++) {
+        double p = a[k] + (t0 + 1e-12) * d[k];
+        cell[k] = (Py_ssize_t)floor(p);
+        if (cell[k] < 0) cell[k] = 0;
+        if (cell[k] >= n[k]) cell[k] = n[k] - 1;
+        if (d[k] > 0) {
+            step[k] = 1, tdelta[k] = 1.0 / d[k], tmax[k] = ((double)(cell[k] + 1) - a[k]) / d[k];
+        } else if (d[k] < 0) {
+            step[k] = -1, tdelta[k] = -1.0 / d[k], tmax[k] = (a[k] - (double)cell[k]) / -d[k];
+        } else {
+            step[k] = 0, tdelta[k] = INFINITY, tmax[k] = INFINITY;
+        }
+    }
+    double t = t0;
+    for (;;) {
+        double next = fmin(t1, fmin(tmax[0], fmin(tmax[1], tmax[2])));
+        if (occ[(cell[0] * ny + cell[1]) * nz + cell[2]]) blocked += (next - t) * length;
+        if (next >= t1) break;
+        t = next;
+        int k = tmax[0] <= tmax[1] ? (tmax[0] <= tmax[2] ? 0 : 2) : (tmax[1] <= tmax[2] ? 1 : 2);
+        cell[k] += step[k];
+        if (cell[k] < 0 || cell[k] >= n[k]) break;
+        tmax[k] += tdelta[k];
+    }
+    return blocked;
+}
+
+static PyObject *py_segments_blocked(PyObject *self, PyObject *args) {
+    Py_buffer occ, seg;
+    Py_ssize_t nx, ny, nz;
+    double ox, oy, oz, res;
+    if (!PyArg_ParseTuple(args, "y*(nnn)(ddd)dy*", &occ, &nx, &ny, &nz, &ox, &oy, &oz, &res, &seg)) return NULL;
+    PyObject *result = NULL;
+    if (nx <= 0 || ny <= 0 || nz <= 0 || occ.len != nx * ny * nz || !(res > 0) ||
+        seg.len % (6 * (Py_ssize_t)sizeof(double)) != 0) {
+        PyErr_SetString(PyExc_ValueError, "occupancy, resolution or segments buffer do not match");
+        goto done;
+    }
+    Py_ssize_t m = seg.len / (6 * (Py_ssize_t)sizeof(double));
+    result = PyBytes_FromStringAndSize(NULL, m * (Py_ssize_t)sizeof(double));
+    if (!result) goto done;
+    double *out = (double *)PyBytes_AS_STRING(result);
+    const double *s = (const double *)seg.buf;
+    const uint8_t *grid = (const uint8_t *)occ.buf;
+    double origin[3] = {ox, oy, oz};
+    Py_BEGIN_ALLOW_THREADS;
+    for (Py_ssize_t i = 0; i < m; i++) {
+        double a[3], b[3];
+        for (int k = 0; k < 3; k++) {
+            a[k] = (s[6 * i + k] - origin[k]) / res;
+            b[k] = (s[6 * i + 3 + k] - origin[k]) / res;
+        }
+        out[i] = blocked_length(grid, nx, ny, nz, a, b) * res;
+    }
+    Py_END_ALLOW_THREADS;
+done:
+    PyBuffer_Release(&occ);
+    PyBuffer_Release(&seg);
+    return result;
+}
+
 static PyObject *py_segments_free(PyObject *self, PyObject *args) {
     Py_buffer occ, seg;
     Py_ssize_t nx, ny, nz;
@@ -105,6 +198,7 @@ done:
 
 static PyMethodDef methods[] = {
     {"segments_free", py_segments_free, METH_VARARGS, "Which segments pass only through free cells."},
+    {"segments_blocked", py_segments_blocked, METH_VARARGS, "Length of each segment in blocked cells or off the grid."},
     {NULL, NULL, 0, NULL},
 };
 

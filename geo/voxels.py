@@ -126,6 +126,16 @@ class VoxelMap:
         )
         return np.frombuffer(raw, np.uint8).astype(bool)
 
+    def segments_blocked(self, a: npt.ArrayLike, b: npt.ArrayLike) -> FloatArray:
+        """For each segment: metres of it inside blocked cells or outside the grid (0 when free)."""
+        pa = np.atleast_2d(np.asarray(a, float))
+        pb = np.atleast_2d(np.asarray(b, float))
+        segments = np.ascontiguousarray(np.hstack([np.broadcast_to(pa, pb.shape), pb]), dtype=np.float64)
+        raw = _raycast.segments_blocked(
+            self.occupied, self.shape, tuple(float(v) for v in self.origin), self.resolution, segments
+        )
+        return np.frombuffer(raw, np.float64).copy()
+
     def segment_free(self, a: npt.ArrayLike, b: npt.ArrayLike) -> bool:
         return bool(self.segments_free(a, b)[0])
 

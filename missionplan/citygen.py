@@ -64,26 +64,35 @@ def generate_city(spec: CitySpec) -> dict[str, Any]:
 
 
 def add_end_points(
-    city: dict[str, Any], spec: CitySpec, start_en: tuple[float, float], goal_en: tuple[float, float], alt: float = 10.0
+    city: dict[str, Any],
+    spec: CitySpec,
+    start_en: tuple[float, float],
+    goal_en: tuple[float, float],
+    alt: float = 10.0,
+    goal_alt: float | None = None,
 ) -> dict[str, Any]:
     """Add start and goal Points on the street centre line nearest the given city coordinates."""
-    street = _street_width(spec)
-    pitch = spec.block_m + street
     frame = LocalFrame(*spec.origin)
     for role, (x, y) in (("start", start_en), ("goal", goal_en)):
-        sx, sy = round(x / pitch) * pitch, round(y / pitch) * pitch  # nearest north-south / east-west street
-        cx, cy = (sx, y) if abs(sx - x) <= abs(sy - y) else (x, sy)
-        cx = min(max(cx, street / 2), spec.width_m - street / 2)
-        cy = min(max(cy, street / 2), spec.height_m - street / 2)
+        cx, cy = street_point(spec, x, y)
         lon, lat = _to_lonlat(frame, spec)(np.array([[cx, cy]]))[0]
         city["features"].append(
             {
                 "type": "Feature",
-                "properties": {"role": role, "alt": alt},
+                "properties": {"role": role, "alt": alt if role == "start" or goal_alt is None else goal_alt},
                 "geometry": {"type": "Point", "coordinates": [round(float(lon), 7), round(float(lat), 7)]},
             }
         )
     return city
+
+
+def street_point(spec: CitySpec, x: float, y: float) -> tuple[float, float]:
+    """The point on a street centre line nearest (x, y), in city metres."""
+    street = _street_width(spec)
+    pitch = spec.block_m + street
+    sx, sy = round(x / pitch) * pitch, round(y / pitch) * pitch  # nearest north-south / east-west street
+    cx, cy = (sx, y) if abs(sx - x) <= abs(sy - y) else (x, sy)
+    return min(max(cx, street / 2), spec.width_m - street / 2), min(max(cy, street / 2), spec.height_m - street / 2)
 
 
 def _layout(spec: CitySpec, street: float, fill: float, rng: np.random.Generator) -> list[Any]:

@@ -61,6 +61,14 @@ def _point(text: str) -> list[float]:
     return values
 
 
+def _pair(text: str) -> tuple[float, float]:
+    try:
+        a, b = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not two numbers A,B") from None
+    return a, b
+
+
 def _positive(text: str) -> float:
     try:
         value = float(text)
@@ -76,7 +84,7 @@ def plan_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="missionplan",
         description="Plan a verified, constraint-checked 3D path over a GeoJSON city. "
-        "Other commands: 'missionplan city --help' writes a synthetic city.",
+        "Other commands: 'missionplan city|scenario|compare --help'.",
     )
     p.add_argument("--version", action="version", version=f"missionplan {__version__}")
     p.add_argument("--geojson", required=True, metavar="FILE", help="building footprints with heights (lon/lat)")
@@ -111,7 +119,32 @@ def plan_parser() -> argparse.ArgumentParser:
         default=d.heuristic,
         help="A* heuristic: octile (default, fewer expansions) or euclidean (the paper's); both optimal",
     )
-    p.add_argument("--seed", type=int, help="random seed for the sampling planners")
+    p.add_argument("--seed", type=int, help="random seed for RRT* and PSO (runs with a seed repeat exactly)")
+    r = p.add_argument_group("RRT* (--algo rrtstar)")
+    r.add_argument("--goal-bias", type=_positive, default=d.goal_bias, help="the paper's random choosing rate (0.5)")
+    r.add_argument("--step", type=_positive, metavar="M", help="steering step (default 8 voxels, at least 8 m)")
+    r.add_argument("--max-iter", type=int, default=d.max_iter, metavar="N")
+    r.add_argument("--time-budget", type=_positive, default=d.time_budget, metavar="S", help="default 1 s")
+    r.add_argument(
+        "--no-informed",
+        dest="informed",
+        action="store_false",
+        help="keep sampling the whole map after the first solution (plain RRT*)",
+    )
+    o = p.add_argument_group("PSO (--algo pso)")
+    o.add_argument("--particles", type=int, default=d.particles)
+    o.add_argument("--iterations", type=int, default=d.iterations)
+    o.add_argument("--c1", type=_positive, default=d.c1)
+    o.add_argument("--c2", type=_positive, default=d.c2)
+    o.add_argument(
+        "--inertia",
+        type=_pair,
+        default=(d.w_start, d.w_end),
+        metavar="W0,W1",
+        help="inertia weight, falling linearly from W0 to W1 (default 0.9,0.4)",
+    )
+    o.add_argument("--v-max", type=_positive, default=d.v_max, help="velocity limit, fraction of the map span")
+    o.add_argument("--waypoints", type=int, default=d.waypoints, help="intermediate waypoints per particle")
     p.add_argument("--json", metavar="PATH|-", help="write the result as JSON ('-' for stdout, report suppressed)")
     p.add_argument("--quiet", action="store_true", help="no report or progress, only errors")
     m = p.add_argument_group("mission and upload")
@@ -164,11 +197,79 @@ def city_parser() -> argparse.ArgumentParser:
     return p
 
 
+def scenario_parser() -> argparse.ArgumentParser:
+    from missionplan.scenarios import SCENARIOS
+
+    p = argparse.ArgumentParser(prog="missionplan scenario", description="Write one of the paper's six scenarios.")
+    p.add_argument(
+        "key", choices=tuple(SCENARIOS), help="a-f: " + "; ".join(f"{k} {v.title}" for k, v in SCENARIOS.items())
+    )
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("-o", "--output", required=True, metavar="FILE")
+    return p
+
+
+def compare_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="missionplan compare", description="Reproduce the paper's comparative study.")
+    p.add_argument("--scenarios", default="a,b,c,d,e,f", help="comma-separated scenario keys (default all six)")
+    p.add_argument("--algos", default=",".join(ALGORITHMS), help="comma-separated algorithms")
+    p.add_argument("--seeds", type=int, default=10, help="seeds per scenario (0..N-1)")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
+    p.add_argument("--time-budget", type=_positive, help="RRT* time budget per run (default 1 s)")
+    p.add_argument("--iterations", type=int, help="PSO iterations (default 200)")
+    p.add_argument("--particles", type=int, help="PSO particles (default 150)")
+    p.add_argument("--quiet", action="store_true")
+    return p
+
+
+def run_scenario(args: argparse.Namespace) -> int:
+    from missionplan.scenarios import SCENARIOS, scenario_city
+
+    city = scenario_city(args.key, args.seed)
+    _write_json(city, args.output, indent=None)
+    sc = SCENARIOS[args.key]
+    print(f"wrote {args.output}: scenario {args.key} ({sc.title}), seed {args.seed}; plan it with "
+          f"missionplan --geojson {args.output} --max-range {sc.max_range:g}", file=sys.stderr)  # fmt: skip
+    return EXIT_OK
+
+
+def run_compare(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from missionplan.scenarios import SCENARIOS
+    from missionplan.study import format_table, format_verdicts, run_study
+
+    scenarios = [s.strip() for s in args.scenarios.split(",") if s.strip()]
+    algos = [a.strip() for a in args.algos.split(",") if a.strip()]
+    unknown = [s for s in scenarios if s not in SCENARIOS] + [a for a in algos if a not in ALGORITHMS]
+    if unknown or not scenarios or not algos or args.seeds < 1:
+        _fail(BadInput(f"unknown or empty scenarios/algorithms: {', '.join(unknown) or 'none given'}"), None)
+        return BadInput.exit_code
+    overrides = {k: v for k, v in (("time_budget", args.time_budget), ("iterations", args.iterations),
+                                   ("particles", args.particles)) if v is not None}  # fmt: skip
+    progress = TerminalProgress(sys.stderr) if not args.quiet and sys.stderr.isatty() else None
+    result = run_study(scenarios, algos, args.seeds, Path(args.out), workers=args.workers, overrides=overrides,
+                       progress=progress)  # fmt: skip
+    if progress:
+        progress.done()
+    if not args.quiet:
+        print(format_table(result["summary"]))
+        print("\nthe paper's claims:")
+        print(format_verdicts(result["verdicts"]).replace("**", ""))
+        print(f"\nwrote {args.out}/: runs.csv, summary.csv, results.json, comparison.md, metrics.png, paths_*.png")
+    return EXIT_OK
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     try:
         if args and args[0] == "city":
             return run_city(city_parser().parse_args(args[1:]))
+        if args and args[0] == "scenario":
+            return run_scenario(scenario_parser().parse_args(args[1:]))
+        if args and args[0] == "compare":
+            return run_compare(compare_parser().parse_args(args[1:]))
         return run_plan(plan_parser().parse_args(args))
     except KeyboardInterrupt:
         print("\nmissionplan: interrupted", file=sys.stderr)
@@ -185,6 +286,7 @@ def run_plan(args: argparse.Namespace) -> int:
             print(f"missionplan: warning: {message}", file=sys.stderr)
 
     params = {name: getattr(args, name) for name in PlanParams.__dataclass_fields__ if hasattr(args, name)}
+    params["w_start"], params["w_end"] = args.inertia
     doc: dict[str, Any] = {}
     with _Vehicle(args, warn) as vehicle:
         try:

@@ -47,6 +47,21 @@ class PlanParams:
     heuristic: str = "octile"
     seed: int | None = None
     voxel_budget: int = DEFAULT_VOXEL_BUDGET
+    # RRT*
+    goal_bias: float = 0.5  # the paper's "random choosing rate"
+    step: float | None = None  # steering step, metres; None: 8 cells, at least 8 m
+    max_iter: int = 200_000
+    time_budget: float = 1.0  # seconds
+    informed: bool = True
+    # PSO
+    particles: int = 150
+    iterations: int = 200
+    c1: float = 1.9
+    c2: float = 1.9
+    w_start: float = 0.9
+    w_end: float = 0.4
+    v_max: float = 0.1  # fraction of the map's span
+    waypoints: int = 5  # intermediate waypoints per particle
 
     def check(self) -> None:
         positive = {"safety distance": self.safety_distance >= 0, "max range": self.max_range > 0}
@@ -59,6 +74,10 @@ class PlanParams:
                 raise BadInput(f"{what} must be positive")
         if not 0 <= self.min_turn_angle < 180:
             raise BadInput("min turn angle must be between 0 and 180 degrees")
+        if not 0 <= self.goal_bias <= 1:
+            raise BadInput("goal bias must be between 0 and 1")
+        if self.particles < 1 or self.iterations < 0 or self.waypoints < 1 or self.max_iter < 1:
+            raise BadInput("particles, iterations, waypoints and max iterations must be positive")
         if not 0 <= self.min_alt < self.max_alt:
             raise BadInput(
                 f"min altitude {self.min_alt:g} m must be at least 0 and below max altitude {self.max_alt:g} m"
@@ -88,6 +107,7 @@ class PlanResult:
     waypoints: FloatArray  # (N, 3) ENU, start and goal included
     raw_path: FloatArray  # the planner's own path, before pruning
     metrics: Metrics
+    raw_metrics: Metrics  # of the planner's own path, before pruning (clearance not measured: NaN)
     clearance: Clearance
     violations: list[str]
     planner_stats: dict[str, float | int | str]
@@ -120,6 +140,7 @@ class PlanResult:
             "start": _point_dict(start_lla, self.start),
             "goal": _point_dict(goal_lla, self.goal),
             "metrics": self.metrics.to_dict(),
+            "raw_path_metrics": self.raw_metrics.to_dict(),
             "constraints": {"ok": self.ok, "violations": list(self.violations)},
             "waypoints": [_point_dict(g, e) for g, e in zip(lla, self.waypoints, strict=False)],
             "clearance": {
@@ -207,7 +228,10 @@ def plan(
     for name, p in (("start", s), ("goal", g)):
         _check_cell_free(name, p, space)
 
-    planner = make_planner(algo, heuristic=params.heuristic, seed=params.seed)
+    try:
+        planner = make_planner(algo, **asdict(params))
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
     t0 = time.perf_counter()
     try:
         output = planner.solve(space, s, g, progress)
@@ -237,6 +261,7 @@ def plan(
         waypoints=waypoints,
         raw_path=output.path,
         metrics=compute_metrics(waypoints, planning_time, clearance.distance),
+        raw_metrics=compute_metrics(output.path, planning_time, math.nan),
         clearance=clearance,
         violations=found,
         planner_stats=output.stats,
