@@ -62,6 +62,74 @@ static int segment_free(const uint8_t *occ, Py_ssize_t nx, Py_ssize_t ny, Py_ssi
     return occ[(last[0] * ny + last[1]) * nz + last[2]] == 0;
 }
 
+/* How far along a-b (a fraction of its length) one can go before entering a blocked cell or
+ * leaving the grid: 1 when the whole segment is free, 0 when a itself is not. */
+static double reach(const uint8_t *occ, Py_ssize_t nx, Py_ssize_t ny, Py_ssize_t nz, const double *a,
+                    const double *b) {
+    Py_ssize_t n[3] = {nx, ny, nz};
+    for (int k = 0; k < 3; k++)
+        if (!inside(a[k], n[k])) return 0.0;
+    Py_ssize_t cell[3], last[3], step[3];
+    double tmax[3], tdelta[3];
+    for (int k = 0; k < 3; k++) {
+        double d = b[k] - a[k];
+        cell[k] = (Py_ssize_t)floor(a[k]);
+        last[k] = (Py_ssize_t)floor(b[k]);
+        if (d > 0) {
+            step[k] = 1, tdelta[k] = 1.0 / d, tmax[k] = ((double)(cell[k] + 1) - a[k]) / d;
+        } else if (d < 0) {
+            step[k] = -1, tdelta[k] = -1.0 / d, tmax[k] = (a[k] - (double)cell[k]) / -d;
+        } else {
+            step[k] = 0, tdelta[k] = INFINITY, tmax[k] = INFINITY;
+        }
+    }
+    double t = 0.0;
+    for (;;) {
+        if (occ[(cell[0] * ny + cell[1]) * nz + cell[2]]) return t;
+        double next = fmin(tmax[0], fmin(tmax[1], tmax[2]));
+        if (next >= 1.0 || (cell[0] == last[0] && cell[1] == last[1] && cell[2] == last[2])) return 1.0;
+        t = next;
+        for (int k = 0; k < 3; k++) {
+            if (tmax[k] != next) continue;
+            cell[k] += step[k];
+            if (cell[k] < 0 || cell[k] >= n[k]) return t;
+            tmax[k] += tdelta[k];
+        }
+    }
+}
+
+static PyObject *py_segments_reach(PyObject *self, PyObject *args) {
+    Py_buffer occ, seg;
+    Py_ssize_t nx, ny, nz;
+    double ox, oy, oz, res;
+    if (!PyArg_ParseTuple(args, "y*(nnn)(ddd)dy*", &occ, &nx, &ny, &nz, &ox, &oy, &oz, &res, &seg)) return NULL;
+    PyObject *result = NULL;
+    if (nx <= 0 || ny <= 0 || nz <= 0 || occ.len != nx * ny * nz || !(res > 0) ||
+        seg.len % (6 * (Py_ssize_t)sizeof(double)) != 0) {
+        PyErr_SetString(PyExc_ValueError, "occupancy, resolution or segments buffer do not match");
+        goto done;
+    }
+    Py_ssize_t m = seg.len / (6 * (Py_ssize_t)sizeof(double));
+    result = PyBytes_FromStringAndSize(NULL, m * (Py_ssize_t)sizeof(double));
+    if (!result) goto done;
+    double *out = (double *)PyBytes_AS_STRING(result);
+    const double *s = (const double *)seg.buf;
+    const uint8_t *grid = (const uint8_t *)occ.buf;
+    double origin[3] = {ox, oy, oz};
+    for (Py_ssize_t i = 0; i < m; i++) {
+        double a[3], b[3];
+        for (int k = 0; k < 3; k++) {
+            a[k] = (s[6 * i + k] - origin[k]) / res;
+            b[k] = (s[6 * i + 3 + k] - origin[k]) / res;
+        }
+        out[i] = reach(grid, nx, ny, nz, a, b);
+    }
+done:
+    PyBuffer_Release(&occ);
+    PyBuffer_Release(&seg);
+    return result;
+}
+
 /* Length (in cell units) of the part of segment a-b that lies in blocked cells or outside the
  * grid: a smooth measure of how badly a path collides, for optimisers such as PSO. */
 static double blocked_length(const uint8_t *occ, Py_ssize_t nx, Py_ssize_t ny, Py_ssize_t nz, const double *a,
@@ -198,6 +266,7 @@ done:
 
 static PyMethodDef methods[] = {
     {"segments_free", py_segments_free, METH_VARARGS, "Which segments pass only through free cells."},
+    {"segments_reach", py_segments_reach, METH_VARARGS, "Fraction of each segment before its first blocked cell."},
     {"segments_blocked", py_segments_blocked, METH_VARARGS, "Length of each segment in blocked cells or off the grid."},
     {NULL, NULL, 0, NULL},
 };

@@ -118,23 +118,25 @@ class VoxelMap:
 
     def segments_free(self, a: npt.ArrayLike, b: npt.ArrayLike) -> BoolArray:
         """For each segment a[i]-b[i]: does it pass only through free cells inside the grid?"""
+        return np.frombuffer(self._traverse("free", a, b), np.uint8).astype(bool)
+
+    def _traverse(self, kind: str, a: npt.ArrayLike, b: npt.ArrayLike) -> bytes:
         pa = np.atleast_2d(np.asarray(a, float))
         pb = np.atleast_2d(np.asarray(b, float))
         segments = np.ascontiguousarray(np.hstack([np.broadcast_to(pa, pb.shape), pb]), dtype=np.float64)
-        raw = _raycast.segments_free(
+        traverse = getattr(_raycast, f"segments_{kind}")
+        raw: bytes = traverse(
             self.occupied, self.shape, tuple(float(v) for v in self.origin), self.resolution, segments
         )
-        return np.frombuffer(raw, np.uint8).astype(bool)
+        return raw
 
     def segments_blocked(self, a: npt.ArrayLike, b: npt.ArrayLike) -> FloatArray:
         """For each segment: metres of it inside blocked cells or outside the grid (0 when free)."""
-        pa = np.atleast_2d(np.asarray(a, float))
-        pb = np.atleast_2d(np.asarray(b, float))
-        segments = np.ascontiguousarray(np.hstack([np.broadcast_to(pa, pb.shape), pb]), dtype=np.float64)
-        raw = _raycast.segments_blocked(
-            self.occupied, self.shape, tuple(float(v) for v in self.origin), self.resolution, segments
-        )
-        return np.frombuffer(raw, np.float64).copy()
+        return np.frombuffer(self._traverse("blocked", a, b), np.float64).copy()
+
+    def segments_reach(self, a: npt.ArrayLike, b: npt.ArrayLike) -> FloatArray:
+        """For each segment: the fraction of it that is free from a up to its first blocked cell."""
+        return np.frombuffer(self._traverse("reach", a, b), np.float64).copy()
 
     def segment_free(self, a: npt.ArrayLike, b: npt.ArrayLike) -> bool:
         return bool(self.segments_free(a, b)[0])

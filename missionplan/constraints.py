@@ -45,6 +45,31 @@ def prune(path: npt.ArrayLike, space: VoxelMap) -> FloatArray:
     return pts[keep]
 
 
+def shortcut(path: npt.ArrayLike, space: VoxelMap, rounds: int = 1000, seed: int = 0) -> FloatArray:
+    """Random shortcuts between points anywhere on the path, kept where the map says they are free.
+
+    Vertex pruning only joins waypoints; a corner cut between two points in the middle of legs
+    is often shorter still. Seeded, so the same path always gives the same result.
+    """
+    pts = np.asarray(path, float).copy()
+    rng = np.random.default_rng(seed)
+    for _ in range(rounds):
+        if len(pts) < 3:
+            break
+        legs = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        along = np.concatenate([[0.0], np.cumsum(legs)])
+        t1, t2 = np.sort(rng.uniform(0.0, along[-1], 2))
+        i, j = int(np.searchsorted(along, t1, side="right") - 1), int(np.searchsorted(along, t2, side="right") - 1)
+        i, j = min(i, len(legs) - 1), min(j, len(legs) - 1)
+        if j <= i:
+            continue
+        a = pts[i] + (pts[i + 1] - pts[i]) * ((t1 - along[i]) / max(legs[i], 1e-12))
+        b = pts[j] + (pts[j + 1] - pts[j]) * ((t2 - along[j]) / max(legs[j], 1e-12))
+        if np.linalg.norm(b - a) < t2 - t1 - 1e-6 and space.segment_free(a, b):
+            pts = np.vstack([pts[: i + 1], a, b, pts[j + 1 :]])
+    return prune(pts, space)
+
+
 def tighten(path: npt.ArrayLike, space: VoxelMap, passes: int = 40, tolerance_m: float = 1e-3) -> FloatArray:
     """Pull the pruned path taut, off the voxel centres: an any-angle shortening.
 

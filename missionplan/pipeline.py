@@ -21,7 +21,7 @@ from geo.frame import LocalFrame
 from geo.geojson import Buildings, City, GeoJSONError, load_city
 from geo.heights import HeightRules
 from geo.voxels import DEFAULT_VOXEL_BUDGET, Region, VoxelMap, build_voxel_map, choose_resolution
-from missionplan.constraints import Limits, prune, relieve_sharp_turns, tighten, violations
+from missionplan.constraints import Limits, prune, relieve_sharp_turns, shortcut, tighten, violations
 from missionplan.errors import BadInput, Infeasible, NoPath
 from missionplan.metrics import Metrics, compute_metrics
 from missionplan.planners import NoPathFound, Progress, make_planner
@@ -241,7 +241,9 @@ def plan(
     timings["plan_s"] = planning_time
 
     t0 = time.perf_counter()
-    waypoints = relieve_sharp_turns(tighten(prune(output.path, space), space), space, params.min_turn_angle)
+    waypoints = relieve_sharp_turns(
+        tighten(shortcut(prune(output.path, space), space), space), space, params.min_turn_angle
+    )
     timings["prune_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()

@@ -12,8 +12,8 @@ from tests.conftest import collection, feature, square
 LON, LAT = 8.54, 47.37
 
 
-def run(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "missionplan", *args], capture_output=True, text=True, timeout=120)
+def run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "missionplan", *args], capture_output=True, text=True, timeout=timeout)
 
 
 def assert_clean_error(proc: subprocess.CompletedProcess[str], code: int, message: str) -> None:

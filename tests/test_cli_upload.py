@@ -3,17 +3,12 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 from geo import LocalFrame
 from sitl import Faults, VehicleEmulator
 from tests.conftest import free_udp_port
-
-
-def run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "missionplan", *args], capture_output=True, text=True, timeout=timeout)
+from tests.test_cli import run
 
 
 def example_start(example_city: Path) -> tuple[float, float]:

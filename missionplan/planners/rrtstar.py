@@ -33,7 +33,7 @@ class RRTStar:
 
     def solve(self, space: VoxelMap, start: FloatArray, goal: FloatArray, progress: Progress | None) -> PlannerOutput:
         rng = np.random.default_rng(self.seed)
-        step = self.step or max(8.0, 8.0 * space.resolution)
+        step = self.step or _default_step(space)
         lo, hi = space.bounds
         lo = lo + 1e-6
         hi = hi - 1e-6
@@ -60,7 +60,9 @@ class RRTStar:
                 break
             iterations += 1
             if rng.random() < self.goal_bias:
-                sample = goal
+                # the paper's goal bias; once the goal is reached, that share of samples refines
+                # the best path instead (near it), where samples at the goal would do nothing
+                sample = goal if best_parent < 0 else _near_path(rng, _branch(pos, parent, best_parent, goal), step)
             elif self.informed and math.isfinite(best_cost) and best_cost > c_min:
                 sample = _informed_sample(rng, centre, rotation, best_cost, c_min)
                 if np.any(sample < lo) or np.any(sample > hi):
@@ -72,9 +74,17 @@ class RRTStar:
             dist = math.sqrt(float(d2[nearest]))
             if dist < 1e-9:
                 continue
-            new = pos[nearest] + (sample - pos[nearest]) * min(1.0, step / dist)
-            if not space.is_free(new)[0]:
-                continue
+            # toward the goal, until it is reached, go as far as is free (RRT-Connect's greedy
+            # connect: a first path fast); otherwise one step
+            limit = dist if sample is goal and best_parent < 0 else min(step, dist)
+            new = pos[nearest] + (sample - pos[nearest]) * (limit / dist)
+            # extend only as far as the map is free ("extend until blocked", not "all or nothing")
+            reach = float(space.segments_reach(pos[nearest], new)[0])
+            if reach < 1.0:
+                length = limit * reach - 0.05 * space.resolution
+                if length < 0.5 * space.resolution:
+                    continue
+                new = pos[nearest] + (new - pos[nearest]) * (length / limit)
             radius = min(step, gamma * (math.log(n + 1) / (n + 1)) ** (1 / 3))
             d_new = np.sqrt(np.einsum("ij,ij->i", pos[:n] - new, pos[:n] - new))
             near = np.flatnonzero(d_new <= max(radius, 1e-9))
@@ -101,9 +111,9 @@ class RRTStar:
                     parent[j] = k
                     children[k].append(int(j))
                     _propagate(int(j), cost[k] + d_new[j] - cost[j], cost, children)
-            # the goal, reached from the new node?
+            # the goal, reached from the new node? (in sight, at any distance)
             to_goal = float(np.linalg.norm(goal - new))
-            if to_goal <= step and cost[k] + to_goal < best_cost and space.segment_free(new, goal):
+            if cost[k] + to_goal < best_cost and space.segment_free(new, goal):
                 if best_parent < 0:
                     first_solution_s = time.perf_counter() - started
                 best_cost, best_parent = cost[k] + to_goal, k
@@ -117,10 +127,7 @@ class RRTStar:
             )
         # costs along the best branch may have dropped by rewiring since it was found
         best_cost = float(cost[best_parent] + np.linalg.norm(goal - pos[best_parent]))
-        chain = [best_parent]
-        while parent[chain[-1]] >= 0:
-            chain.append(int(parent[chain[-1]]))
-        path = np.vstack([pos[chain[::-1]], goal])
+        path = _branch(pos, parent, best_parent, goal)
         return PlannerOutput(
             path=path,
             stats={
@@ -131,6 +138,24 @@ class RRTStar:
                 "step_m": step,
             },
         )
+
+
+def _branch(pos: FloatArray, parent: npt.NDArray[np.int64], leaf: int, goal: FloatArray) -> FloatArray:
+    chain = [leaf]
+    while parent[chain[-1]] >= 0:
+        chain.append(int(parent[chain[-1]]))
+    return np.vstack([pos[chain[::-1]], goal])
+
+
+def _near_path(rng: np.random.Generator, path: FloatArray, spread: float) -> FloatArray:
+    """A point near a random place along the path (Gaussian, ``spread`` / 2 across)."""
+    legs = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    along = np.concatenate([[0.0], np.cumsum(legs)])
+    t = rng.uniform(0.0, along[-1])
+    i = min(int(np.searchsorted(along, t, side="right") - 1), len(legs) - 1)
+    point = path[i] + (path[i + 1] - path[i]) * ((t - along[i]) / max(float(legs[i]), 1e-12))
+    sample: FloatArray = point + rng.normal(0.0, spread / 2, 3)
+    return sample
 
 
 def _propagate(node: int, delta: float, cost: npt.NDArray[np.float64], children: list[list[int]]) -> None:
@@ -166,3 +191,9 @@ def _informed_sample(
     minor = math.sqrt(max(c_best**2 - c_min**2, 0.0)) / 2
     sample: FloatArray = centre + rotation @ (np.array([c_best / 2, minor, minor]) * ball)
     return sample
+
+
+def _default_step(space: VoxelMap) -> float:
+    """8 cells, at least 8 m, and at least a tenth of the map's horizontal diagonal (long legs on big maps)."""
+    lo, hi = space.bounds
+    return max(8.0, 8.0 * space.resolution, 0.1 * float(np.hypot(*(hi - lo)[:2])))
