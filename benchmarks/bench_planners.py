@@ -19,6 +19,7 @@ corners at low altitude, range limit lifted (the A* benchmark's map).
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 import os
 import statistics
@@ -38,6 +39,7 @@ from geo.voxels import VoxelMap  # noqa: E402
 from missionplan.constraints import prune, relieve_sharp_turns, shortcut, tighten  # noqa: E402
 from missionplan.metrics import path_length  # noqa: E402
 from missionplan.planners import PSO, AStar, NoPathFound, RRTStar  # noqa: E402
+from missionplan.planners.rrtstar import _default_step  # noqa: E402
 
 
 def shared_pruning(path: np.ndarray, space: VoxelMap) -> np.ndarray:
@@ -121,7 +123,7 @@ def pyswarms_pso(space: VoxelMap, s: np.ndarray, g: np.ndarray, seed: int) -> tu
         for n, particle in enumerate(x):  # straightforward: one particle at a time
             pts = np.vstack([s, particle.reshape(k, 3), g])
             total, blocked = 0.0, 0
-            for a, b in zip(pts[:-1], pts[1:], strict=True):
+            for a, b in itertools.pairwise(pts):
                 length = float(np.linalg.norm(b - a))
                 total += length
                 samples = a + np.linspace(0, 1, max(2, int(length / res) + 1))[:, None] * (b - a)
@@ -162,42 +164,45 @@ def main() -> None:
     budgets = [float(b) for b in args.budgets.split(",")]
 
     space, s, g = city_map(1000.0)
-    from missionplan.planners.rrtstar import _default_step
-
     step = _default_step(space)
     straight = float(np.linalg.norm(g - s))
     astar = AStar().solve(space, s, g, None)
+    pruned = path_length(shared_pruning(astar.path, space))
     print(f"== 1 km x 1 km, 60 %, 2 m voxels; straight line {straight:.0f} m; "
-          f"A* grid path {astar.stats['grid_path_cost_m']:.0f} m, pruned {path_length(shared_pruning(astar.path, space)):.0f} m")  # fmt: skip
-    print(
-        f"{'RRT*':28s} {'budget s':>8s} {'median m':>9s} {'min m':>7s} {'max m':>7s} {'first path s':>12s} {'free':>5s}"
+          f"A* grid path {astar.stats['grid_path_cost_m']:.0f} m, pruned {pruned:.0f} m")  # fmt: skip
+    header = ("RRT*", "budget s", "median m", "min m", "max m", "first path s", "free")
+    print("{:28s} {:>8s} {:>9s} {:>7s} {:>7s} {:>12s} {:>5s}".format(*header))
+    rivals = (
+        ("missionplan RRT* + pruning", lambda b, sd: ours_rrt(space, s, g, b, sd)),
+        ("OMPL RRTstar + simplifier", lambda b, sd: ompl_rrt(space, s, g, b, sd, step)),
+        ("  same, checks every half cell", lambda b, sd: ompl_rrt(space, s, g, b, sd, step, True)),
     )
     for budget in budgets:
-        for name, run in (("missionplan RRT* + pruning", lambda b, sd: ours_rrt(space, s, g, b, sd)),
-                          ("OMPL RRTstar + simplifier", lambda b, sd: ompl_rrt(space, s, g, b, sd, step)),
-                          ("  same, checks every half cell", lambda b, sd: ompl_rrt(space, s, g, b, sd, step, True))):  # fmt: skip
+        for name, run in rivals:
             results = [run(budget, seed) for seed in seeds]
             lengths = [r[0] for r in results if math.isfinite(r[0])]
             firsts = [r[1] for r in results if math.isfinite(r[1])]
             free = sum(r[2] for r in results)
-            print(f"{name:28s} {budget:8g} {statistics.median(lengths) if lengths else math.nan:9.1f} "
-                  f"{min(lengths, default=math.nan):7.1f} {max(lengths, default=math.nan):7.1f} "
-                  f"{statistics.median(firsts) if firsts else math.nan:12.3f} {free:>3d}/{len(results)}")  # fmt: skip
+            median = statistics.median(lengths) if lengths else math.nan
+            first = statistics.median(firsts) if firsts else math.nan
+            print(f"{name:28s} {budget:8g} {median:9.1f} {min(lengths, default=math.nan):7.1f} "
+                  f"{max(lengths, default=math.nan):7.1f} {first:12.3f} {free:>3d}/{len(results)}")  # fmt: skip
 
     print(f"\n{'PSO, 150 x 200':28s} {'median s':>8s} {'collision-free':>15s} {'length m':>9s}")
-    ours = [ours_pso(space, s, g, seed) for seed in seeds]
-    print(
-        f"{'missionplan PSO':28s} {statistics.median(t for t, _, _ in ours):8.3f} "
-        f"{sum(f for _, f, _ in ours):>11d}/{len(ours)} {statistics.median(L for _, _, L in ours if math.isfinite(L)):9.1f}"
-    )
+
+    def row(name: str, runs: list[tuple[float, bool, float]]) -> float:
+        seconds = statistics.median(t for t, _, _ in runs)
+        lengths = [length for _, _, length in runs if math.isfinite(length)]
+        free = sum(f for _, f, _ in runs)
+        print(f"{name:28s} {seconds:8.3f} {free:>11d}/{len(runs)} {statistics.median(lengths):9.1f}")
+        return seconds
+
+    ours_s = row("missionplan PSO", [ours_pso(space, s, g, seed) for seed in seeds])
     try:
-        theirs = [pyswarms_pso(space, s, g, seed) for seed in range(args.pyswarms_seeds)]
-        print(
-            f"{'pyswarms GlobalBestPSO':28s} {statistics.median(t for t, _, _ in theirs):8.3f} "
-            f"{sum(f for _, f, _ in theirs):>11d}/{len(theirs)} {statistics.median(L for _, _, L in theirs):9.1f}"
+        theirs_s = row(
+            "pyswarms GlobalBestPSO", [pyswarms_pso(space, s, g, seed) for seed in range(args.pyswarms_seeds)]
         )
-        print(f"  ratio: pyswarms takes {statistics.median(t for t, _, _ in theirs) / statistics.median(t for t, _, _ in ours):.1f}x "
-              "the time of missionplan PSO")  # fmt: skip
+        print(f"  ratio: pyswarms takes {theirs_s / ours_s:.1f}x the time of missionplan PSO")
     except ImportError:
         print("pyswarms not installed: pip install -e '.[bench]'")
 
