@@ -14,6 +14,14 @@
 #include <math.h>
 #include <stdint.h>
 
+#define TIE_CELLS 1e-9 /* how close two boundary crossings count as one; see segment_free */
+
+/* The tie tolerance in units of the segment's parameter t: TIE_CELLS cells along it. */
+static double tie_of(const double *a, const double *b) {
+    double len = sqrt((b[0] - a[0]) * (b[0] - a[0]) + (b[1] - a[1]) * (b[1] - a[1]) + (b[2] - a[2]) * (b[2] - a[2]));
+    return TIE_CELLS / (len > 1.0 ? len : 1.0);
+}
+
 static int inside(double u, Py_ssize_t n) { return u >= 0.0 && u < (double)n; }
 
 static int segment_free(const uint8_t *occ, Py_ssize_t nx, Py_ssize_t ny, Py_ssize_t nz, const double *a,
@@ -25,6 +33,7 @@ static int segment_free(const uint8_t *occ, Py_ssize_t nx, Py_ssize_t ny, Py_ssi
     Py_ssize_t cell[3], last[3], step[3];
     double tmax[3], tdelta[3];
     Py_ssize_t budget = 3;
+    const double tie = tie_of(a, b);
     for (int k = 0; k < 3; k++) {
         cell[k] = (Py_ssize_t)floor(a[k]);
         last[k] = (Py_ssize_t)floor(b[k]);
@@ -50,10 +59,12 @@ static int segment_free(const uint8_t *occ, Py_ssize_t nx, Py_ssize_t ny, Py_ssi
         if (--budget < 0) break; /* rounding near a tie: finish by checking the end cell */
         double t = fmin(tmax[0], fmin(tmax[1], tmax[2]));
         if (t > 1.0) break;
-        /* Axes that tie exactly are crossed together: the segment passes through the shared
-         * edge or corner, which lies in the closed boxes of the cells before and after it. */
+        /* Axes that tie are crossed together: the segment passes through the shared edge or
+         * corner, which lies in the closed boxes of the cells before and after it. A tie is
+         * within TIE_CELLS (rounding of cell centres), so a side cell is clipped by at most
+         * 1e-9 cells; the map is inflated by a micrometre more than asked to cover that. */
         for (int k = 0; k < 3; k++) {
-            if (tmax[k] != t) continue;
+            if (tmax[k] - t > tie) continue;
             cell[k] += step[k];
             if (cell[k] < 0 || cell[k] >= n[k]) return 0;
             tmax[k] += tdelta[k];
@@ -69,6 +80,7 @@ static double reach(const uint8_t *occ, Py_ssize_t nx, Py_ssize_t ny, Py_ssize_t
     Py_ssize_t n[3] = {nx, ny, nz};
     for (int k = 0; k < 3; k++)
         if (!inside(a[k], n[k])) return 0.0;
+    const double tie = tie_of(a, b);
     Py_ssize_t cell[3], last[3], step[3];
     double tmax[3], tdelta[3];
     for (int k = 0; k < 3; k++) {
@@ -90,7 +102,7 @@ static double reach(const uint8_t *occ, Py_ssize_t nx, Py_ssize_t ny, Py_ssize_t
         if (next >= 1.0 || (cell[0] == last[0] && cell[1] == last[1] && cell[2] == last[2])) return 1.0;
         t = next;
         for (int k = 0; k < 3; k++) {
-            if (tmax[k] != next) continue;
+            if (tmax[k] - next > tie) continue;
             cell[k] += step[k];
             if (cell[k] < 0 || cell[k] >= n[k]) return t;
             tmax[k] += tdelta[k];

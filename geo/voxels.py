@@ -167,7 +167,8 @@ def build_voxel_map(
         raise ValueError(f"max altitude {max_alt} m is below one cell of {r} m")
     occupied = np.zeros((nx, ny, nz), np.uint8)
     origin = np.array([region.xmin, region.ymin, 0.0])
-    d = float(safety_distance)
+    # a micrometre more than asked: the traversal may clip a cell corner by 1e-9 cells (_raycast.c)
+    d = float(safety_distance) + 1e-6
 
     bounds = shapely.bounds(buildings.footprints)
     near = (
@@ -184,7 +185,7 @@ def build_voxel_map(
 
     ground_cells = math.ceil(min_alt / r - 1e-9)
     occupied[:, :, : max(0, ground_cells)] = 1
-    return VoxelMap(occupied, origin, r, d, float(min_alt), float(max_alt))
+    return VoxelMap(occupied, origin, r, float(safety_distance), float(min_alt), float(max_alt))
 
 
 def _stamp_building(

@@ -24,8 +24,14 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import shapely
 
+from geo.frame import LocalFrame
+from geo.geojson import load_city
 from missionplan.citygen import CitySpec, add_end_points, generate_city, street_point
+
+
+END_POINT_CLEARANCE_M = 2.5  # start and goal stand in the street, clear of walls all the way down
 
 
 @dataclass(frozen=True)
@@ -67,14 +73,21 @@ def scenario_city(key: str, seed: int) -> dict[str, Any]:
         mixed_tags=False,
     )
     city = generate_city(spec)
+    footprints = load_city(city).buildings.projected(LocalFrame(*spec.origin)).footprints
+    shapely.prepare(footprints)
+
+    def clear(p: tuple[float, float]) -> bool:  # city metres; the frame is centred on the city
+        point = shapely.Point(p[0] - sc.size_m / 2, p[1] - sc.size_m / 2)
+        return bool(shapely.distance(point, footprints).min() >= END_POINT_CLEARANCE_M)
+
     rng = np.random.default_rng(seed * 7919 + ord(key))
-    for _ in range(200):  # bounded: street snapping moves the points; keep a draw close to the travel
+    for _ in range(500):  # bounded: street snapping moves the points; keep a draw close to the travel
         angle = rng.uniform(0, 2 * math.pi)
         centre = rng.uniform(0.1 * sc.size_m, 0.9 * sc.size_m, 2)
         offset = sc.travel_m / 2 * np.array([math.cos(angle), math.sin(angle)])
         start = street_point(spec, *(centre - offset))
         goal = street_point(spec, *(centre + offset))
-        if abs(math.dist(start, goal) - sc.travel_m) <= 0.1 * sc.travel_m:
+        if abs(math.dist(start, goal) - sc.travel_m) <= 0.1 * sc.travel_m and clear(start) and clear(goal):
             break
     else:
         raise ValueError(f"no start and goal {sc.travel_m:g} m apart on the streets of scenario {key}, seed {seed}")

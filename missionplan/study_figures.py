@@ -88,8 +88,15 @@ def _paths(out: Path, rows: list[dict[str, Any]], scenario: str, algos: Sequence
     top.add_collection(coll)
     fig.colorbar(coll, ax=top, label="building height (m)", shrink=0.8)
     ax3 = fig.add_subplot(1, 2, 1, projection="3d")
-    for x0, y0, z0, dx, dy, dz in boxes[:600]:
-        ax3.bar3d(x0, y0, z0, dx, dy, dz, color="0.75", alpha=0.25, shade=True, edgecolor="none")
+    # in 3D only the buildings along the paths, or the paths disappear behind the city
+    import shapely
+
+    lines = [shapely.LineString(p[:, :2]) for p in paths.values() if len(p) > 1]
+    corridor = shapely.union_all([line.buffer(35.0) for line in lines]) if lines else None
+    for x0, y0, z0, dx, dy, dz in boxes:
+        if corridor is None or corridor.intersects(shapely.box(x0, y0, x0 + dx, y0 + dy)):
+            ax3.bar3d(x0, y0, z0, dx, dy, dz, color="0.7", alpha=0.18, shade=True, edgecolor="none")
+    ax3.view_init(elev=38, azim=-65)
     for a in algos:
         if a in paths:
             p = paths[a]

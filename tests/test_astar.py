@@ -90,3 +90,15 @@ def test_euclidean_and_octile_agree_on_cost_octile_expands_less() -> None:
     _, c_o, n_o = _astar.search(occ, occ.shape, (0, 0, 0), (59, 59, 11), 1, None, 0)
     assert c_e == pytest.approx(c_o, rel=1e-12)
     assert n_o < n_e
+
+
+def test_the_planned_grid_path_is_free_on_the_map_leg_by_leg() -> None:
+    """Diagonal steps past blocked corners pass the map's own segment check (no rounding misses)."""
+    rng = np.random.default_rng(9)
+    occ = (rng.random((50, 50, 8)) < 0.3).astype(np.uint8)
+    occ[0, 0, 0] = occ[49, 49, 7] = 0
+    space = VoxelMap(occ, np.array([123.456, -78.9, 0.0]), 1.7, 1.0, 0.0, 8 * 1.7)
+    start, goal = space.center_of([[0, 0, 0], [49, 49, 7]])
+    out = make_planner("astar").solve(space, start, goal, None)
+    legs_free = space.segments_free(out.path[:-1], out.path[1:])
+    assert legs_free.all(), np.flatnonzero(~legs_free)
