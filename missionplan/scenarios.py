@@ -30,7 +30,6 @@ from geo.frame import LocalFrame
 from geo.geojson import load_city
 from missionplan.citygen import CitySpec, add_end_points, generate_city, street_point
 
-
 END_POINT_CLEARANCE_M = 2.5  # start and goal stand in the street, clear of walls all the way down
 
 
