@@ -63,7 +63,7 @@ class PSO:
             improved = fitness < p_fit
             p_best[improved], p_fit[improved] = x[improved], fitness[improved]
             g = int(np.argmin(p_fit))
-            if progress and (it + 1) % 10 == 0:
+            if progress:  # the terminal line throttles itself
                 progress(f"PSO: iteration {it + 1}/{self.iterations}, best fitness {p_fit[g]:.1f}")
         elapsed = time.perf_counter() - started
         path = np.vstack([start, p_best[g].reshape(k, 3), goal])
