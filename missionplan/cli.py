@@ -93,6 +93,13 @@ def plan_parser() -> argparse.ArgumentParser:
     p.add_argument("--goal", type=_point, metavar="LAT,LON[,ALT]", help="goal; ALT in metres above home")
     p.add_argument("--resolution", type=_positive, metavar="M", help="voxel size (default: 1 m, coarser for big maps)")
     p.add_argument("--safety-distance", type=_positive, default=d.safety_distance, metavar="M")
+    p.add_argument(
+        "--tracking-margin",
+        type=_positive,
+        default=d.tracking_margin,
+        metavar="M",
+        help="added to the safety distance: how far vehicles stray from the planned legs (default 1.5)",
+    )
     p.add_argument("--min-turn-angle", type=_positive, default=d.min_turn_angle, metavar="DEG")
     p.add_argument("--max-range", type=_positive, default=d.max_range, metavar="M")
     p.add_argument("--min-alt", type=_positive, default=d.min_alt, metavar="M")
@@ -161,7 +168,25 @@ def plan_parser() -> argparse.ArgumentParser:
         default="auto",
         help="mission layout; auto: from the vehicle's HEARTBEAT",
     )
-    m.add_argument("--end", choices=END_ACTIONS, default="land", help="end action at the goal (default land)")
+    m.add_argument(
+        "--end",
+        choices=END_ACTIONS,
+        default="land",
+        help="land at the goal (default); home or rtl: plan the way back and land at home; "
+        "rtl-direct: the autopilot's own blind RTL (warned about); none",
+    )
+    m.add_argument(
+        "--rtl-alt",
+        type=_positive,
+        metavar="M",
+        help="return altitude to check a failsafe RTL against (default: the vehicle's parameter, "
+        "else the autopilot's default: ArduPilot 15 m, PX4 30 m)",
+    )
+    m.add_argument(
+        "--set-rtl-alt",
+        action="store_true",
+        help="raise the vehicle's return altitude above the obstacles on the way home (PARAM_SET, read back)",
+    )
     m.add_argument("--acceptance-radius", type=_positive, metavar="M", help="waypoint acceptance radius")
     m.add_argument("--speed", type=_positive, metavar="M/S", help="cruise speed (DO_CHANGE_SPEED)")
     m.add_argument(
@@ -287,6 +312,7 @@ def run_plan(args: argparse.Namespace) -> int:
 
     params = {name: getattr(args, name) for name in PlanParams.__dataclass_fields__ if hasattr(args, name)}
     params["w_start"], params["w_end"] = args.inertia
+    params["return_home"] = args.end in ("home", "rtl")
     doc: dict[str, Any] = {}
     with _Vehicle(args, warn) as vehicle:
         try:
@@ -304,6 +330,7 @@ def run_plan(args: argparse.Namespace) -> int:
         doc = result.to_dict()
         code = EXIT_OK if result.ok else EXIT_INFEASIBLE
         try:
+            code = max(code, _failsafe_rtl_step(args, result, vehicle, doc, quiet, warn))
             if args.upload or args.plan_out or args.waypoints_out:
                 code = max(code, _mission_step(args, result, vehicle, doc, quiet, progress, warn))
         finally:
@@ -324,9 +351,11 @@ def _mission_step(
     warn: Any,
 ) -> int:
     """Build the mission, write its files, and upload it if asked; returns the exit code."""
+    holds = {i: GOAL_HOLD_S for i in result.stops}
+    end = "land" if args.end in ("home", "rtl") else args.end
     try:
-        mission = build_mission(result.waypoints_lla, end=args.end, acceptance_radius=args.acceptance_radius,
-                                speed=args.speed)  # fmt: skip
+        mission = build_mission(result.waypoints_lla, end=end, acceptance_radius=args.acceptance_radius,
+                                speed=args.speed, holds=holds)  # fmt: skip
     except MissionError as exc:
         _fail(BadInput(f"mission: {exc}"), None)
         return BadInput.exit_code
@@ -368,6 +397,85 @@ def _mission_step(
     return EXIT_OK
 
 
+GOAL_HOLD_S = 2.0  # a round trip hovers this long at the goal before it turns back
+
+
+def _failsafe_rtl_step(
+    args: argparse.Namespace, result: PlanResult, vehicle: _Vehicle, doc: dict[str, Any], quiet: bool, warn: Any
+) -> int:
+    """Would the autopilot's own RTL, started anywhere on the route, hit a building? Say so; fix it if asked."""
+    from missionplan.rtl import (
+        DEFAULT_RETURN_ALT_M,
+        RETURN_ALT_PARAM,
+        buildings_in_the_way,
+        check_failsafe_rtl,
+        rtl_path,
+    )
+
+    buildings = result.city.buildings.projected(result.frame)
+    safety = result.params.safety_distance
+    dialect = vehicle.dialect()
+    param: tuple[str, float] | None = RETURN_ALT_PARAM.get(dialect) if dialect else None
+    if args.rtl_alt is not None:
+        return_alt, source = float(args.rtl_alt), "--rtl-alt"
+    elif dialect is not None and param is not None and vehicle.connected:
+        value = vehicle.read_param(param[0])
+        if value is None:
+            return_alt, source = (
+                DEFAULT_RETURN_ALT_M[dialect],
+                f"{dialect} default (the vehicle did not say {param[0]})",
+            )
+        else:
+            return_alt, source = value / param[1], f"vehicle parameter {param[0]}"
+    else:
+        key = dialect or "ardupilot"
+        return_alt, source = DEFAULT_RETURN_ALT_M[key], f"{key} default {param[0] if param else 'RTL_ALT'}"
+    check = check_failsafe_rtl(result.waypoints, buildings, return_alt, safety, source)
+    doc["failsafe_rtl"] = check.to_dict()
+    if not quiet:
+        verdict = (
+            "clears every building"
+            if check.safe
+            else (
+                f"would pass {check.worst_clearance_m:.1f} m from {check.building} (from the route point at "
+                f"{check.worst_point[0]:.0f} m E, {check.worst_point[1]:.0f} m N, {check.worst_point[2]:.0f} m up)"
+            )
+        )
+        print(f"\nfailsafe RTL at {return_alt:g} m ({source}): {verdict}; a safe return altitude is "
+              f"{check.needed_alt_m:.0f} m")  # fmt: skip
+    if args.end == "rtl-direct":
+        crossed = buildings_in_the_way(rtl_path(result.goal, return_alt), buildings, safety)
+        warn("--end rtl-direct sends the autopilot's blind RTL: from the goal it climbs to "
+             f"{return_alt:g} m and flies straight home" + (f", through {'; '.join(crossed)}" if crossed else
+             ", which clears the buildings today"))  # fmt: skip
+    if args.set_rtl_alt and not check.safe:
+        return _raise_rtl_alt(args, vehicle, check.needed_alt_m, result.params.max_alt, param, doc, quiet)
+    return EXIT_OK
+
+
+def _raise_rtl_alt(
+    args: argparse.Namespace, vehicle: _Vehicle, needed: float, ceiling: float, param: tuple[str, float] | None,
+    doc: dict[str, Any], quiet: bool,
+) -> int:  # fmt: skip
+    if param is None or not vehicle.connected:
+        _fail(BadInput("--set-rtl-alt needs --upload to an ArduPilot or PX4 vehicle"), None)
+        return BadInput.exit_code
+    target = math.ceil(needed)
+    if target > ceiling:
+        _fail(Infeasible(f"--set-rtl-alt: a safe return needs {target} m, above the {ceiling:g} m ceiling; "
+                         "plan the way home instead (--end home)"), None)  # fmt: skip
+        return Infeasible.exit_code
+    name, scale = param
+    held = vehicle.set_param(name, target * scale)
+    doc["failsafe_rtl"]["set_to_m"] = held / scale
+    if abs(held / scale - target) > 0.01:
+        _fail(MissionPlanError(f"{name} reads back {held:g}, not {target * scale:g}"), None)
+        return 6
+    if not quiet:
+        print(f"set {name} to {held:g} (read back): a failsafe RTL now returns at {target} m")
+    return EXIT_OK
+
+
 def _upload_progress(progress: TerminalProgress | None) -> Any:
     if progress is None:
         return None
@@ -393,6 +501,28 @@ class _Vehicle:
             self._session.close()
         if self._emulator is not None:
             self._emulator.stop()
+
+    @property
+    def connected(self) -> bool:
+        return bool(self.url) or self._session is not None
+
+    def dialect(self) -> str | None:
+        """ardupilot or px4: from the vehicle when there is one, else from --autopilot."""
+        autopilot: int | None = AUTOPILOTS[self.args.autopilot]
+        if autopilot is None and self.connected:
+            autopilot = int(self.session().vehicle.autopilot)
+        return {int(Autopilot.ARDUPILOTMEGA): "ardupilot", int(Autopilot.PX4): "px4"}.get(autopilot or -1)
+
+    def read_param(self, name: str) -> float | None:
+        session = self.session()
+        link = getattr(session, "link", None)
+        return link.read_param(name) if link is not None else None
+
+    def set_param(self, name: str, value: float) -> float:
+        link = getattr(self.session(), "link", None)
+        if link is None:
+            raise BadInput("--set-rtl-alt works with the pymavlink back end")
+        return float(link.set_param(name, value))
 
     def session(self) -> Any:
         if self._session is None:

@@ -7,6 +7,7 @@ a violation with its reason; nothing is bent to fit.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,7 +26,7 @@ class Limits:
     max_range_m: float = 200.0
     min_alt_m: float = 2.0
     max_alt_m: float = 120.0
-    safety_distance_m: float = 1.0
+    clearance_m: float = 1.0  # the safety distance plus any tracking margin
 
 
 def prune(path: npt.ArrayLike, space: VoxelMap) -> FloatArray:
@@ -126,11 +127,15 @@ def relieve_sharp_turns(path: npt.ArrayLike, space: VoxelMap, min_turn_angle_deg
     return np.array(pts)
 
 
-def violations(path: npt.ArrayLike, limits: Limits, min_clearance_m: float) -> list[str]:
-    """Every constraint the waypoints break, each as a sentence with the figures."""
+def violations(path: npt.ArrayLike, limits: Limits, min_clearance_m: float, stops: Sequence[int] = ()) -> list[str]:
+    """Every constraint the waypoints break, each as a sentence with the figures.
+
+    ``stops`` are waypoint indices where the vehicle holds (a round trip's goal): no turn there.
+    """
     pts = np.asarray(path, float)
     found = []
     interior = interior_angles_deg(pts)
+    interior[[i - 1 for i in stops if 0 < i < len(pts) - 1]] = 180.0
     sharp = np.flatnonzero(interior < limits.min_turn_angle_deg)
     if len(sharp):
         worst = sharp[np.argmin(interior[sharp])]
@@ -146,9 +151,9 @@ def violations(path: npt.ArrayLike, limits: Limits, min_clearance_m: float) -> l
         found.append(f"altitude: a waypoint at {low:.1f} m is below the {limits.min_alt_m:g} m minimum")
     if high > limits.max_alt_m + 1e-9:
         found.append(f"altitude: a waypoint at {high:.1f} m is above the {limits.max_alt_m:g} m ceiling")
-    if min_clearance_m < limits.safety_distance_m - 1e-9:
+    if min_clearance_m < limits.clearance_m - 1e-9:
         found.append(
             f"clearance: the path passes {min_clearance_m:.2f} m from a building, "
-            f"closer than the {limits.safety_distance_m:g} m safety distance"
+            f"closer than the {limits.clearance_m:g} m it must keep"
         )
     return found

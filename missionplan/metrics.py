@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -49,9 +50,12 @@ class Metrics:
         return {k: (round(v, 6) if isinstance(v, float) and math.isfinite(v) else v) for k, v in asdict(self).items()}
 
 
-def compute_metrics(path: npt.ArrayLike, planning_time_s: float, min_clearance_m: float) -> Metrics:
+def compute_metrics(
+    path: npt.ArrayLike, planning_time_s: float, min_clearance_m: float, stops: Sequence[int] = ()
+) -> Metrics:
+    """The paper's metrics; vertices in ``stops`` (where the vehicle holds) are not turns."""
     pts = np.asarray(path, float)
-    turns = turn_angles(pts)
+    turns = np.delete(turn_angles(pts), [i - 1 for i in stops if 0 < i < len(pts) - 1])
     interior = 180.0 - np.degrees(turns)
     return Metrics(
         path_length_m=path_length(pts),

@@ -47,7 +47,7 @@ class Autopilot(IntEnum):
     PX4 = 12
 
 
-END_ACTIONS = ("land", "rtl", "none")
+END_ACTIONS = ("land", "home", "rtl", "rtl-direct", "none")
 GLOBAL_FRAMES = {Frame.GLOBAL, Frame.GLOBAL_RELATIVE_ALT, Frame.GLOBAL_INT, Frame.GLOBAL_RELATIVE_ALT_INT}
 NAV_WITH_POSITION = {Cmd.NAV_WAYPOINT, Cmd.NAV_LAND, Cmd.NAV_TAKEOFF}
 MAX_ALTITUDE_M = 10_000.0
@@ -113,13 +113,20 @@ def build_mission(
     end: str = "land",
     acceptance_radius: float | None = None,
     speed: float | None = None,
+    holds: dict[int, float] | None = None,
 ) -> Mission:
-    """Items for the planned waypoints; the first waypoint is home at the start altitude."""
+    """Items for the planned waypoints; the first waypoint is home at the start altitude.
+
+    ``end``: ``land`` at the last waypoint, ``rtl-direct`` (the autopilot's own RTL: it climbs to
+    its return altitude and flies straight home, blind to buildings), or ``none``. A planned way
+    home (``home``/``rtl``) is already in the waypoints, so it ends with ``land`` there.
+    ``holds`` maps waypoint indices to seconds to hover there (param1).
+    """
     wps = np.asarray(waypoints_lla, float)
     if wps.ndim != 2 or wps.shape[1] != 3 or len(wps) < 2:
         raise MissionError("a mission needs at least a start and a goal waypoint (lat, lon, alt)")
-    if end not in END_ACTIONS:
-        raise MissionError(f"unknown end action {end!r}; choose from {', '.join(END_ACTIONS)}")
+    if end not in ("land", "rtl-direct", "rtl", "none"):
+        raise MissionError(f"unknown end action {end!r}; choose from land, rtl-direct, none")
     home_lat, home_lon, start_alt = (float(v) for v in wps[0])
     nan = float("nan")
     raw: list[tuple[int, int, float, float, float, float, float, float, float]] = []
@@ -127,12 +134,13 @@ def build_mission(
     if speed is not None:
         raw.append((Frame.MISSION, Cmd.DO_CHANGE_SPEED, 1.0, float(speed), -1.0, 0.0, 0.0, 0.0, 0.0))
     radius = float(acceptance_radius) if acceptance_radius is not None else 0.0
-    for lat, lon, alt in wps[1:]:
-        raw.append((Frame.GLOBAL_RELATIVE_ALT_INT, Cmd.NAV_WAYPOINT, 0.0, radius, 0.0, nan, lat, lon, alt))
+    for index, (lat, lon, alt) in enumerate(wps[1:], start=1):
+        hold = float((holds or {}).get(index, 0.0))
+        raw.append((Frame.GLOBAL_RELATIVE_ALT_INT, Cmd.NAV_WAYPOINT, hold, radius, 0.0, nan, lat, lon, alt))
     goal_lat, goal_lon = float(wps[-1, 0]), float(wps[-1, 1])
     if end == "land":
         raw.append((Frame.GLOBAL_RELATIVE_ALT_INT, Cmd.NAV_LAND, 0.0, 0.0, 0.0, nan, goal_lat, goal_lon, 0.0))
-    elif end == "rtl":
+    elif end in ("rtl", "rtl-direct"):
         raw.append((Frame.MISSION, Cmd.NAV_RETURN_TO_LAUNCH, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
     items = [
         MissionItem(

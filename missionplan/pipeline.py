@@ -36,6 +36,8 @@ class PlanParams:
 
     resolution: float | None = None  # metres; None: finest of 1, 2, 4, ... m within the voxel budget
     safety_distance: float = 1.0
+    tracking_margin: float = 1.5  # added to the inflation: vehicles cut corners by about this much
+    return_home: bool = False  # plan the way back from the goal too (a round trip, landing at home)
     min_turn_angle: float = 30.0
     max_range: float = 200.0
     min_alt: float = 2.0
@@ -65,6 +67,7 @@ class PlanParams:
 
     def check(self) -> None:
         positive = {"safety distance": self.safety_distance >= 0, "max range": self.max_range > 0}
+        positive["tracking margin"] = self.tracking_margin >= 0
         positive["resolution"] = self.resolution is None or self.resolution > 0
         positive["meters per level"] = self.meters_per_level > 0
         positive["default height"] = self.default_height > 0
@@ -84,8 +87,13 @@ class PlanParams:
             )
 
     @property
+    def clearance_needed(self) -> float:
+        """What the planned path keeps from every building: the safety distance plus the margin."""
+        return self.safety_distance + self.tracking_margin
+
+    @property
     def limits(self) -> Limits:
-        return Limits(self.min_turn_angle, self.max_range, self.min_alt, self.max_alt, self.safety_distance)
+        return Limits(self.min_turn_angle, self.max_range, self.min_alt, self.max_alt, self.clearance_needed)
 
 
 @dataclass
@@ -113,6 +121,7 @@ class PlanResult:
     planner_stats: dict[str, float | int | str]
     map_info: MapInfo
     city: City
+    stops: list[int] = field(default_factory=list)  # waypoint indices where the vehicle holds (round trip: the goal)
     timings: dict[str, float] = field(default_factory=dict)
 
     @property
@@ -148,7 +157,10 @@ class PlanResult:
                 "nearest_building": self.city.buildings.describe(building) if building >= 0 else None,
                 "segment": self.clearance.segment,
                 "safety_distance_m": self.params.safety_distance,
+                "tracking_margin_m": self.params.tracking_margin,
+                "left_for_tracking_m": round(self.clearance.distance - self.params.safety_distance, 6),
             },
+            "stops": list(self.stops),
             "planner": dict(self.planner_stats),
             "map": {
                 "resolution_m": self.map_info.resolution,
@@ -220,7 +232,7 @@ def plan(
     region = _mission_region(s, g, params).intersection(covered).including(np.vstack([s, g])[:, :2], pad=1.0)
     resolution = params.resolution or choose_resolution(region, params.max_alt, params.voxel_budget)
     try:
-        space = build_voxel_map(buildings, region, resolution, params.safety_distance, params.min_alt, params.max_alt)
+        space = build_voxel_map(buildings, region, resolution, params.clearance_needed, params.min_alt, params.max_alt)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
     map_info = MapInfo(resolution, params.resolution is None, space.shape, region, time.perf_counter() - t0)
@@ -232,28 +244,39 @@ def plan(
         planner = make_planner(algo, **asdict(params))
     except ValueError as exc:
         raise BadInput(str(exc)) from None
-    t0 = time.perf_counter()
-    try:
-        output = planner.solve(space, s, g, progress)
-    except NoPathFound as exc:
-        raise NoPath(f"no path: {exc} (map {_describe_region(region)}; a larger --margin may help)") from None
-    planning_time = time.perf_counter() - t0
+    legs = [(s, g), (g, s)] if params.return_home else [(s, g)]
+    raw_paths: list[FloatArray] = []
+    paths: list[FloatArray] = []
+    stats: dict[str, float | int | str] = {}
+    planning_time = 0.0
+    for a, b in legs:
+        t0 = time.perf_counter()
+        try:
+            output = planner.solve(space, a, b, progress)
+        except NoPathFound as exc:
+            leg = "the way back: " if a is g else ""
+            raise NoPath(f"no path: {leg}{exc} (map {_describe_region(region)}; a larger --margin may help)") from None
+        planning_time += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        shortened = tighten(shortcut(prune(output.path, space), space), space)
+        paths.append(relieve_sharp_turns(shortened, space, params.min_turn_angle))
+        timings["prune_s"] = timings.get("prune_s", 0.0) + time.perf_counter() - t0
+        raw_paths.append(output.path)
+        stats = stats or dict(output.stats)
     timings["plan_s"] = planning_time
-
-    t0 = time.perf_counter()
-    waypoints = relieve_sharp_turns(
-        tighten(shortcut(prune(output.path, space), space), space), space, params.min_turn_angle
-    )
-    timings["prune_s"] = time.perf_counter() - t0
+    # a round trip stops at the goal (it holds there), so the reversal there is not a turn
+    waypoints = np.vstack([paths[0], *(p[1:] for p in paths[1:])])
+    stops = [len(paths[0]) - 1] if len(paths) > 1 else []
 
     t0 = time.perf_counter()
     clearance = path_clearance(waypoints, buildings)
-    found = violations(waypoints, params.limits, clearance.distance)
+    found = violations(waypoints, params.limits, clearance.distance, stops)
     if not space.path_free(waypoints):
         found.append("map: a waypoint leg crosses an occupied voxel")
     found += _ground_column_violations(s, g, buildings, params.safety_distance)
     timings["verify_s"] = time.perf_counter() - t0
 
+    raw = np.vstack([raw_paths[0], *(p[1:] for p in raw_paths[1:])])
     return PlanResult(
         algorithm=algo,
         params=params,
@@ -261,14 +284,15 @@ def plan(
         start=s,
         goal=g,
         waypoints=waypoints,
-        raw_path=output.path,
-        metrics=compute_metrics(waypoints, planning_time, clearance.distance),
-        raw_metrics=compute_metrics(output.path, planning_time, math.nan),
+        raw_path=raw,
+        metrics=compute_metrics(waypoints, planning_time, clearance.distance, stops),
+        raw_metrics=compute_metrics(raw, planning_time, math.nan, [len(raw_paths[0]) - 1] if stops else []),
         clearance=clearance,
         violations=found,
-        planner_stats=output.stats,
+        planner_stats=stats,
         map_info=map_info,
         city=city,
+        stops=stops,
         timings=timings,
     )
 
@@ -326,10 +350,10 @@ def _check_end_point(name: str, p: FloatArray, covered: Region, buildings: Build
     dist, nearest = point_clearance(p, buildings)
     if dist[0] <= 0.0:
         raise BadInput(f"{name} is inside {buildings.describe(int(nearest[0]))}")
-    if dist[0] < params.safety_distance:
+    if dist[0] < params.clearance_needed:
         raise BadInput(
-            f"{name} is {dist[0]:.2f} m from {buildings.describe(int(nearest[0]))}, "
-            f"closer than the {params.safety_distance:g} m safety distance"
+            f"{name} is {dist[0]:.2f} m from {buildings.describe(int(nearest[0]))}, closer than the "
+            f"{params.safety_distance:g} m safety distance plus the {params.tracking_margin:g} m tracking margin"
         )
 
 

@@ -30,8 +30,9 @@ def format_report(result: PlanResult) -> str:
         f"  turning-angle sum    {m.turn_sum_rad:10.3f} rad over {m.turn_count} turn(s)",
         f"  smallest interior    {m.min_interior_angle_deg:10.1f} deg (limit {p.min_turn_angle:g})",
         f"  planning time        {m.planning_time_s:10.3f} s",
-        f"  min clearance        {m.min_clearance_m:10.2f} m to the buildings "
-        f"(exact geometry; safety distance {p.safety_distance:g} m)",
+        f"  min clearance        {m.min_clearance_m:10.2f} m to the buildings (exact geometry): "
+        f"safety {p.safety_distance:g} m + tracking margin {p.tracking_margin:g} m; "
+        f"{m.min_clearance_m - p.safety_distance:.2f} m left for the vehicle's tracking error",
         f"  waypoints            {m.waypoint_count:10d}",
         f"  max altitude         {m.max_altitude_m:10.1f} m (limits {p.min_alt:g}-{p.max_alt:g} m)",
         "",

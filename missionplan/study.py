@@ -59,6 +59,7 @@ def run_case(case: Case) -> dict[str, Any]:
     try:
         result = missionplan.plan(
             scenario_city(case.scenario, case.seed), algo=case.algo, max_range=sc.max_range, seed=case.seed,
+            tracking_margin=0.0,  # the paper's comparison: its 1 m safety distance only
             **dict(case.overrides),
         )  # fmt: skip
     except MissionPlanError as exc:

@@ -58,10 +58,12 @@ class FlightState:
     e: float = 0.0
     n: float = 0.0
     u: float = 0.0
+    vel: tuple[float, float, float] = (0.0, 0.0, 0.0)
     active: bool = False
     index: int = 0  # index into the stored mission
     finished: bool = False
     speed: float = 5.0
+    rtl: bool = False  # flying a commanded or failsafe RTL
 
 
 @dataclass
@@ -90,7 +92,8 @@ class VehicleEmulator:
         speedup: float = 1.0,
         cruise_speed: float = 5.0,
         climb_rate: float = 2.5,
-        rtl_altitude: float = 15.0,
+        max_accel: float | None = None,
+        rtl_altitude: float | None = None,
         signing_key: bytes | None = None,
         sends_home: bool = True,
     ) -> None:
@@ -103,7 +106,19 @@ class VehicleEmulator:
         self.speedup = speedup
         self.cruise_speed = cruise_speed
         self.climb_rate = climb_rate
-        self.rtl_altitude = rtl_altitude
+        # tuned so that a 90° corner at 5 m/s is cut by about what the real SITLs showed
+        self.max_accel = max_accel if max_accel is not None else (8.0 if dialect == "ardupilot" else 10.0)
+        self.flight_step = 0.02  # simulated seconds per integration step
+        # the parameters the autopilots use for this (ArduPilot: centimetres; PX4: metres)
+        self.params: dict[str, float] = (
+            {"RTL_ALT": 1500.0, "WPNAV_RADIUS": 200.0} if dialect == "ardupilot"
+            else {"RTL_RETURN_ALT": 30.0, "NAV_ACC_RAD": 2.0}
+        )  # fmt: skip
+        if rtl_altitude is not None:
+            self.params["RTL_ALT" if dialect == "ardupilot" else "RTL_RETURN_ALT"] = (
+                rtl_altitude * 100.0 if dialect == "ardupilot" else rtl_altitude
+            )
+        self._legs: list[_Leg] = []
         self.frame = LocalFrame(home[0], home[1])
         self.conn: Any = mavutil.mavlink_connection(url, source_system=system_id, source_component=component_id)
         if signing_key is not None:  # then unsigned messages, and those signed with another key, are dropped
@@ -265,6 +280,8 @@ class VehicleEmulator:
             "MISSION_REQUEST": self._on_request,
             "MISSION_CLEAR_ALL": self._on_clear,
             "COMMAND_LONG": self._on_command,
+            "PARAM_REQUEST_READ": self._on_param_read,
+            "PARAM_SET": self._on_param_set,
         }.get(kind)
         if handler is not None:
             handler(msg, src)
@@ -474,6 +491,8 @@ class VehicleEmulator:
             self._send_home()
         elif msg.command == mav.MAV_CMD_MISSION_START:
             result = self._start_flight()
+        elif msg.command == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            result = self._start_rtl()
         else:
             result = mav.MAV_RESULT_UNSUPPORTED
         self._send(self.conn.mav.command_ack_encode(msg.command, result, 0, 0, src[0], src[1]))
@@ -485,16 +504,60 @@ class VehicleEmulator:
         lat, lon, alt = self.home
         return MissionItem(0, int(Frame.GLOBAL), int(Cmd.NAV_WAYPOINT), 0, 1, 0, 0, 0, 0, to_e7(lat), to_e7(lon), alt)
 
-    # ---- flying --------------------------------------------------------------------------
+    # ---- parameters ----------------------------------------------------------------------
+
+    @property
+    def rtl_altitude(self) -> float:
+        """The return altitude RTL climbs to, metres above home, from the dialect's parameter."""
+        if self.dialect == "ardupilot":
+            return self.params["RTL_ALT"] / 100.0  # centimetres
+        return self.params["RTL_RETURN_ALT"]
+
+    def _on_param_read(self, msg: Any, src: tuple[int, int]) -> None:
+        name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode()
+        names = list(self.params)
+        if msg.param_index >= 0 and not name:
+            name = names[msg.param_index] if msg.param_index < len(names) else ""
+        if name in self.params:
+            self._send_param(name)
+
+    def _on_param_set(self, msg: Any, src: tuple[int, int]) -> None:
+        name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode()
+        if name in self.params and math.isfinite(msg.param_value):
+            self.params[name] = float(msg.param_value)
+            self._send_param(name)
+
+    def _send_param(self, name: str) -> None:
+        names = list(self.params)
+        self._send(self.conn.mav.param_value_encode(name.encode(), self.params[name], mav.MAV_PARAM_TYPE_REAL32,
+                                                    len(names), names.index(name)))  # fmt: skip
+
+    # ---- flying ----------------------------------------------------------------------------
+    #
+    # A point mass with a speed and an acceleration limit, steering at its current target. It
+    # turns toward the next waypoint once within the acceptance radius and slows before sharp
+    # corners, so, like a multicopter, it cuts corners: on a 90° zigzag at 5 m/s about 1.0 m
+    # (ArduPilot) and 1.2 m (PX4) inside the planned legs, as real SITLs strayed 1.0 and 1.3 m
+    # (its default accelerations are chosen for that). RTL climbs to the
+    # return-altitude parameter, flies straight home and lands, as both autopilots do.
 
     def _start_flight(self) -> int:
         first = 1 if self.dialect == "ardupilot" else 0
         if len(self.mission) <= first or self.flight.active:
             return int(mav.MAV_RESULT_DENIED)
-        self.flight = replace(FlightState(speed=self.cruise_speed), active=True, index=first)
+        self.flight = FlightState(speed=self.cruise_speed, active=True, index=first)
+        self._legs = self._legs_of(self.flight.index)
         self.track = [(self.sim_time, 0.0, 0.0, 0.0)]
         self.reached = []
         self._send_current()
+        return int(mav.MAV_RESULT_ACCEPTED)
+
+    def _start_rtl(self) -> int:
+        """A failsafe or commanded RTL from wherever the vehicle is."""
+        if not self.flight.active:
+            return int(mav.MAV_RESULT_DENIED)
+        self._legs = self._rtl_legs()
+        self.flight.rtl = True
         return int(mav.MAV_RESULT_ACCEPTED)
 
     def _send_current(self) -> None:
@@ -503,74 +566,139 @@ class VehicleEmulator:
         state = mav.MISSION_STATE_ACTIVE if self.flight.active else mav.MISSION_STATE_COMPLETE
         self._send(self.conn.mav.mission_current_encode(self.flight.index, total, state, 0))
 
-    def _target(self, item: MissionItem) -> tuple[float, float, float]:
+    def _target(self, item: MissionItem) -> tuple[float, float]:
         e, n, _ = self.frame.to_enu([[item.lat, item.lon, 0.0]])[0]
-        return float(e), float(n), float(item.z)
+        return float(e), float(n)
+
+    def _acceptance(self, item: MissionItem) -> float:
+        if item.param2 > 0:
+            return float(item.param2)
+        return self.params["WPNAV_RADIUS"] / 100.0 if self.dialect == "ardupilot" else self.params["NAV_ACC_RAD"]
+
+    def _legs_of(self, index: int) -> list[_Leg]:
+        """The straight pieces the vehicle flies for the mission item at ``index``."""
+        f = self.flight
+        item = self.mission[index]
+        here = (f.e, f.n, f.u)
+        if item.command == Cmd.NAV_TAKEOFF:
+            return [_Leg((here[0], here[1], item.z), 0.05, stop=True, vertical=True)]
+        if item.command == Cmd.NAV_WAYPOINT:
+            e, n = self._target(item)
+            stop = item.param1 > 0 or not self._next_is_waypoint(index)
+            corner = self._corner_speed(index, (e, n, item.z))
+            return [_Leg((e, n, item.z), 0.05 if stop else self._acceptance(item), stop=stop, hold=item.param1,
+                         corner_speed=0.0 if stop else corner)]  # fmt: skip
+        if item.command == Cmd.NAV_LAND:
+            e, n = self._target(item) if (item.x or item.y) else (f.e, f.n)
+            return [_Leg((e, n, here[2]), 0.05, stop=True), _Leg((e, n, 0.0), 0.02, stop=True, vertical=True)]
+        if item.command == Cmd.NAV_RETURN_TO_LAUNCH:
+            return self._rtl_legs()
+        return []
+
+    def _rtl_legs(self) -> list[_Leg]:
+        f = self.flight
+        h = max(f.u, self.rtl_altitude)
+        return [_Leg((f.e, f.n, h), 0.05, stop=True, vertical=True), _Leg((0.0, 0.0, h), 0.05, stop=True),
+                _Leg((0.0, 0.0, 0.0), 0.02, stop=True, vertical=True)]  # fmt: skip
+
+    def _next_is_waypoint(self, index: int) -> bool:
+        for item in self.mission[index + 1 :]:
+            if item.command == Cmd.DO_CHANGE_SPEED:
+                continue
+            return item.command == Cmd.NAV_WAYPOINT
+        return False
+
+    def _corner_speed(self, index: int, at: tuple[float, float, float]) -> float:
+        """Speed through the corner at this waypoint: full on a straight, slower the sharper the turn."""
+        f = self.flight
+        nxt = next((it for it in self.mission[index + 1 :] if it.command == Cmd.NAV_WAYPOINT), None)
+        if nxt is None:
+            return 0.0
+        e, n = self._target(nxt)
+        a = (at[0] - f.e, at[1] - f.n, at[2] - f.u)
+        b = (e - at[0], n - at[1], nxt.z - at[2])
+        na, nb = math.sqrt(sum(x * x for x in a)), math.sqrt(sum(x * x for x in b))
+        if na < 1e-6 or nb < 1e-6:
+            return f.speed
+        cos = sum(x * y for x, y in zip(a, b, strict=True)) / (na * nb)
+        return f.speed * max(0.25, (1.0 + cos) / 2.0)
 
     def _fly(self, dt: float) -> None:
         f = self.flight
         if not f.active or dt <= 0:
             return
-        while f.active and dt > 0:
-            item = self.mission[f.index]
-            dt = self._advance(item, dt)
+        remaining = dt
+        while f.active and remaining > 1e-9:
+            step = min(self.flight_step, remaining)
+            remaining -= step
+            self._integrate(step)
         self.track.append((self.sim_time, f.e, f.n, f.u))
 
-    def _advance(self, item: MissionItem, dt: float) -> float:
-        """Move toward the current item; returns the time left over once it is reached."""
+    def _integrate(self, dt: float) -> None:
         f = self.flight
-        cmd = item.command
-        if cmd == Cmd.DO_CHANGE_SPEED:
-            f.speed = item.param2 if item.param2 > 0 else f.speed
-            return self._next_item(dt)
-        if cmd == Cmd.NAV_TAKEOFF:
-            target = (f.e, f.n, item.z)
-        elif cmd == Cmd.NAV_WAYPOINT:
-            target = self._target(item)
-        elif cmd == Cmd.NAV_LAND:
-            e, n, _ = self._target(item) if (item.x or item.y) else (f.e, f.n, 0.0)
-            target = (e, n, f.u) if math.hypot(e - f.e, n - f.n) > 0.1 else (e, n, 0.0)
-        elif cmd == Cmd.NAV_RETURN_TO_LAUNCH:
-            if f.u < self.rtl_altitude - 0.05 and math.hypot(f.e, f.n) > 0.1:
-                target = (f.e, f.n, self.rtl_altitude)
-            elif math.hypot(f.e, f.n) > 0.1:
-                target = (0.0, 0.0, f.u)
-            else:
-                target = (0.0, 0.0, 0.0)
-        else:
-            return self._next_item(dt)
-        vertical = abs(target[2] - f.u) > 1e-6 and math.hypot(target[0] - f.e, target[1] - f.n) < 1e-6
-        speed = self.climb_rate if vertical else f.speed
-        d = (target[0] - f.e, target[1] - f.n, target[2] - f.u)
+        if not self._legs:
+            self._item_done()
+            return
+        leg = self._legs[0]
+        if leg.holding > 0:
+            leg.holding -= dt
+            if leg.holding <= 0:
+                self._legs.pop(0)
+            return
+        d = (leg.target[0] - f.e, leg.target[1] - f.n, leg.target[2] - f.u)
         dist = math.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
-        step = speed * dt
-        if dist <= step:
-            f.e, f.n, f.u = target
-            dt -= dist / speed if speed > 0 else dt
-            landing = cmd in (Cmd.NAV_LAND, Cmd.NAV_RETURN_TO_LAUNCH)
-            if landing and f.u > 0.0:
-                return dt
-            if cmd == Cmd.NAV_RETURN_TO_LAUNCH and math.hypot(f.e, f.n) > 0.1:
-                return dt
-            return self._next_item(dt)
-        f.e += d[0] / dist * step
-        f.n += d[1] / dist * step
-        f.u += d[2] / dist * step
-        return 0.0
+        if dist <= leg.radius:
+            if leg.stop:  # at rest on the target (on the ground, for a landing)
+                f.vel = (0.0, 0.0, 0.0)
+                f.e, f.n, f.u = leg.target
+            if leg.hold > 0 and leg.holding == 0.0:
+                leg.holding = leg.hold
+                return
+            self._legs.pop(0)
+            return
+        cruise = self.climb_rate if leg.vertical else f.speed
+        braking = math.sqrt(leg.corner_speed**2 + 2 * self.max_accel * max(0.0, dist - leg.radius))
+        speed = min(cruise, max(braking, 0.3))  # never stall short of the target
+        want = tuple(x / dist * speed for x in d)
+        dv = tuple(w - v for w, v in zip(want, f.vel, strict=True))
+        norm = math.sqrt(sum(x * x for x in dv))
+        limit = self.max_accel * dt
+        if norm > limit:
+            dv = tuple(x * limit / norm for x in dv)
+        f.vel = tuple(v + x for v, x in zip(f.vel, dv, strict=True))  # type: ignore[assignment]
+        f.e += f.vel[0] * dt
+        f.n += f.vel[1] * dt
+        f.u = max(0.0, f.u + f.vel[2] * dt)
 
-    def _next_item(self, dt: float) -> float:
+    def _item_done(self) -> None:
         f = self.flight
+        if f.rtl:
+            f.active, f.finished = False, True
+            self._send_current()
+            return
         item = self.mission[f.index]
-        if item.command in (Cmd.NAV_WAYPOINT, Cmd.NAV_TAKEOFF, Cmd.NAV_LAND, Cmd.NAV_RETURN_TO_LAUNCH):
+        if item.command == Cmd.DO_CHANGE_SPEED:
+            f.speed = item.param2 if item.param2 > 0 else f.speed
+        elif item.command in (Cmd.NAV_WAYPOINT, Cmd.NAV_TAKEOFF, Cmd.NAV_LAND, Cmd.NAV_RETURN_TO_LAUNCH):
             self.reached.append(item.seq)
             self._send(self.conn.mav.mission_item_reached_encode(item.seq))
         f.index += 1
         if f.index >= len(self.mission):
-            f.active = False
-            f.finished = True
-            f.index = 0
+            f.active, f.finished, f.index = False, True, 0
+        else:
+            self._legs = self._legs_of(f.index)
         self._send_current()
-        return dt if f.active else 0.0
+
+
+@dataclass
+class _Leg:
+    target: tuple[float, float, float]
+    radius: float  # reached within this many metres
+    stop: bool = False  # come to rest there (else carry the speed into the next leg)
+    hold: float = 0.0  # seconds to hover once there
+    corner_speed: float = 0.0
+    vertical: bool = False
+    holding: float = 0.0
 
 
 def _item_of(msg: Any) -> MissionItem:

@@ -70,7 +70,7 @@ def test_sharp_turn_that_cannot_be_cut_is_kept_and_reported() -> None:
 
 def test_each_constraint_is_named_with_its_figures() -> None:
     path = np.array([[0, 0, 1.0], [150, 0, 130.0], [300, 0, 10.0]])
-    found = violations(path, Limits(max_range_m=200, min_alt_m=2, max_alt_m=120, safety_distance_m=1), 0.4)
+    found = violations(path, Limits(max_range_m=200, min_alt_m=2, max_alt_m=120, clearance_m=1), 0.4)
     text = "\n".join(found)
     assert "over the 200 m flight range" in text
     assert "below the 2 m minimum" in text

@@ -156,3 +156,30 @@ class Link:
                 warn(f"vehicle sent no HOME_POSITION; using its current {msg.get_type()} position as home")
             return Home(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0, msg.get_type())
         raise LinkError("the vehicle reported no home position (HOME_POSITION) nor a GPS position")
+
+    def read_param(self, name: str, timeout: float = 3.0) -> float | None:
+        """A parameter's value (PARAM_REQUEST_READ), or None when the vehicle does not answer."""
+        ts, tc = self.target
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.mav.param_request_read_send(ts, tc, name.encode(), -1)
+            msg = self.recv(["PARAM_VALUE"], min(0.5, max(0.0, deadline - time.monotonic())))
+            if msg is not None and _param_name(msg) == name:
+                return float(msg.param_value)
+        return None
+
+    def set_param(self, name: str, value: float, timeout: float = 3.0) -> float:
+        """Set a parameter (PARAM_SET) and return the value the vehicle reads back."""
+        ts, tc = self.target
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.mav.param_set_send(ts, tc, name.encode(), float(value), mavlink.MAV_PARAM_TYPE_REAL32)
+            msg = self.recv(["PARAM_VALUE"], min(0.5, max(0.0, deadline - time.monotonic())))
+            if msg is not None and _param_name(msg) == name:
+                return float(msg.param_value)
+        raise LinkError(f"the vehicle did not confirm {name} = {value:g} within {timeout:g} s")
+
+
+def _param_name(msg: Any) -> str:
+    name = msg.param_id
+    return (name.decode(errors="replace") if isinstance(name, bytes) else str(name)).rstrip("\x00")
