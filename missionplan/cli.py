@@ -333,6 +333,9 @@ def run_plan(args: argparse.Namespace) -> int:
             code = max(code, _failsafe_rtl_step(args, result, vehicle, doc, quiet, warn))
             if args.upload or args.plan_out or args.waypoints_out:
                 code = max(code, _mission_step(args, result, vehicle, doc, quiet, progress, warn))
+        except MissionPlanError as exc:  # the vehicle link (opened on first use) may fail here
+            _fail(exc, None)
+            code = max(code, exc.exit_code)
         finally:
             if progress:
                 progress.done()

@@ -43,6 +43,10 @@ def test_no_vehicle_exits_5(example_city: Path) -> None:
     proc = run("--geojson", str(example_city), "--upload", url, "--connect-timeout", "1")
     assert proc.returncode == 5
     assert "no vehicle heartbeat" in proc.stderr and "Traceback" not in proc.stderr
+    lat, lon = example_start(example_city)  # with a start the link is opened after planning
+    late = run("--geojson", str(example_city), "--start", f"{lat},{lon},12", "--upload", url, "--connect-timeout", "1")
+    assert late.returncode == 5 and "constraints: OK" in late.stdout
+    assert "no vehicle heartbeat" in late.stderr and "Traceback" not in late.stderr
 
 
 def test_home_is_taken_from_the_vehicle(example_city: Path) -> None:
