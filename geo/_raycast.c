@@ -1,13 +1,15 @@
 /* Segment checks against a voxel occupancy grid (Amanatides & Woo traversal).
  *
- * segments_free(occupancy, shape, origin, resolution, segments) -> bytes
+ * segments_free / segments_reach / segments_blocked(occupancy, shape, origin, resolution, segments) -> bytes
  *   occupancy : C-contiguous uint8 buffer of nx*ny*nz cells, index (ix*ny + iy)*nz + iz, nonzero = blocked
  *   shape     : (nx, ny, nz)
  *   origin    : (x0, y0, z0), the corner of cell (0, 0, 0)
  *   segments  : C-contiguous float64 buffer of M*6 values (ax, ay, az, bx, by, bz)
- * Returns M bytes, 1 where every cell the segment passes through is free and both ends
- * lie inside the grid, 0 otherwise. Every point of the segment lies in one of the visited
- * (closed) cells, so a free answer holds for the whole segment, not only its samples.
+ * Each returns M float64 values: free, 1 where every cell the segment passes through is free
+ * and both ends lie inside the grid, else 0; reach, the fraction of the segment before its
+ * first blocked cell; blocked, the metres of it in blocked cells or off the grid. Every point
+ * of the segment lies in one of the visited (closed) cells, so a free answer holds for the
+ * whole segment, not only its samples.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -110,38 +112,6 @@ static double reach(const uint8_t *occ, Py_ssize_t nx, Py_ssize_t ny, Py_ssize_t
     }
 }
 
-static PyObject *py_segments_reach(PyObject *self, PyObject *args) {
-    Py_buffer occ, seg;
-    Py_ssize_t nx, ny, nz;
-    double ox, oy, oz, res;
-    if (!PyArg_ParseTuple(args, "y*(nnn)(ddd)dy*", &occ, &nx, &ny, &nz, &ox, &oy, &oz, &res, &seg)) return NULL;
-    PyObject *result = NULL;
-    if (nx <= 0 || ny <= 0 || nz <= 0 || occ.len != nx * ny * nz || !(res > 0) ||
-        seg.len % (6 * (Py_ssize_t)sizeof(double)) != 0) {
-        PyErr_SetString(PyExc_ValueError, "occupancy, resolution or segments buffer do not match");
-        goto done;
-    }
-    Py_ssize_t m = seg.len / (6 * (Py_ssize_t)sizeof(double));
-    result = PyBytes_FromStringAndSize(NULL, m * (Py_ssize_t)sizeof(double));
-    if (!result) goto done;
-    double *out = (double *)PyBytes_AS_STRING(result);
-    const double *s = (const double *)seg.buf;
-    const uint8_t *grid = (const uint8_t *)occ.buf;
-    double origin[3] = {ox, oy, oz};
-    for (Py_ssize_t i = 0; i < m; i++) {
-        double a[3], b[3];
-        for (int k = 0; k < 3; k++) {
-            a[k] = (s[6 * i + k] - origin[k]) / res;
-            b[k] = (s[6 * i + 3 + k] - origin[k]) / res;
-        }
-        out[i] = reach(grid, nx, ny, nz, a, b);
-    }
-done:
-    PyBuffer_Release(&occ);
-    PyBuffer_Release(&seg);
-    return result;
-}
-
 /* Length (in cell units) of the part of segment a-b that lies in blocked cells or outside the
  * grid: a smooth measure of how badly a path collides, for optimisers such as PSO. */
 static double blocked_length(const uint8_t *occ, Py_ssize_t nx, Py_ssize_t ny, Py_ssize_t nz, const double *a,
@@ -201,41 +171,17 @@ static double blocked_length(const uint8_t *occ, Py_ssize_t nx, Py_ssize_t ny, P
     return blocked;
 }
 
-static PyObject *py_segments_blocked(PyObject *self, PyObject *args) {
-    Py_buffer occ, seg;
-    Py_ssize_t nx, ny, nz;
-    double ox, oy, oz, res;
-    if (!PyArg_ParseTuple(args, "y*(nnn)(ddd)dy*", &occ, &nx, &ny, &nz, &ox, &oy, &oz, &res, &seg)) return NULL;
-    PyObject *result = NULL;
-    if (nx <= 0 || ny <= 0 || nz <= 0 || occ.len != nx * ny * nz || !(res > 0) ||
-        seg.len % (6 * (Py_ssize_t)sizeof(double)) != 0) {
-        PyErr_SetString(PyExc_ValueError, "occupancy, resolution or segments buffer do not match");
-        goto done;
-    }
-    Py_ssize_t m = seg.len / (6 * (Py_ssize_t)sizeof(double));
-    result = PyBytes_FromStringAndSize(NULL, m * (Py_ssize_t)sizeof(double));
-    if (!result) goto done;
-    double *out = (double *)PyBytes_AS_STRING(result);
-    const double *s = (const double *)seg.buf;
-    const uint8_t *grid = (const uint8_t *)occ.buf;
-    double origin[3] = {ox, oy, oz};
-    Py_BEGIN_ALLOW_THREADS;
-    for (Py_ssize_t i = 0; i < m; i++) {
-        double a[3], b[3];
-        for (int k = 0; k < 3; k++) {
-            a[k] = (s[6 * i + k] - origin[k]) / res;
-            b[k] = (s[6 * i + 3 + k] - origin[k]) / res;
-        }
-        out[i] = blocked_length(grid, nx, ny, nz, a, b) * res;
-    }
-    Py_END_ALLOW_THREADS;
-done:
-    PyBuffer_Release(&occ);
-    PyBuffer_Release(&seg);
-    return result;
+/* The three questions, each answered per segment as a double. */
+typedef double (*Kernel)(const uint8_t *, Py_ssize_t, Py_ssize_t, Py_ssize_t, const double *, const double *);
+
+static double free_kernel(const uint8_t *occ, Py_ssize_t nx, Py_ssize_t ny, Py_ssize_t nz, const double *a,
+                          const double *b) {
+    return (double)segment_free(occ, nx, ny, nz, a, b);
 }
 
-static PyObject *py_segments_free(PyObject *self, PyObject *args) {
+/* Parse (occupancy, shape, origin, resolution, segments), run the kernel on every segment in
+ * cell coordinates, and return M float64 values (times the resolution when they are lengths). */
+static PyObject *run_kernel(PyObject *args, Kernel kernel, int in_metres) {
     Py_buffer occ, seg;
     Py_ssize_t nx, ny, nz;
     double ox, oy, oz, res;
@@ -254,12 +200,13 @@ static PyObject *py_segments_free(PyObject *self, PyObject *args) {
         goto done;
     }
     Py_ssize_t m = seg.len / (6 * (Py_ssize_t)sizeof(double));
-    result = PyBytes_FromStringAndSize(NULL, m);
+    result = PyBytes_FromStringAndSize(NULL, m * (Py_ssize_t)sizeof(double));
     if (!result) goto done;
-    uint8_t *out = (uint8_t *)PyBytes_AS_STRING(result);
+    double *out = (double *)PyBytes_AS_STRING(result);
     const double *s = (const double *)seg.buf;
     const uint8_t *grid = (const uint8_t *)occ.buf;
     double origin[3] = {ox, oy, oz};
+    double scale = in_metres ? res : 1.0;
     Py_BEGIN_ALLOW_THREADS;
     for (Py_ssize_t i = 0; i < m; i++) {
         double a[3], b[3];
@@ -267,7 +214,7 @@ static PyObject *py_segments_free(PyObject *self, PyObject *args) {
             a[k] = (s[6 * i + k] - origin[k]) / res;
             b[k] = (s[6 * i + 3 + k] - origin[k]) / res;
         }
-        out[i] = (uint8_t)segment_free(grid, nx, ny, nz, a, b);
+        out[i] = kernel(grid, nx, ny, nz, a, b) * scale;
     }
     Py_END_ALLOW_THREADS;
 done:
@@ -275,6 +222,10 @@ done:
     PyBuffer_Release(&seg);
     return result;
 }
+
+static PyObject *py_segments_free(PyObject *self, PyObject *args) { return run_kernel(args, free_kernel, 0); }
+static PyObject *py_segments_reach(PyObject *self, PyObject *args) { return run_kernel(args, reach, 0); }
+static PyObject *py_segments_blocked(PyObject *self, PyObject *args) { return run_kernel(args, blocked_length, 1); }
 
 static PyMethodDef methods[] = {
     {"segments_free", py_segments_free, METH_VARARGS, "Which segments pass only through free cells."},

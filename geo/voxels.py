@@ -118,7 +118,8 @@ class VoxelMap:
 
     def segments_free(self, a: npt.ArrayLike, b: npt.ArrayLike) -> BoolArray:
         """For each segment a[i]-b[i]: does it pass only through free cells inside the grid?"""
-        return np.frombuffer(self._traverse("free", a, b), np.uint8).astype(bool)
+        free: BoolArray = np.frombuffer(self._traverse("free", a, b), np.float64) > 0.5
+        return free
 
     def _traverse(self, kind: str, a: npt.ArrayLike, b: npt.ArrayLike) -> bytes:
         pa = np.atleast_2d(np.asarray(a, float))

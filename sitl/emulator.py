@@ -430,48 +430,14 @@ class VehicleEmulator:
         item = self.mission[msg.seq]
         if self.dialect == "ardupilot" and msg.seq == 0:
             item = self._home_item()
-        if msg.get_type() == "MISSION_REQUEST_INT":
-            self._send(
-                self.conn.mav.mission_item_int_encode(
-                    src[0],
-                    src[1],
-                    item.seq,
-                    item.frame,
-                    item.command,
-                    0,
-                    item.autocontinue,
-                    item.param1,
-                    item.param2,
-                    item.param3,
-                    item.param4,
-                    item.x,
-                    item.y,
-                    item.z,
-                    0,
-                )
-            )
-            return
-        if self.dialect == "ardupilot":
+        integer = msg.get_type() == "MISSION_REQUEST_INT"
+        if not integer and self.dialect == "ardupilot":
             self._status("got MISSION_REQUEST; use MISSION_REQUEST_INT!", mav.MAV_SEVERITY_WARNING)
-        self._send(
-            self.conn.mav.mission_item_encode(
-                src[0],
-                src[1],
-                item.seq,
-                item.frame,
-                item.command,
-                0,
-                item.autocontinue,
-                item.param1,
-                item.param2,
-                item.param3,
-                item.param4,
-                item.x / 1e7,
-                item.y / 1e7,
-                item.z,
-                0,
-            )
-        )
+        # a float MISSION_ITEM carries degrees (about 0.2 m lost), MISSION_ITEM_INT degrees x 1e7
+        x, y = (item.x, item.y) if integer else (item.x / 1e7, item.y / 1e7)
+        encode = self.conn.mav.mission_item_int_encode if integer else self.conn.mav.mission_item_encode
+        self._send(encode(src[0], src[1], item.seq, item.frame, item.command, 0, item.autocontinue,
+                          item.param1, item.param2, item.param3, item.param4, x, y, item.z, 0))  # fmt: skip
 
     def _on_clear(self, msg: Any, src: tuple[int, int]) -> None:
         mission_type = int(getattr(msg, "mission_type", 0))
