@@ -240,13 +240,14 @@ def main() -> None:
         )
 
     print("\n== README main command on the example city (whole process, imports included)")
-    cmd = ["missionplan", "--geojson", str(ROOT / "examples" / "city.geojson"), "--algo", "astar", "--quiet"]
-    walls = []
-    for _ in range(5):
-        t0 = time.perf_counter()
-        subprocess.run(cmd, check=True)
-        walls.append(time.perf_counter() - t0)
-    print(f"{' '.join(cmd[:1] + cmd[1:])}: median {statistics.median(walls):.2f} s wall over 5 runs")
+    base = ["missionplan", "--geojson", str(ROOT / "examples" / "city.geojson"), "--algo", "astar", "--quiet"]
+    for cmd in (base, [*base, "--upload", "sitl"]):
+        walls = []
+        for _ in range(5):
+            t0 = time.perf_counter()
+            subprocess.run(cmd, check=True)
+            walls.append(time.perf_counter() - t0)
+        print(f"{' '.join(cmd)}: median {statistics.median(walls):.2f} s wall over 5 runs")
 
 
 if __name__ == "__main__":
