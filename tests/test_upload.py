@@ -248,3 +248,16 @@ def test_home_falls_back_to_the_gps_position_with_a_warning() -> None:
             session.close()
     assert home.source == "GLOBAL_POSITION_INT" and home.lat == pytest.approx(HOME[0], abs=1e-7)
     assert warnings and "no HOME_POSITION" in warnings[0]
+
+
+def test_an_ardupilot_error_is_a_refusal_not_a_busy_wait() -> None:
+    v = Vehicle("ardupilot", Faults(reject_seq=2, reject_result=1))  # MAV_MISSION_ERROR, as for DO_JUMP to 0
+    with v.emulator:
+        session = open_session(v.url, connect_timeout=5)
+        try:
+            started = time.monotonic()
+            with pytest.raises(UploadFailed, match="MAV_MISSION_ERROR"):
+                upload_mission(session, MISSION, home_alt_amsl=HOME[2])
+            assert time.monotonic() - started < 4, "no 5 s busy wait: only PX4's ERROR means busy"
+        finally:
+            session.close()

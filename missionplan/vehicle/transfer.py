@@ -127,11 +127,13 @@ class Quirks:
     transfer going on (ArduPilot), so when the vehicle goes quiet the next items are sent unasked
     too, covering its lost requests instead of waiting for its re-request (250 ms PX4, 1 s
     ArduPilot). ``count_restarts``: a repeated MISSION_COUNT restarts cleanly (ArduPilot), where
-    PX4 would answer busy, so a lost COUNT is repeated quickly.
+    PX4 would answer busy, so a lost COUNT is repeated quickly. ``error_means_busy``: PX4's
+    MAV_MISSION_ERROR says "busy" (wait and retry); elsewhere it is a real refusal.
     """
 
     send_ahead: bool = False
     count_restarts: bool = False
+    error_means_busy: bool = False  # PX4 answers MAV_MISSION_ERROR while another transfer runs
 
 
 SEND_AHEAD = 2  # items sent unasked after the one the vehicle is waiting for
@@ -249,7 +251,8 @@ def upload(
             return outcome
         if msg.type == INVALID_SEQUENCE:
             continue  # ArduPilot: the transfer goes on, it asks again
-        if msg.type == ERROR and (busy_since is None or now - busy_since < settings.busy_wait):
+        busy = quirks.error_means_busy and msg.type == ERROR
+        if busy and (busy_since is None or now - busy_since < settings.busy_wait):
             # PX4 answers MAV_MISSION_ERROR to everything while another (or a stalled) transfer
             # runs, and times that one out 5 s after its last message: stop answering its
             # requests, wait that long, then start again.

@@ -103,7 +103,7 @@ def quirks_for(autopilot: int) -> Quirks:
     if autopilot == Autopilot.ARDUPILOTMEGA:
         return Quirks(send_ahead=True, count_restarts=True)
     if autopilot == Autopilot.PX4:
-        return Quirks(send_ahead=True, count_restarts=False)
+        return Quirks(send_ahead=True, count_restarts=False, error_means_busy=True)
     return Quirks()
 
 
