@@ -129,7 +129,12 @@ def plan_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, help="random seed for RRT* and PSO (runs with a seed repeat exactly)")
     r = p.add_argument_group("RRT* (--algo rrtstar)")
     r.add_argument("--goal-bias", type=_positive, default=d.goal_bias, help="the paper's random choosing rate (0.5)")
-    r.add_argument("--step", type=_positive, metavar="M", help="steering step (default 8 voxels, at least 8 m)")
+    r.add_argument(
+        "--step",
+        type=_positive,
+        metavar="M",
+        help="steering step (default: a tenth of the map diagonal, at least 8 voxels and 8 m)",
+    )
     r.add_argument("--max-iter", type=int, default=d.max_iter, metavar="N")
     r.add_argument("--time-budget", type=_positive, default=d.time_budget, metavar="S", help="default 1 s")
     r.add_argument(

@@ -24,7 +24,7 @@ from geo.voxels import DEFAULT_VOXEL_BUDGET, Region, VoxelMap, build_voxel_map, 
 from missionplan.constraints import Limits, prune, relieve_sharp_turns, shortcut, tighten, violations
 from missionplan.errors import BadInput, Infeasible, NoPath
 from missionplan.metrics import Metrics, compute_metrics
-from missionplan.planners import NoPathFound, Progress, make_planner
+from missionplan.planners import PSO, AStar, NoPathFound, Progress, RRTStar, make_planner
 
 FloatArray = npt.NDArray[np.float64]
 LatLonAlt = Sequence[float]
@@ -46,24 +46,23 @@ class PlanParams:
     meters_per_level: float = 3.0
     default_alt: float = 10.0  # altitude of a start or goal given without one
     margin: float = 60.0  # map extends this far around start and goal (within range and data)
-    heuristic: str = "octile"
     seed: int | None = None
     voxel_budget: int = DEFAULT_VOXEL_BUDGET
-    # RRT*
-    goal_bias: float = 0.5  # the paper's "random choosing rate"
-    step: float | None = None  # steering step, metres; None: 8 cells, at least 8 m
-    max_iter: int = 200_000
-    time_budget: float = 1.0  # seconds
-    informed: bool = True
-    # PSO
-    particles: int = 150
-    iterations: int = 200
-    c1: float = 1.9
-    c2: float = 1.9
-    w_start: float = 0.9
-    w_end: float = 0.4
-    v_max: float = 0.1  # fraction of the map's span
-    waypoints: int = 5  # intermediate waypoints per particle
+    # The planners' own options: their defaults (the paper's values) live with the planners.
+    heuristic: str = AStar.heuristic
+    goal_bias: float = RRTStar.goal_bias  # the paper's "random choosing rate"
+    step: float | None = RRTStar.step  # steering step, metres; None: RRT*'s default for the map
+    max_iter: int = RRTStar.max_iter
+    time_budget: float = RRTStar.time_budget  # seconds
+    informed: bool = RRTStar.informed
+    particles: int = PSO.particles
+    iterations: int = PSO.iterations
+    c1: float = PSO.c1
+    c2: float = PSO.c2
+    w_start: float = PSO.w_start
+    w_end: float = PSO.w_end
+    v_max: float = PSO.v_max  # fraction of the map's span
+    waypoints: int = PSO.waypoints  # intermediate waypoints per particle
 
     def check(self) -> None:
         positive = {"safety distance": self.safety_distance >= 0, "max range": self.max_range > 0}

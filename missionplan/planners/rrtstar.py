@@ -24,7 +24,7 @@ from missionplan.planners.base import FloatArray, NoPathFound, PlannerOutput, Pr
 @dataclass
 class RRTStar:
     goal_bias: float = 0.5
-    step: float | None = None  # metres; None: 8 cells, at least 8 m
+    step: float | None = None  # metres; None: _default_step()
     max_iter: int = 200_000
     time_budget: float = 1.0  # seconds
     informed: bool = True
