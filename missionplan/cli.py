@@ -26,8 +26,9 @@ from missionplan.missionfiles import write_plan, write_waypoints
 from missionplan.pipeline import PlanParams, PlanResult, plan
 from missionplan.planners import ALGORITHMS
 from missionplan.report import format_report, format_upload
+from missionplan.vehicle.connection import VehicleConnection, signing_key
 from missionplan.vehicle.transfer import TransferSettings
-from missionplan.vehicle.upload import AUTOPILOTS, BACKENDS, UploadFailed, UploadReport, open_session, upload_mission
+from missionplan.vehicle.upload import AUTOPILOTS, BACKENDS, UploadFailed, UploadReport, upload_mission
 
 
 class TerminalProgress:
@@ -319,9 +320,9 @@ def run_plan(args: argparse.Namespace) -> int:
     params["w_start"], params["w_end"] = args.inertia
     params["return_home"] = args.end in ("home", "rtl")
     doc: dict[str, Any] = {}
-    with _Vehicle(args, warn) as vehicle:
+    with _connection(args, warn) as vehicle:
         try:
-            start = args.start if args.start is not None or not args.upload else vehicle.home_start(args.geojson)
+            start = args.start if args.start is not None or not args.upload else _home_start(args, vehicle, warn)
             result = plan(args.geojson, start, args.goal, args.algo, progress=progress, **params)
         except MissionPlanError as exc:
             if progress:
@@ -352,7 +353,7 @@ def run_plan(args: argparse.Namespace) -> int:
 def _mission_step(
     args: argparse.Namespace,
     result: PlanResult,
-    vehicle: _Vehicle,
+    vehicle: VehicleConnection,
     doc: dict[str, Any],
     quiet: bool,
     progress: TerminalProgress | None,
@@ -386,6 +387,8 @@ def _mission_step(
     report: UploadReport | None = None
     try:
         session = vehicle.session()
+        if args.start is not None:
+            vehicle.learn_home_alt()
         report = upload_mission(session, mission, autopilot=autopilot, home_alt_amsl=vehicle.home_alt,
                                 settings=settings, progress=_upload_progress(progress))  # fmt: skip
     except UploadFailed as exc:
@@ -409,7 +412,12 @@ GOAL_HOLD_S = 2.0  # a round trip hovers this long at the goal before it turns b
 
 
 def _failsafe_rtl_step(
-    args: argparse.Namespace, result: PlanResult, vehicle: _Vehicle, doc: dict[str, Any], quiet: bool, warn: Any
+    args: argparse.Namespace,
+    result: PlanResult,
+    vehicle: VehicleConnection,
+    doc: dict[str, Any],
+    quiet: bool,
+    warn: Any,
 ) -> int:
     """Would the autopilot's own RTL, started anywhere on the route, hit a building? Say so; fix it if asked."""
     from missionplan.rtl import (
@@ -426,7 +434,7 @@ def _failsafe_rtl_step(
     param: tuple[str, float] | None = RETURN_ALT_PARAM.get(dialect) if dialect else None
     if args.rtl_alt is not None:
         return_alt, source = float(args.rtl_alt), "--rtl-alt"
-    elif dialect is not None and param is not None and vehicle.connected:
+    elif dialect is not None and param is not None and vehicle.has_vehicle:
         value = vehicle.read_param(param[0])
         if value is None:
             return_alt, source = (
@@ -462,10 +470,15 @@ def _failsafe_rtl_step(
 
 
 def _raise_rtl_alt(
-    args: argparse.Namespace, vehicle: _Vehicle, needed: float, ceiling: float, param: tuple[str, float] | None,
-    doc: dict[str, Any], quiet: bool,
-) -> int:  # fmt: skip
-    if param is None or not vehicle.connected:
+    args: argparse.Namespace,
+    vehicle: VehicleConnection,
+    needed: float,
+    ceiling: float,
+    param: tuple[str, float] | None,
+    doc: dict[str, Any],
+    quiet: bool,
+) -> int:
+    if param is None or not vehicle.has_vehicle:
         _fail(BadInput("--set-rtl-alt needs --upload to an ArduPilot or PX4 vehicle"), None)
         return BadInput.exit_code
     target = math.ceil(needed)
@@ -490,127 +503,44 @@ def _upload_progress(progress: TerminalProgress | None) -> Any:
     return lambda what, done, total: progress(f"{what}: {done}/{total} items")
 
 
-class _Vehicle:
-    """The vehicle link for one run, opened when first needed; starts the emulator for ``sitl``."""
+def _connection(args: argparse.Namespace, warn: Any) -> VehicleConnection:
+    def emulator_home() -> tuple[float, float]:
+        if args.start is not None:
+            return args.start[0], args.start[1]
+        start = _load_city(args).start
+        if start is None:
+            raise BadInput("--upload sitl needs a home: give --start or a start Point in the GeoJSON")
+        return start.lat, start.lon
 
-    def __init__(self, args: argparse.Namespace, warn: Any) -> None:
-        self.args = args
-        self.warn = warn
-        self._session: Any = None
-        self._emulator: Any = None
-        self.home_alt = 0.0
-        self.url = args.upload
+    return VehicleConnection(
+        args.upload, backend=args.backend, autopilot=args.autopilot, connect_timeout=args.connect_timeout,
+        settings=TransferSettings(timeout=args.timeout, retries=args.retries),
+        signing_key=signing_key(args.signing_key) if args.signing_key else None, warn=warn,
+        emulator_home=emulator_home,
+    )  # fmt: skip
 
-    def __enter__(self) -> _Vehicle:
-        return self
 
-    def __exit__(self, *exc: object) -> None:
-        if self._session is not None:
-            self._session.close()
-        if self._emulator is not None:
-            self._emulator.stop()
+def _load_city(args: argparse.Namespace) -> Any:
+    from geo import GeoJSONError, HeightRules, load_city
 
-    @property
-    def connected(self) -> bool:
-        return bool(self.url) or self._session is not None
+    try:
+        return load_city(args.geojson, HeightRules(args.meters_per_level, args.default_height))
+    except GeoJSONError as exc:
+        raise BadInput(str(exc)) from None
 
-    def dialect(self) -> str | None:
-        """ardupilot or px4: from the vehicle when there is one, else from --autopilot."""
-        autopilot: int | None = AUTOPILOTS[self.args.autopilot]
-        if autopilot is None and self.connected:
-            autopilot = int(self.session().vehicle.autopilot)
-        return {int(Autopilot.ARDUPILOTMEGA): "ardupilot", int(Autopilot.PX4): "px4"}.get(autopilot or -1)
 
-    def read_param(self, name: str) -> float | None:
-        session = self.session()
-        link = getattr(session, "link", None)
-        return link.read_param(name) if link is not None else None
+def _home_start(args: argparse.Namespace, vehicle: VehicleConnection, warn: Any) -> list[float]:
+    """Plan from the vehicle's home; the start altitude from the file's start point, else the default."""
+    from geo import LocalFrame
 
-    def set_param(self, name: str, value: float) -> float:
-        link = getattr(self.session(), "link", None)
-        if link is None:
-            raise BadInput("--set-rtl-alt works with the pymavlink back end")
-        return float(link.set_param(name, value))
-
-    def session(self) -> Any:
-        if self._session is None:
-            if self.url and self.url.split(":")[0] == "sitl":
-                self._start_emulator()
-            key = _signing_key(self.args.signing_key) if self.args.signing_key else None
-            settings = TransferSettings(timeout=self.args.timeout, retries=self.args.retries)
-            self._session = open_session(self.url, self.args.backend, connect_timeout=self.args.connect_timeout,
-                                         settings=settings, signing_key=key, warn=self.warn)  # fmt: skip
-            if self.args.start is not None:
-                self.home_alt = self._read_home_alt()
-        return self._session
-
-    def _read_home_alt(self) -> float:
-        try:
-            return float(self._session.read_home(3.0).alt_amsl)
-        except MissionPlanError:
-            return 0.0
-
-    def home_start(self, geojson: str) -> list[float]:
-        """Plan from the vehicle's home; the start altitude from the file's start point, else the default."""
-        from geo import GeoJSONError, HeightRules, load_city
-
-        try:
-            city = load_city(geojson, HeightRules(self.args.meters_per_level, self.args.default_height))
-        except GeoJSONError as exc:
-            raise BadInput(str(exc)) from None
-        self._file_start = city.start
-        session = self.session()
-        home = session.read_home(5.0, self.warn)
-        self.home_alt = home.alt_amsl
-        alt = city.start.alt if city.start is not None and city.start.alt is not None else self.args.default_alt
-        self.warn_if_far(city, home)
-        return [home.lat, home.lon, alt]
-
-    def warn_if_far(self, city: Any, home: Any) -> None:
-        if city.start is None:
-            return
-        from geo import LocalFrame
-
+    city = _load_city(args)
+    home = vehicle.read_home(5.0)
+    alt = city.start.alt if city.start is not None and city.start.alt is not None else args.default_alt
+    if city.start is not None:
         e, n, _ = LocalFrame(home.lat, home.lon).to_enu([[city.start.lat, city.start.lon, 0.0]])[0]
         if math.hypot(e, n) > 5.0:
-            self.warn(f"the file's start point is {math.hypot(e, n):.0f} m from the vehicle's home; planning from home")
-
-    def _start_emulator(self) -> None:
-        from geo import GeoJSONError, load_city
-        from sitl.emulator import VehicleEmulator
-
-        dialect = self.url.partition(":")[2] or "px4"
-        if dialect not in ("px4", "ardupilot"):
-            raise BadInput(f"unknown emulator dialect {dialect!r}: use sitl, sitl:px4 or sitl:ardupilot")
-        if self.args.start is not None:
-            lat, lon = self.args.start[0], self.args.start[1]
-        else:
-            try:
-                city = load_city(self.args.geojson)
-            except GeoJSONError as exc:
-                raise BadInput(str(exc)) from None
-            if city.start is None:
-                raise BadInput("--upload sitl needs a home: give --start or a start Point in the GeoJSON")
-            lat, lon = city.start.lat, city.start.lon
-        port = _free_udp_port()
-        self._emulator = VehicleEmulator(f"udpout:127.0.0.1:{port}", dialect, (lat, lon, 0.0)).start()
-        self.url = f"udpin:127.0.0.1:{port}"
-
-
-def _free_udp_port() -> int:
-    import socket
-
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
-
-
-def _signing_key(text: str) -> bytes:
-    import hashlib
-
-    if len(text) == 64 and all(c in "0123456789abcdefABCDEF" for c in text):
-        return bytes.fromhex(text)
-    return hashlib.sha256(text.encode()).digest()
+            warn(f"the file's start point is {math.hypot(e, n):.0f} m from the vehicle's home; planning from home")
+    return [home.lat, home.lon, alt]
 
 
 def run_city(args: argparse.Namespace) -> int:
