@@ -10,7 +10,6 @@ Errors are one line on stderr and an exit code (README): 2 bad input, 3 no path,
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -21,6 +20,7 @@ from typing import Any, TextIO
 from missionplan import __version__
 from missionplan.citygen import DEFAULT_ORIGIN, CitySpec, add_end_points, generate_city
 from missionplan.errors import EXIT_INFEASIBLE, EXIT_OK, BadInput, Infeasible, MissionPlanError
+from missionplan.jsonio import dumps
 from missionplan.mission import END_ACTIONS, Autopilot, MissionError, build_mission
 from missionplan.missionfiles import write_plan, write_waypoints
 from missionplan.pipeline import PlanParams, PlanResult, plan
@@ -574,7 +574,7 @@ def _fail(exc: MissionPlanError, json_target: str | None) -> None:
 
 
 def _write_json(doc: dict[str, Any], target: str, indent: int | None = 2) -> None:
-    text = json.dumps(_finite(doc), indent=indent, allow_nan=False, default=_jsonable)
+    text = dumps(doc, indent)
     if target == "-":
         sys.stdout.write(text + "\n")
         return
@@ -584,23 +584,6 @@ def _write_json(doc: dict[str, Any], target: str, indent: int | None = 2) -> Non
     except OSError as exc:
         print(f"missionplan: error: cannot write {target}: {exc.strerror or exc}", file=sys.stderr)
         raise SystemExit(BadInput.exit_code) from None
-
-
-def _finite(value: Any) -> Any:
-    """JSON has no infinity or NaN: write them as null."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    return value
-
-
-def _jsonable(value: Any) -> Any:
-    if hasattr(value, "tolist"):
-        return value.tolist()
-    raise TypeError(f"cannot write {type(value).__name__} as JSON")
 
 
 if __name__ == "__main__":

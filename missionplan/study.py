@@ -10,7 +10,6 @@ path breaks a constraint, counts as a failure for the success rate and is left o
 from __future__ import annotations
 
 import csv
-import json
 import math
 import statistics
 import time
@@ -20,9 +19,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from missionplan.errors import MissionPlanError
+from missionplan.jsonio import dumps
 from missionplan.scenarios import SCENARIOS, scenario_city
 
 METRICS = ("path_length_m", "turn_sum_rad", "planning_time_s", "min_clearance_m", "waypoint_count",
@@ -245,22 +243,10 @@ def _write_outputs(out: Path, rows: list[dict[str, Any]], summary: list[dict[str
         writer.writeheader()
         writer.writerows(summary)
     doc = {"seconds": seconds, "summary": summary, "verdicts": verdicts, "runs": rows}
-    (out / "results.json").write_text(json.dumps(_finite(doc), indent=1) + "\n")
+    (out / "results.json").write_text(dumps(doc, indent=1) + "\n")
     table = format_table(summary)
     (out / "comparison.md").write_text(
         "# Comparison with the paper\n\n"
         f"Study time {seconds:.0f} s. Means ± standard deviation over the successful seeds.\n\n"
         f"```\n{table}\n```\n\n## The paper's claims\n\n{format_verdicts(verdicts)}\n"
     )
-
-
-def _finite(value: Any) -> Any:
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_finite(v) for v in value]
-    if isinstance(value, np.generic):
-        return _finite(value.item())
-    return value
