@@ -34,6 +34,7 @@ from geo.frame import LocalFrame
 from missionplan.mission import Cmd, Frame, MissionItem, to_e7
 from missionplan.vehicle.link import mavutil  # MAVLink 2, whichever module imported pymavlink first
 from missionplan.vehicle.opaque_id import with_opaque_id
+from missionplan.vehicle.transfer import item_from_message
 
 mav = mavutil.mavlink
 DIALECTS = ("ardupilot", "px4")
@@ -330,7 +331,7 @@ class VehicleEmulator:
             return
         now = time.monotonic()
         up.last_rx = now
-        item = _item_of(msg)
+        item = item_from_message(msg)
         self.received_items.append(item)
         if item.seq != up.expected:
             if self.dialect == "ardupilot":
@@ -665,17 +666,6 @@ class _Leg:
     corner_speed: float = 0.0
     vertical: bool = False
     holding: float = 0.0
-
-
-def _item_of(msg: Any) -> MissionItem:
-    integer = msg.get_type() == "MISSION_ITEM_INT"
-    return MissionItem(
-        seq=int(msg.seq), frame=int(msg.frame), command=int(msg.command), current=int(msg.current),
-        autocontinue=int(msg.autocontinue), param1=float(msg.param1), param2=float(msg.param2),
-        param3=float(msg.param3), param4=float(msg.param4),
-        x=int(msg.x) if integer else to_e7(msg.x), y=int(msg.y) if integer else to_e7(msg.y),
-        z=float(msg.z), mission_type=int(getattr(msg, "mission_type", 0)),
-    )  # fmt: skip
 
 
 def _as_ardupilot_stores(item: MissionItem) -> MissionItem:

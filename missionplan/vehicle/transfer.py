@@ -324,7 +324,7 @@ def download(
         msg = link.recv(["MISSION_ITEM_INT", "MISSION_ITEM"], retry)
         if msg is not None and getattr(msg, "mission_type", 0) == mission_type and 0 <= msg.seq < count:
             if msg.seq not in got:
-                got[msg.seq] = _item_from_message(msg)
+                got[msg.seq] = item_from_message(msg)
                 last_progress = time.monotonic()
                 if progress:
                     progress("download", len(got), count)
@@ -348,7 +348,8 @@ def clear(link: Link, settings: TransferSettings, mission_type: int = 0) -> None
     raise TransferError("the vehicle did not answer MISSION_CLEAR_ALL")
 
 
-def _item_from_message(msg: Any) -> MissionItem:
+def item_from_message(msg: Any) -> MissionItem:
+    """A MISSION_ITEM_INT or (float, degrees) MISSION_ITEM as a MissionItem."""
     integer = msg.get_type() == "MISSION_ITEM_INT"
     return MissionItem(
         seq=int(msg.seq),
