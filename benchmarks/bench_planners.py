@@ -36,14 +36,14 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from bench_astar import city_map  # noqa: E402
 
 from geo.voxels import VoxelMap  # noqa: E402
-from missionplan.constraints import prune, relieve_sharp_turns, shortcut, tighten  # noqa: E402
+from missionplan.constraints import shorten  # noqa: E402
 from missionplan.metrics import path_length  # noqa: E402
 from missionplan.planners import PSO, AStar, NoPathFound, RRTStar  # noqa: E402
 from missionplan.planners.rrtstar import _default_step  # noqa: E402
 
 
 def shared_pruning(path: np.ndarray, space: VoxelMap) -> np.ndarray:
-    return relieve_sharp_turns(tighten(shortcut(prune(path, space), space), space), space, 30.0)
+    return shorten(path, space, 30.0)
 
 
 def ours_rrt(space: VoxelMap, s: np.ndarray, g: np.ndarray, budget: float, seed: int) -> tuple[float, float, bool]:

@@ -127,6 +127,12 @@ def relieve_sharp_turns(path: npt.ArrayLike, space: VoxelMap, min_turn_angle_deg
     return np.array(pts)
 
 
+def shorten(path: npt.ArrayLike, space: VoxelMap, min_turn_angle_deg: float) -> FloatArray:
+    """The shared post-processing every planner's path goes through, in order: line-of-sight
+    pruning, random shortcuts, tightening, then chamfers for corners sharper than the limit."""
+    return relieve_sharp_turns(tighten(shortcut(prune(path, space), space), space), space, min_turn_angle_deg)
+
+
 def violations(path: npt.ArrayLike, limits: Limits, min_clearance_m: float, stops: Sequence[int] = ()) -> list[str]:
     """Every constraint the waypoints break, each as a sentence with the figures.
 

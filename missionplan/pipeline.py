@@ -21,7 +21,7 @@ from geo.frame import LocalFrame
 from geo.geojson import Buildings, City, GeoJSONError, load_city
 from geo.heights import HeightRules
 from geo.voxels import DEFAULT_VOXEL_BUDGET, Region, VoxelMap, build_voxel_map, choose_resolution
-from missionplan.constraints import Limits, prune, relieve_sharp_turns, shortcut, tighten, violations
+from missionplan.constraints import Limits, shorten, violations
 from missionplan.errors import BadInput, Infeasible, NoPath
 from missionplan.metrics import Metrics, compute_metrics
 from missionplan.planners import PSO, AStar, NoPathFound, Progress, RRTStar, make_planner
@@ -257,8 +257,7 @@ def plan(
             raise NoPath(f"no path: {leg}{exc} (map {_describe_region(region)}; a larger --margin may help)") from None
         planning_time += time.perf_counter() - t0
         t0 = time.perf_counter()
-        shortened = tighten(shortcut(prune(output.path, space), space), space)
-        paths.append(relieve_sharp_turns(shortened, space, params.min_turn_angle))
+        paths.append(shorten(output.path, space, params.min_turn_angle))
         timings["prune_s"] = timings.get("prune_s", 0.0) + time.perf_counter() - t0
         raw_paths.append(output.path)
         stats = stats or dict(output.stats)
