@@ -123,11 +123,7 @@ static double blocked_length(const uint8_t *occ, Py_ssize_t nx, Py_ssize_t ny, P
         length += d[k] * d[k];
     }
     length = sqrt(length);
-    if (length == 0.0) {
-        for (int k = 0; k < 3; k++)
-            if (!inside(a[k], n[k])) return 0.0;
-        return 0.0;
-    }
+    if (length == 0.0) return 0.0; /* a point has no length to block */
     /* clip to the grid box (slabs); what lies outside counts as blocked */
     double t0 = 0.0, t1 = 1.0;
     for (int k = 0; k < 3; k++) {

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import pytest
 
+from missionplan.vehicle.connection import free_udp_port
+
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "city.geojson"
 CITIES = Path(os.environ.get("MISSIONPLAN_CITIES", ROOT.parent / "shared" / "data" / "cities"))
@@ -50,14 +52,6 @@ def feature(geometry: dict, **props: object) -> dict:
 
 def collection(*features: dict) -> dict:
     return {"type": "FeatureCollection", "features": list(features)}
-
-
-def free_udp_port() -> int:
-    import socket
-
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
 
 
 @pytest.fixture

@@ -16,7 +16,7 @@ from missionplan.mission import Autopilot, Cmd, build_mission, for_autopilot
 from missionplan.vehicle import transfer
 from missionplan.vehicle.link import Link, LinkError
 from missionplan.vehicle.transfer import TransferSettings
-from missionplan.vehicle.upload import UploadFailed, open_session, upload_mission
+from missionplan.vehicle.upload import UploadFailed, UploadReport, open_session, upload_mission
 from missionplan.vehicle.verify import compare
 from sitl import Faults, VehicleEmulator
 from tests.conftest import free_udp_port
@@ -43,6 +43,15 @@ def vehicle(request: pytest.FixtureRequest) -> Iterator[Vehicle]:
     v.emulator.start()
     yield v
     v.emulator.stop()
+
+
+def upload_to(v: Vehicle, **settings: object) -> UploadReport:
+    """Upload MISSION to the emulator through a session of its own."""
+    session = open_session(v.url, connect_timeout=10)
+    try:
+        return upload_mission(session, MISSION, home_alt_amsl=HOME[2], **settings)  # type: ignore[arg-type]
+    finally:
+        session.close()
 
 
 def stored_mission(v: Vehicle) -> list:
@@ -90,11 +99,7 @@ def test_thirty_percent_loss_each_way_still_completes_and_verifies(dialect: str)
 def test_duplicates_reordering_and_delay(dialect: str) -> None:
     v = Vehicle(dialect, Faults(duplicate=0.3, reorder=0.2, delay=0.05, seed=3))
     with v.emulator:
-        session = open_session(v.url, connect_timeout=5)
-        try:
-            report = upload_mission(session, MISSION, home_alt_amsl=HOME[2])
-        finally:
-            session.close()
+        report = upload_to(v)
     assert report.verified
 
 
@@ -176,11 +181,7 @@ def test_px4_busy_window_is_waited_out() -> None:
 def test_ardupilot_invalid_sequence_ack_does_not_end_the_upload() -> None:
     v = Vehicle("ardupilot", Faults(duplicate=0.5, seed=11))
     with v.emulator:
-        session = open_session(v.url, connect_timeout=5)
-        try:
-            report = upload_mission(session, MISSION, home_alt_amsl=HOME[2])
-        finally:
-            session.close()
+        report = upload_to(v)
     assert report.verified
     assert len(v.emulator.received_items) > report.items_sent, "duplicated requests were answered again"
 

@@ -18,7 +18,6 @@ from missionplan.vehicle.link import Home, LinkError, Vehicle
 from missionplan.vehicle.transfer import ProgressFn, TransferError
 
 _AUTOPILOT = {1: Autopilot.PX4, 2: Autopilot.ARDUPILOTMEGA, 3: Autopilot.GENERIC}
-_MAVSDK_LOGS_SILENCED = False
 
 
 def mavsdk_url(url: str) -> str:
@@ -37,7 +36,6 @@ def mavsdk_url(url: str) -> str:
 
 def silence_mavsdk_logs(forward: Callable[[str], None] | None = None) -> None:
     """MAVSDK prints to the console by default; keep its warnings and errors, through ``forward``."""
-    global _MAVSDK_LOGS_SILENCED
     from mavsdk import LogLevel, log_subscribe
 
     def handler(level: Any, message: str, file: str | None, line: int) -> bool:
@@ -46,7 +44,6 @@ def silence_mavsdk_logs(forward: Callable[[str], None] | None = None) -> None:
         return True
 
     log_subscribe(handler)
-    _MAVSDK_LOGS_SILENCED = True
 
 
 class MavsdkSession:
