@@ -428,7 +428,7 @@ def _failsafe_rtl_step(
         rtl_path,
     )
 
-    buildings = result.city.buildings.projected(result.frame)
+    buildings = result.buildings
     safety = result.params.safety_distance
     dialect = vehicle.dialect()
     param: tuple[str, float] | None = RETURN_ALT_PARAM.get(dialect) if dialect else None

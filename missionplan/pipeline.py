@@ -120,6 +120,7 @@ class PlanResult:
     planner_stats: dict[str, float | int | str]
     map_info: MapInfo
     city: City
+    buildings: Buildings  # the city's buildings in this plan's frame (metres)
     stops: list[int] = field(default_factory=list)  # waypoint indices where the vehicle holds (round trip: the goal)
     timings: dict[str, float] = field(default_factory=dict)
 
@@ -290,6 +291,7 @@ def plan(
         planner_stats=stats,
         map_info=map_info,
         city=city,
+        buildings=buildings,
         stops=stops,
         timings=timings,
     )
