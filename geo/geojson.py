@@ -5,33 +5,31 @@ MultiPolygon footprints (holes and either winding); heights as ``geo.heights`` r
 them. Every feature that is not used is accounted for: non-polygon features are counted,
 rejected ones are listed with their index and reason, repaired ones with what was wrong.
 A file that cannot be used at all raises ``GeoJSONError`` with one clear message.
+Reading the file is ``geo.geojson_read``'s job; making the footprints, all at once, ``geo.footprints``'.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeGuard
 
 import numpy as np
 import numpy.typing as npt
 import shapely
-from shapely.geometry import shape
-from shapely.geometry.base import BaseGeometry
 
+from geo.footprints import POLYGONAL, build_footprints
 from geo.frame import LocalFrame
-from geo.heights import HeightError, HeightRules, vertical_extent
+from geo.geojson_read import GeoJSONError, gc_paused, read_json, too_big
+from geo.heights import HeightError, HeightRules, VerticalExtent, vertical_extent
 
-POLYGONAL = ("Polygon", "MultiPolygon")
+__all__ = ["Buildings", "City", "EndPoint", "GeoJSONError", "LoadReport", "load_city"]
+
 _GEOGRAPHIC_CRS = ("CRS84", "EPSG::4326", "EPSG:4326", "CRS:84")
-
-
-class GeoJSONError(ValueError):
-    """The input cannot be used as a city at all; the message says why."""
+_MULTI_VALUED_EXAMPLES = 10
 
 
 @dataclass(frozen=True)
@@ -52,6 +50,9 @@ class LoadReport:
     rejected: list[tuple[int, str]] = field(default_factory=list)
     repaired: list[tuple[int, str]] = field(default_factory=list)
     height_sources: dict[str, int] = field(default_factory=dict)
+    # buildings with a tag holding several values ("2;4;11"), read as their tallest; the first few as examples
+    multi_valued: int = 0
+    multi_valued_examples: list[tuple[int, str]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -61,6 +62,8 @@ class LoadReport:
             "rejected": [{"feature": i, "reason": r} for i, r in self.rejected],
             "repaired": [{"feature": i, "reason": r} for i, r in self.repaired],
             "height_sources": dict(self.height_sources),
+            "multi_valued": self.multi_valued,
+            "multi_valued_examples": [{"feature": i, "tags": t} for i, t in self.multi_valued_examples],
         }
 
 
@@ -106,33 +109,14 @@ class City:
 def load_city(source: str | os.PathLike[str] | Mapping[str, Any], rules: HeightRules | None = None) -> City:
     """Read a GeoJSON file (path) or an already parsed GeoJSON object (dict)."""
     rules = rules or HeightRules()
-    if isinstance(source, Mapping):
-        return _parse(source, rules, "<dict>")
-    path = Path(source)
-    return _parse(_read_json(path), rules, str(path))
-
-
-def _read_json(path: Path) -> Any:
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise GeoJSONError(f"cannot read {path}: {exc.strerror or exc}") from None
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise GeoJSONError(f"{path} is not UTF-8 text (byte {exc.start}); GeoJSON must be UTF-8") from None
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        where = f"line {exc.lineno}, column {exc.colno}"
-        if not text.strip():
-            raise GeoJSONError(f"{path} is empty, not GeoJSON") from None
-        if exc.pos >= len(text.rstrip()):
-            raise GeoJSONError(
-                f"{path} is not valid JSON: it ends at {where} before the JSON is closed "
-                f"({exc.msg}); the file looks truncated"
-            ) from None
-        raise GeoJSONError(f"{path} is not valid JSON: {exc.msg} at {where}") from None
+    with gc_paused():
+        if isinstance(source, Mapping):
+            return _parse(source, rules, "<dict>")
+        path = Path(source)
+        try:
+            return _parse(read_json(path), rules, str(path))
+        except MemoryError:
+            raise too_big(path) from None
 
 
 def _parse(doc: Any, rules: HeightRules, source: str) -> City:
@@ -142,58 +126,61 @@ def _parse(doc: Any, rules: HeightRules, source: str) -> City:
     features = _features_of(doc, source)
 
     report = LoadReport(features=len(features))
-    geoms: list[BaseGeometry] = []
-    bottoms: list[float] = []
-    tops: list[float] = []
-    indices: list[int] = []
-    names: list[str | None] = []
     ends: dict[str, EndPoint] = {}
-
+    # The polygonal features, their properties and heights (or why not); footprints are made all at once.
+    candidates: list[int] = []
+    geometries: list[Mapping[str, Any]] = []
+    properties: list[Mapping[str, Any]] = []
+    extents: list[VerticalExtent | str] = []
     for index, feature in enumerate(features):
         geometry, props = _geometry_and_properties(feature)
-        gtype = geometry.get("type") if isinstance(geometry, Mapping) else None
+        gtype = geometry.get("type") if _is_mapping(geometry) else None
         if gtype == "Point" and props.get("role") in ("start", "goal"):
             _take_end_point(ends, index, geometry, props, source)
             continue
         if gtype not in POLYGONAL:
             report.skipped_non_polygon += 1
             continue
-        try:
-            footprint = _footprint(geometry, index, report)
-            if _is_underground(props):
-                raise HeightError("underground, no obstacle to flight")
-            extent = vertical_extent(props, rules)
-        except (HeightError, _RejectedFeature) as exc:
-            report.rejected.append((index, str(exc)))
-            continue
-        geoms.append(footprint)
-        bottoms.append(extent.bottom)
-        tops.append(extent.top)
-        indices.append(index)
-        names.append(_name_of(props))
-        report.height_sources[extent.source] = report.height_sources.get(extent.source, 0) + 1
+        candidates.append(index)
+        geometries.append(geometry)
+        properties.append(props)
+        extents.append(_extent(props, rules))
 
-    report.buildings = len(geoms)
-    if not geoms:
+    footprints = build_footprints(geometries)
+    kept: list[int] = []
+    chosen: list[VerticalExtent] = []
+    for k, index in enumerate(candidates):
+        if k in footprints.repaired:
+            report.repaired.append((index, footprints.repaired[k]))
+        extent = extents[k]
+        if k in footprints.rejected or isinstance(extent, str):
+            report.rejected.append((index, footprints.rejected.get(k) or str(extent)))
+            continue
+        kept.append(k)
+        chosen.append(extent)
+        report.height_sources[extent.source] = report.height_sources.get(extent.source, 0) + 1
+        if extent.multi_valued:
+            _count_multi_valued(report, index, properties[k], extent)
+
+    report.buildings = len(kept)
+    if not kept:
         detail = f"{report.features} features"
         if report.rejected:
             first = report.rejected[0]
             detail += f", {len(report.rejected)} rejected (first: feature {first[0]}: {first[1]})"
         raise GeoJSONError(f"{source} has no usable building polygons ({detail})")
 
-    footprints = np.empty(len(geoms), dtype=object)
-    footprints[:] = geoms
-    _check_lonlat(footprints, ends, source)
     buildings = Buildings(
-        footprints=footprints,
-        bottoms=np.asarray(bottoms, float),
-        tops=np.asarray(tops, float),
-        feature_index=np.asarray(indices, np.int64),
-        names=names,
+        footprints=footprints.geoms[kept],
+        bottoms=np.fromiter((e.bottom for e in chosen), float, len(chosen)),
+        tops=np.fromiter((e.top for e in chosen), float, len(chosen)),
+        feature_index=np.asarray(candidates, np.int64)[kept],
+        names=[_name_of(properties[k]) for k in kept],
     )
+    _check_lonlat(buildings.footprints, ends, source)
     return City(
         buildings=buildings,
-        bbox=_covered_bbox(doc, footprints, ends),
+        bbox=_covered_bbox(doc, buildings.footprints, ends),
         start=ends.get("start"),
         goal=ends.get("goal"),
         report=report,
@@ -201,15 +188,29 @@ def _parse(doc: Any, rules: HeightRules, source: str) -> City:
     )
 
 
-class _RejectedFeature(Exception):
-    pass
+def _extent(props: Mapping[str, Any], rules: HeightRules) -> VerticalExtent | str:
+    """The building's vertical extent, or why it has none."""
+    if _is_underground(props):
+        return "underground, no obstacle to flight"
+    try:
+        return vertical_extent(props, rules)
+    except HeightError as exc:
+        return str(exc)
+
+
+def _count_multi_valued(report: LoadReport, index: int, props: Mapping[str, Any], extent: VerticalExtent) -> None:
+    report.multi_valued += 1
+    if len(report.multi_valued_examples) < _MULTI_VALUED_EXAMPLES:
+        tags = ", ".join(f"{tag}={props[tag]!r}" for tag in extent.multi_valued)
+        report.multi_valued_examples.append((index, f"{tags}: top {extent.top:g} m, bottom {extent.bottom:g} m"))
 
 
 def _check_crs(doc: Mapping[str, Any], source: str) -> None:
     crs = doc.get("crs")
     if not isinstance(crs, Mapping):
         return
-    name = str((crs.get("properties") or {}).get("name", ""))
+    props = crs.get("properties")
+    name = str(props.get("name", "")) if _is_mapping(props) else ""
     if name and not any(name.upper().endswith(tag) for tag in _GEOGRAPHIC_CRS):
         raise GeoJSONError(
             f"{source} declares crs {name!r}; GeoJSON must be lon/lat degrees (EPSG:4326): "
@@ -236,38 +237,15 @@ def _features_of(doc: Mapping[str, Any], source: str) -> list[Any]:
 
 
 def _geometry_and_properties(feature: Any) -> tuple[Any, Mapping[str, Any]]:
-    if not isinstance(feature, Mapping):
+    if not _is_mapping(feature):
         return None, {}
     props = feature.get("properties")
-    return feature.get("geometry"), props if isinstance(props, Mapping) else {}
+    return feature.get("geometry"), props if _is_mapping(props) else {}
 
 
-def _footprint(geometry: Mapping[str, Any], index: int, report: LoadReport) -> BaseGeometry:
-    try:
-        geom = shape(geometry)
-    except Exception as exc:  # shapely raises several types for malformed coordinates
-        raise _RejectedFeature(f"malformed {geometry.get('type')} coordinates ({exc})") from None
-    if geom.is_empty:
-        raise _RejectedFeature("empty geometry")
-    if geom.has_z:
-        geom = shapely.force_2d(geom)
-    if not geom.is_valid:
-        why = shapely.is_valid_reason(geom)
-        repaired = _polygonal_part(shapely.make_valid(geom))
-        if repaired.is_empty or repaired.area <= 0:
-            raise _RejectedFeature(f"invalid polygon ({why}) with no area left after repair")
-        report.repaired.append((index, f"invalid polygon ({why}) repaired with make_valid"))
-        geom = repaired
-    if geom.area <= 0:
-        raise _RejectedFeature("polygon with no area")
-    return geom
-
-
-def _polygonal_part(geom: BaseGeometry) -> BaseGeometry:
-    if geom.geom_type in POLYGONAL:
-        return geom
-    parts = [g for g in getattr(geom, "geoms", []) if g.geom_type in POLYGONAL]
-    return shapely.union_all(parts) if parts else shapely.Polygon()
+def _is_mapping(value: Any) -> TypeGuard[Mapping[str, Any]]:
+    # parsed JSON holds plain dicts: skip the slower abstract-class check for them, once per feature counts
+    return type(value) is dict or isinstance(value, Mapping)
 
 
 def _is_underground(props: Mapping[str, Any]) -> bool:
