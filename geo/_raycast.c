@@ -1,8 +1,10 @@
-/* Segment checks against a voxel occupancy grid (Amanatides & Woo traversal).
+/* Segment checks against a 2.5-D column map (Amanatides & Woo traversal).
  *
- * segments_free / segments_reach / segments_blocked(occupancy, shape, origin, resolution, segments) -> bytes
- *   occupancy : C-contiguous uint8 buffer of nx*ny*nz cells, index (ix*ny + iy)*nz + iz, nonzero = blocked
+ * segments_free / segments_reach / segments_blocked(lo, hi, shape, ground, origin, resolution, segments) -> bytes
+ *   lo, hi    : C-contiguous uint16 buffers of nx*ny columns, index ix*ny + iy: cell (ix, iy, iz) is
+ *               blocked when lo <= iz <= hi (an empty column has lo = 65535 > hi) or iz < ground
  *   shape     : (nx, ny, nz)
+ *   ground    : cells below this layer are blocked (the minimum-altitude rule)
  *   origin    : (x0, y0, z0), the corner of cell (0, 0, 0)
  *   segments  : C-contiguous float64 buffer of M*6 values (ax, ay, az, bx, by, bz)
  * Each returns M float64 values: free, 1 where every cell the segment passes through is free
@@ -26,8 +28,18 @@ static double tie_of(const double *a, const double *b) {
 
 static int inside(double u, Py_ssize_t n) { return u >= 0.0 && u < (double)n; }
 
-static int segment_free(const uint8_t *occ, Py_ssize_t nx, Py_ssize_t ny, Py_ssize_t nz, const double *a,
-                        const double *b) {
+typedef struct {
+    const uint16_t *lo, *hi;
+    Py_ssize_t nx, ny, nz, ground;
+} Columns;
+
+static int blocked(const Columns *g, const Py_ssize_t *cell) {
+    Py_ssize_t c = cell[0] * g->ny + cell[1], k = cell[2];
+    return k < g->ground || (g->lo[c] <= k && k <= g->hi[c]);
+}
+
+static int segment_free(const Columns *g, const double *a, const double *b) {
+    Py_ssize_t nx = g->nx, ny = g->ny, nz = g->nz;
     if (!inside(a[0], nx) || !inside(a[1], ny) || !inside(a[2], nz) || !inside(b[0], nx) || !inside(b[1], ny) ||
         !inside(b[2], nz))
         return 0;
@@ -56,7 +68,7 @@ static int segment_free(const uint8_t *occ, Py_ssize_t nx, Py_ssize_t ny, Py_ssi
         budget += last[k] > cell[k] ? last[k] - cell[k] : cell[k] - last[k];
     }
     for (;;) {
-        if (occ[(cell[0] * ny + cell[1]) * nz + cell[2]]) return 0;
+        if (blocked(g, cell)) return 0;
         if (cell[0] == last[0] && cell[1] == last[1] && cell[2] == last[2]) return 1;
         if (--budget < 0) break; /* rounding near a tie: finish by checking the end cell */
         double t = fmin(tmax[0], fmin(tmax[1], tmax[2]));
@@ -72,14 +84,13 @@ static int segment_free(const uint8_t *occ, Py_ssize_t nx, Py_ssize_t ny, Py_ssi
             tmax[k] += tdelta[k];
         }
     }
-    return occ[(last[0] * ny + last[1]) * nz + last[2]] == 0;
+    return !blocked(g, last);
 }
 
 /* How far along a-b (a fraction of its length) one can go before entering a blocked cell or
  * leaving the grid: 1 when the whole segment is free, 0 when a itself is not. */
-static double reach(const uint8_t *occ, Py_ssize_t nx, Py_ssize_t ny, Py_ssize_t nz, const double *a,
-                    const double *b) {
-    Py_ssize_t n[3] = {nx, ny, nz};
+static double reach(const Columns *g, const double *a, const double *b) {
+    Py_ssize_t n[3] = {g->nx, g->ny, g->nz};
     for (int k = 0; k < 3; k++)
         if (!inside(a[k], n[k])) return 0.0;
     const double tie = tie_of(a, b);
@@ -99,7 +110,7 @@ static double reach(const uint8_t *occ, Py_ssize_t nx, Py_ssize_t ny, Py_ssize_t
     }
     double t = 0.0;
     for (;;) {
-        if (occ[(cell[0] * ny + cell[1]) * nz + cell[2]]) return t;
+        if (blocked(g, cell)) return t;
         double next = fmin(tmax[0], fmin(tmax[1], tmax[2]));
         if (next >= 1.0 || (cell[0] == last[0] && cell[1] == last[1] && cell[2] == last[2])) return 1.0;
         t = next;
@@ -114,9 +125,8 @@ static double reach(const uint8_t *occ, Py_ssize_t nx, Py_ssize_t ny, Py_ssize_t
 
 /* Length (in cell units) of the part of segment a-b that lies in blocked cells or outside the
  * grid: a smooth measure of how badly a path collides, for optimisers such as PSO. */
-static double blocked_length(const uint8_t *occ, Py_ssize_t nx, Py_ssize_t ny, Py_ssize_t nz, const double *a,
-                             const double *b) {
-    Py_ssize_t n[3] = {nx, ny, nz};
+static double blocked_length(const Columns *g, const double *a, const double *b) {
+    Py_ssize_t n[3] = {g->nx, g->ny, g->nz};
     double d[3], length = 0.0;
     for (int k = 0; k < 3; k++) {
         d[k] = b[k] - a[k];
@@ -137,7 +147,7 @@ static double blocked_length(const uint8_t *occ, Py_ssize_t nx, Py_ssize_t ny, P
         if (tb < t1) t1 = tb;
     }
     if (t0 >= t1) return length;
-    double blocked = (t0 + (1.0 - t1)) * length;
+    double total = (t0 + (1.0 - t1)) * length;
     Py_ssize_t cell[3], step[3];
     double tmax[3], tdelta[3];
     for (int k = 0; k < 3; k++) {
@@ -156,7 +166,7 @@ static double blocked_length(const uint8_t *occ, Py_ssize_t nx, Py_ssize_t ny, P
     double t = t0;
     for (;;) {
         double next = fmin(t1, fmin(tmax[0], fmin(tmax[1], tmax[2])));
-        if (occ[(cell[0] * ny + cell[1]) * nz + cell[2]]) blocked += (next - t) * length;
+        if (blocked(g, cell)) total += (next - t) * length;
         if (next >= t1) break;
         t = next;
         int k = tmax[0] <= tmax[1] ? (tmax[0] <= tmax[2] ? 0 : 2) : (tmax[1] <= tmax[2] ? 1 : 2);
@@ -164,29 +174,30 @@ static double blocked_length(const uint8_t *occ, Py_ssize_t nx, Py_ssize_t ny, P
         if (cell[k] < 0 || cell[k] >= n[k]) break;
         tmax[k] += tdelta[k];
     }
-    return blocked;
+    return total;
 }
 
 /* The three questions, each answered per segment as a double. */
-typedef double (*Kernel)(const uint8_t *, Py_ssize_t, Py_ssize_t, Py_ssize_t, const double *, const double *);
+typedef double (*Kernel)(const Columns *, const double *, const double *);
 
-static double free_kernel(const uint8_t *occ, Py_ssize_t nx, Py_ssize_t ny, Py_ssize_t nz, const double *a,
-                          const double *b) {
-    return (double)segment_free(occ, nx, ny, nz, a, b);
-}
+static double free_kernel(const Columns *g, const double *a, const double *b) { return (double)segment_free(g, a, b); }
 
-/* Parse (occupancy, shape, origin, resolution, segments), run the kernel on every segment in
+/* Parse (lo, hi, shape, ground, origin, resolution, segments), run the kernel on every segment in
  * cell coordinates, and return M float64 values (times the resolution when they are lengths). */
 static PyObject *run_kernel(PyObject *args, Kernel kernel, int in_metres) {
-    Py_buffer occ, seg;
-    Py_ssize_t nx, ny, nz;
+    Py_buffer lo, hi, seg;
+    Columns g;
     double ox, oy, oz, res;
-    if (!PyArg_ParseTuple(args, "y*(nnn)(ddd)dy*", &occ, &nx, &ny, &nz, &ox, &oy, &oz, &res, &seg)) return NULL;
+    if (!PyArg_ParseTuple(args, "y*y*(nnn)n(ddd)dy*", &lo, &hi, &g.nx, &g.ny, &g.nz, &g.ground, &ox, &oy, &oz, &res,
+                          &seg))
+        return NULL;
     PyObject *result = NULL;
-    if (nx <= 0 || ny <= 0 || nz <= 0 || occ.len != nx * ny * nz) {
-        PyErr_SetString(PyExc_ValueError, "occupancy buffer does not match shape");
+    Py_ssize_t columns = g.nx * g.ny * (Py_ssize_t)sizeof(uint16_t);
+    if (g.nx <= 0 || g.ny <= 0 || g.nz <= 0 || lo.len != columns || hi.len != columns) {
+        PyErr_SetString(PyExc_ValueError, "column buffers do not match shape");
         goto done;
     }
+    g.lo = (const uint16_t *)lo.buf, g.hi = (const uint16_t *)hi.buf;
     if (!(res > 0)) {
         PyErr_SetString(PyExc_ValueError, "resolution must be positive");
         goto done;
@@ -200,7 +211,6 @@ static PyObject *run_kernel(PyObject *args, Kernel kernel, int in_metres) {
     if (!result) goto done;
     double *out = (double *)PyBytes_AS_STRING(result);
     const double *s = (const double *)seg.buf;
-    const uint8_t *grid = (const uint8_t *)occ.buf;
     double origin[3] = {ox, oy, oz};
     double scale = in_metres ? res : 1.0;
     Py_BEGIN_ALLOW_THREADS;
@@ -210,11 +220,12 @@ static PyObject *run_kernel(PyObject *args, Kernel kernel, int in_metres) {
             a[k] = (s[6 * i + k] - origin[k]) / res;
             b[k] = (s[6 * i + 3 + k] - origin[k]) / res;
         }
-        out[i] = kernel(grid, nx, ny, nz, a, b) * scale;
+        out[i] = kernel(&g, a, b) * scale;
     }
     Py_END_ALLOW_THREADS;
 done:
-    PyBuffer_Release(&occ);
+    PyBuffer_Release(&lo);
+    PyBuffer_Release(&hi);
     PyBuffer_Release(&seg);
     return result;
 }

@@ -1,14 +1,21 @@
-"""The voxel occupancy map that planners search, inflated conservatively by the safety distance.
+"""The voxel map that planners search: a 2.5-D column map, inflated conservatively by the safety distance.
+
+Buildings are prisms (footprint x [bottom, top]), so each column (i, j) of the grid stores one
+blocked interval of cell indices, ``lo[i, j] <= k <= hi[i, j]``, in two uint16 arrays: 4 bytes
+a column whatever the height, which lets city-scale maps use metre cells. Cells below the
+``ground`` layer (the ``min_alt`` rule) are blocked too; outside the grid counts as blocked.
 
 A cell is free only when its whole closed box is farther than the safety distance from
-every building solid (footprint x [bottom, top]). The distance between a box and a
-prism splits into a horizontal and a vertical part, d^2 = d_xy^2 + d_z^2, so each
-column needs one exact 2D distance (shapely) and then a z-interval. Because every point
-of a segment lies in some cell that the traversal visits, a segment that the map calls
-free keeps the safety distance everywhere, whatever the resolution; and a diagonal
-step between two free neighbours is safe too, since it stays inside their two boxes.
+every building solid. The distance between a box and a prism splits into a horizontal and
+a vertical part, d^2 = d_xy^2 + d_z^2, so each column needs one exact 2D distance (square to
+footprint, computed in C by ``geo._raster``) and then a z-interval. Because every point of a
+segment lies in some cell that the traversal visits, a segment that the map calls free keeps
+the safety distance everywhere, whatever the resolution; and a diagonal step between two
+free neighbours is safe too, since it stays inside their two boxes.
 
-Cells below ``min_alt`` are blocked (the ground rule); the grid stops at ``max_alt``.
+Where several building parts reach one column (a sky bridge over a street, a part lifted on
+``min_height`` above another) the column keeps the hull of their intervals: never unsafe,
+but the gap under a bridge is lost, and a single bridge over open ground is still free below.
 """
 
 from __future__ import annotations
@@ -20,15 +27,21 @@ import numpy as np
 import numpy.typing as npt
 import shapely
 
-from geo import _raycast  # type: ignore[attr-defined]
+from geo import _raster, _raycast  # type: ignore[attr-defined]
 from geo.geojson import Buildings
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
+ColumnArray = npt.NDArray[np.uint16]
 
 RESOLUTION_STEPS = (1.0, 2.0, 4.0, 5.0, 8.0, 10.0)
-DEFAULT_VOXEL_BUDGET = 16_000_000  # about 16 MB of occupancy and 0.2 GB of A* state
+DEFAULT_COLUMN_BUDGET = 64_000_000  # 256 MB of column bounds: 16 km x 16 km at 2 m (a 20 km diagonal route)
+FINE_VOXEL_BUDGET = 64_000_000  # finer than 2 m only while the grid has no more voxels than this
+EMPTY = 65535  # lo of a column with nothing blocked (its hi is 0)
+MAX_LAYERS = EMPTY - 1  # nz must stay below EMPTY so that every cell index differs from it
+MAX_COLUMNS = 1 << 28  # 1 GiB of column bounds, refused beyond: 16 km x 16 km at 1 m
+MAX_DENSE_BYTES = 512 << 20  # the most that ``occupied`` will materialise
 
 
 @dataclass(frozen=True)
@@ -66,29 +79,148 @@ class Region:
         )
 
 
-def choose_resolution(region: Region, max_alt: float, budget: int = DEFAULT_VOXEL_BUDGET) -> float:
-    """The finest standard resolution whose grid over the region stays within the voxel budget."""
+def grid_shape(region: Region, max_alt: float, resolution: float) -> tuple[int, int, int]:
+    """(nx, ny, nz) of the grid over ``region`` up to ``max_alt`` at ``resolution``."""
+    r = float(resolution)
+    return max(1, math.ceil(region.width / r)), max(1, math.ceil(region.height / r)), math.floor(max_alt / r + 1e-9)
+
+
+def _fits(shape: tuple[int, int, int], columns: int) -> bool:
+    return shape[0] * shape[1] <= columns and shape[2] <= MAX_LAYERS
+
+
+def choose_resolution(
+    region: Region, max_alt: float, budget: int = DEFAULT_COLUMN_BUDGET, fine_voxels: int = FINE_VOXEL_BUDGET
+) -> float:
+    """The finest standard resolution whose map over the region stays within the column budget, and
+    whose grid, below 2 m, stays within ``fine_voxels`` (a search's effort grows with the voxels it
+    could visit: 1 m costs A* about eight times 2 m). So 2 m reaches any route the budget allows."""
     for r in RESOLUTION_STEPS:
-        if math.ceil(region.width / r) * math.ceil(region.height / r) * math.floor(max_alt / r) <= budget:
+        shape = grid_shape(region, max_alt, r)
+        if r < 2.0 and shape[0] * shape[1] * shape[2] > fine_voxels:
+            continue
+        if _fits(shape, budget):
             return r
     return RESOLUTION_STEPS[-1]
 
 
+def _finest_fitting(region: Region, max_alt: float) -> float:
+    """The finest resolution, to two significant figures, whose map stays within the hard limits."""
+    r = max(math.sqrt(max(region.width * region.height, 0.0) / MAX_COLUMNS), max_alt / MAX_LAYERS, 1e-6)
+    step = 10.0 ** (math.floor(math.log10(r)) - 1)
+    r = math.ceil(r / step) * step
+    while not _fits(grid_shape(region, max_alt, r), MAX_COLUMNS):
+        r += step
+    return float(f"{r:.3g}")
+
+
+def _gib(n_bytes: int) -> str:
+    return f"{n_bytes / 2**30:,.1f} GiB" if n_bytes >= 2**30 else f"{n_bytes / 2**20:,.0f} MiB"
+
+
+def _check_fits(region: Region, max_alt: float, r: float, shape: tuple[int, int, int]) -> None:
+    if _fits(shape, MAX_COLUMNS):
+        return
+    columns = shape[0] * shape[1]
+    raise ValueError(
+        f"a {r:g} m map over {region.width:g} m x {region.height:g} m up to {max_alt:g} m would need "
+        f"{columns:,} columns ({_gib(4 * columns)} of column bounds) of {shape[2]:,} layers; "
+        f"the limits are {MAX_COLUMNS:,} columns ({_gib(4 * MAX_COLUMNS)}) and {MAX_LAYERS:,} layers: "
+        f"a resolution of {_finest_fitting(region, max_alt):g} m or coarser fits"
+    )
+
+
 @dataclass
 class VoxelMap:
-    """Occupancy on a regular grid in the local ENU frame; the planners' whole view of the world."""
+    """Blocked intervals on a column grid in the local ENU frame; the planners' whole view of the world.
 
-    occupied: npt.NDArray[np.uint8]  # (nx, ny, nz), C order, 1 = blocked
+    Cell (i, j, k) is blocked iff ``k < ground`` or ``lo[i, j] <= k <= hi[i, j]``; a column with
+    nothing blocked has ``lo = EMPTY`` (65535) and ``hi = 0``.
+    """
+
+    lo: ColumnArray  # (nx, ny), C order: lowest blocked cell of the column, EMPTY when none
+    hi: ColumnArray  # (nx, ny): highest blocked cell (inclusive), 0 when empty
+    nz: int
+    ground: int  # cells with k < ground are blocked
     origin: FloatArray  # ENU of the low corner of cell (0, 0, 0)
     resolution: float
     safety_distance: float
     min_alt: float
     max_alt: float
 
+    def __post_init__(self) -> None:
+        for name in ("lo", "hi"):
+            a = getattr(self, name)
+            if not (isinstance(a, np.ndarray) and a.dtype == np.uint16 and a.ndim == 2 and a.flags.c_contiguous):
+                raise ValueError(f"VoxelMap.{name} must be a C-contiguous 2-D uint16 array")
+        if self.lo.shape != self.hi.shape:
+            raise ValueError(f"VoxelMap.lo {self.lo.shape} and hi {self.hi.shape} differ in shape")
+        if not 1 <= self.nz <= MAX_LAYERS or not 0 <= self.ground <= self.nz:
+            raise ValueError(
+                f"need 1 <= nz <= {MAX_LAYERS} and 0 <= ground <= nz, got nz={self.nz}, ground={self.ground}"
+            )
+        self.nz, self.ground = int(self.nz), int(self.ground)
+        self.origin = np.asarray(self.origin, np.float64).reshape(3)
+
+    @classmethod
+    def empty(
+        cls,
+        shape: tuple[int, int, int],
+        origin: npt.ArrayLike,
+        resolution: float,
+        safety_distance: float,
+        min_alt: float,
+        max_alt: float,
+    ) -> VoxelMap:
+        """A map with nothing blocked but the ground rule (for tests and synthetic worlds)."""
+        nx, ny, nz = shape
+        ground = min(nz, max(0, math.ceil(min_alt / resolution - 1e-9)))
+        lo = np.full((nx, ny), EMPTY, np.uint16)
+        origin_array = np.asarray(origin, np.float64)
+        return cls(
+            lo, np.zeros((nx, ny), np.uint16), nz, ground, origin_array, resolution, safety_distance, min_alt, max_alt
+        )
+
+    def block(self, i0: int, i1: int, j0: int, j1: int, k0: int, k1: int) -> None:
+        """Block cells i0 <= i < i1, j0 <= j < j1, k0 <= k < k1 (clipped to the grid), hull-merged."""
+        nx, ny, nz = self.shape
+        i0, i1, j0, j1 = max(i0, 0), min(i1, nx), max(j0, 0), min(j1, ny)
+        k0, k1 = max(k0, 0), min(k1, nz)
+        if i0 >= i1 or j0 >= j1 or k0 >= k1:
+            return
+        lo, hi = self.lo[i0:i1, j0:j1], self.hi[i0:i1, j0:j1]
+        np.minimum(lo, k0, out=lo)
+        np.maximum(hi, k1 - 1, out=hi)
+
     @property
     def shape(self) -> tuple[int, int, int]:
-        nx, ny, nz = self.occupied.shape
-        return int(nx), int(ny), int(nz)
+        nx, ny = self.lo.shape
+        return int(nx), int(ny), self.nz
+
+    @property
+    def occupied(self) -> npt.NDArray[np.uint8]:
+        """The dense (nx, ny, nz) grid, 1 = blocked, read-only: a view for tests and small maps."""
+        nx, ny, nz = self.shape
+        if nx * ny * nz > MAX_DENSE_BYTES:
+            raise ValueError(
+                f"the dense grid of this {nx} x {ny} x {nz} map would take {_gib(nx * ny * nz)}, "
+                f"over the {_gib(MAX_DENSE_BYTES)} that VoxelMap.occupied materialises; use lo/hi instead"
+            )
+        k = np.arange(nz, dtype=np.uint16)
+        dense = np.less_equal(self.lo[:, :, None], k)
+        dense &= self.hi[:, :, None] >= k
+        dense[:, :, : self.ground] = True
+        out = dense.view(np.uint8)
+        out.flags.writeable = False  # writes would be lost: block cells with block() instead
+        return out
+
+    def free_volume(self) -> float:
+        """Cubic metres of free cells: the count of (occupied == 0) times r^3, from the columns."""
+        nx, ny, nz = self.shape
+        first = np.maximum(self.lo, self.ground).astype(np.int32)
+        last = np.minimum(self.hi, nz - 1).astype(np.int32)
+        blocked = int(np.maximum(last + 1 - first, 0).sum())  # an empty column gives a negative span
+        return float(nx * ny * (nz - self.ground) - blocked) * self.resolution**3
 
     @property
     def bounds(self) -> tuple[FloatArray, FloatArray]:
@@ -112,8 +244,8 @@ class VoxelMap:
         cells = self.cell_of(points)
         inside = np.all((cells >= 0) & (cells < np.asarray(self.shape)), axis=1)
         free = np.zeros(len(cells), bool)
-        c = cells[inside]
-        free[inside] = self.occupied[c[:, 0], c[:, 1], c[:, 2]] == 0
+        i, j, k = cells[inside].T
+        free[inside] = (k >= self.ground) & ((k < self.lo[i, j]) | (k > self.hi[i, j]))
         return free
 
     def segments_free(self, a: npt.ArrayLike, b: npt.ArrayLike) -> BoolArray:
@@ -126,9 +258,8 @@ class VoxelMap:
         pb = np.atleast_2d(np.asarray(b, float))
         segments = np.ascontiguousarray(np.hstack([np.broadcast_to(pa, pb.shape), pb]), dtype=np.float64)
         traverse = getattr(_raycast, f"segments_{kind}")
-        raw: bytes = traverse(
-            self.occupied, self.shape, tuple(float(v) for v in self.origin), self.resolution, segments
-        )
+        origin = tuple(float(v) for v in self.origin)
+        raw: bytes = traverse(self.lo, self.hi, self.shape, self.ground, origin, self.resolution, segments)
         return raw
 
     def segments_blocked(self, a: npt.ArrayLike, b: npt.ArrayLike) -> FloatArray:
@@ -156,77 +287,72 @@ def build_voxel_map(
     max_alt: float,
 ) -> VoxelMap:
     """Rasterise projected buildings (footprints in metres) over ``region`` up to ``max_alt``."""
-    if resolution <= 0:
+    if not resolution > 0:
         raise ValueError("resolution must be positive")
-    if safety_distance < 0:
+    if not safety_distance >= 0:
         raise ValueError("safety distance must not be negative")
     r = float(resolution)
-    nx = max(1, math.ceil(region.width / r))
-    ny = max(1, math.ceil(region.height / r))
-    nz = math.floor(max_alt / r + 1e-9)
-    if nz < 1:
+    shape = grid_shape(region, max_alt, r)
+    if shape[2] < 1:
         raise ValueError(f"max altitude {max_alt} m is below one cell of {r} m")
-    occupied = np.zeros((nx, ny, nz), np.uint8)
+    _check_fits(region, max_alt, r, shape)
+    nx, ny, nz = shape
+    lo = np.full((nx, ny), EMPTY, np.uint16)
+    hi = np.zeros((nx, ny), np.uint16)
     origin = np.array([region.xmin, region.ymin, 0.0])
     # a micrometre more than asked: the traversal may clip a cell corner by 1e-9 cells (_raycast.c)
     d = float(safety_distance) + 1e-6
+    extent = Region(region.xmin, region.ymin, region.xmin + nx * r, region.ymin + ny * r)
+    coords, ring_start, part_ring, bottoms, tops = _polygon_arrays(buildings, extent, d)
+    _raster.rasterise(lo, hi, shape, (region.xmin, region.ymin), r, d, coords, ring_start, part_ring, bottoms, tops)
+    ground = min(nz, max(0, math.ceil(min_alt / r - 1e-9)))
+    return VoxelMap(lo, hi, nz, ground, origin, r, float(safety_distance), float(min_alt), float(max_alt))
 
-    bounds = shapely.bounds(buildings.footprints)
-    near = (
-        (bounds[:, 2] >= region.xmin - d)
-        & (bounds[:, 0] <= region.xmin + nx * r + d)
-        & (bounds[:, 3] >= region.ymin - d)
-        & (bounds[:, 1] <= region.ymin + ny * r + d)
+
+def _polygon_arrays(
+    buildings: Buildings, extent: Region, d: float
+) -> tuple[FloatArray, IntArray, IntArray, FloatArray, FloatArray]:
+    """Flat arrays of the polygons within d of ``extent``, for ``_raster.rasterise``.
+
+    Returns the (x, y) vertices of every ring, each ring's first vertex (plus the end), each
+    polygon's first ring (plus the end), and each polygon's bottom and top. A MultiPolygon's
+    parts become separate polygons with its heights: the same columns, since the interval of
+    the nearest part contains the others'. Only polygons with holes are split into rings
+    (shapely clones what it splits, which costs more than the rasterising).
+    """
+    bounds = shapely.bounds(buildings.footprints).reshape(-1, 4)
+    near = np.flatnonzero(
+        (bounds[:, 2] >= extent.xmin - d)
+        & (bounds[:, 0] <= extent.xmax + d)
+        & (bounds[:, 3] >= extent.ymin - d)
+        & (bounds[:, 1] <= extent.ymax + d)
     )
-    ks = np.arange(nz)
-    for i in np.flatnonzero(near):
-        _stamp_building(
-            occupied, origin, r, d, ks, buildings.footprints[i], bounds[i], buildings.bottoms[i], buildings.tops[i]
-        )
+    geoms = buildings.footprints[near]
+    single = shapely.get_type_id(geoms) == shapely.GeometryType.POLYGON
+    pieces, piece_of = shapely.get_parts(geoms[~single], return_index=True)
+    keep = shapely.get_type_id(pieces) == shapely.GeometryType.POLYGON
+    parts = np.concatenate([geoms[single], pieces[keep]])
+    building = np.concatenate([near[single], near[~single][piece_of[keep]]])
 
-    ground_cells = math.ceil(min_alt / r - 1e-9)
-    occupied[:, :, : max(0, ground_cells)] = 1
-    return VoxelMap(occupied, origin, r, float(safety_distance), float(min_alt), float(max_alt))
+    holes = shapely.get_num_interior_rings(parts)
+    part_ring = np.zeros(len(parts) + 1, np.int64)
+    np.cumsum(holes + 1, out=part_ring[1:])
+    ring_count = np.zeros(part_ring[-1], np.int64)
+    ring_count[part_ring[:-1]] = shapely.get_num_coordinates(parts)  # right for polygons without holes
+    holed = np.flatnonzero(holes > 0)
+    if len(holed):
+        rings = shapely.get_rings(parts[holed])  # exterior, then holes, polygon by polygon
+        n = holes[holed] + 1
+        shift = np.repeat(part_ring[holed] - (np.cumsum(n) - n), n)  # from an index in rings to one in ring_count
+        ring_count[shift + np.arange(len(rings))] = shapely.get_num_coordinates(rings)
+    ring_start = np.zeros(len(ring_count) + 1, np.int64)
+    np.cumsum(ring_count, out=ring_start[1:])
 
-
-def _stamp_building(
-    occupied: npt.NDArray[np.uint8],
-    origin: FloatArray,
-    r: float,
-    d: float,
-    ks: IntArray,
-    footprint: shapely.Geometry,
-    bbox: FloatArray,
-    bottom: float,
-    top: float,
-) -> None:
-    nx, ny, _nz = occupied.shape
-    i0 = max(0, math.floor((bbox[0] - d - origin[0]) / r))
-    i1 = min(nx - 1, math.floor((bbox[2] + d - origin[0]) / r))
-    j0 = max(0, math.floor((bbox[1] - d - origin[1]) / r))
-    j1 = min(ny - 1, math.floor((bbox[3] + d - origin[1]) / r))
-    if i0 > i1 or j0 > j1:
-        return
-    grid_i, grid_j = np.meshgrid(np.arange(i0, i1 + 1), np.arange(j0, j1 + 1), indexing="ij")
-    ii, jj = grid_i.ravel(), grid_j.ravel()
-    x0 = origin[0] + ii * r
-    y0 = origin[1] + jj * r
-
-    # Exact distance from each column's square to the footprint; a centre inside means 0.
-    shapely.prepare(footprint)
-    dxy = np.zeros(len(ii))
-    outside = ~shapely.intersects_xy(footprint, x0 + r / 2, y0 + r / 2)
-    if outside.any():
-        boxes = shapely.box(x0[outside], y0[outside], x0[outside] + r, y0[outside] + r)
-        dxy[outside] = shapely.distance(boxes, footprint)
-    hit = dxy <= d
-    if not hit.any():
-        return
-    ii, jj, dxy = ii[hit], jj[hit], dxy[hit]
-
-    # Vertical reach left for each column: boxes within sqrt(d^2 - dxy^2) of [bottom, top].
-    reach = np.sqrt(np.maximum(d * d - dxy * dxy, 0.0))
-    k_lo = np.ceil((bottom - reach) / r - 1.0 - 1e-9)
-    k_hi = np.floor((top + reach) / r + 1e-9)
-    in_range = (ks[None, :] >= k_lo[:, None]) & (ks[None, :] <= k_hi[:, None])
-    occupied[ii, jj] |= in_range.astype(np.uint8)
+    coords = np.ascontiguousarray(shapely.get_coordinates(parts), np.float64)
+    bottoms = np.ascontiguousarray(buildings.bottoms[building], np.float64)
+    tops = np.ascontiguousarray(buildings.tops[building], np.float64)
+    if len(coords) != ring_start[-1]:
+        raise ValueError("building footprints have rings that shapely did not count")
+    if not (np.isfinite(coords).all() and np.isfinite(bottoms).all() and np.isfinite(tops).all()):
+        raise ValueError("building footprints and heights must be finite numbers")
+    return coords, ring_start, part_ring, bottoms, tops

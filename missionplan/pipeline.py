@@ -20,7 +20,7 @@ from geo.clearance import Clearance, path_clearance, point_clearance
 from geo.frame import LocalFrame
 from geo.geojson import Buildings, City, GeoJSONError, load_city
 from geo.heights import HeightRules
-from geo.voxels import DEFAULT_VOXEL_BUDGET, Region, VoxelMap, build_voxel_map, choose_resolution
+from geo.voxels import DEFAULT_COLUMN_BUDGET, Region, VoxelMap, build_voxel_map, choose_resolution
 from missionplan.constraints import Limits, shorten, violations
 from missionplan.errors import BadInput, Infeasible, NoPath
 from missionplan.metrics import Metrics, compute_metrics
@@ -47,7 +47,7 @@ class PlanParams:
     default_alt: float = 10.0  # altitude of a start or goal given without one
     margin: float = 60.0  # map extends this far around start and goal (within range and data)
     seed: int | None = None
-    voxel_budget: int = DEFAULT_VOXEL_BUDGET
+    column_budget: int = DEFAULT_COLUMN_BUDGET  # the map's (nx * ny): 4 bytes a column
     # The planners' own options: their defaults (the paper's values) live with the planners.
     heuristic: str = AStar.heuristic
     goal_bias: float = RRTStar.goal_bias  # the paper's "random choosing rate"
@@ -123,6 +123,7 @@ class PlanResult:
     buildings: Buildings  # the city's buildings in this plan's frame (metres)
     stops: list[int] = field(default_factory=list)  # waypoint indices where the vehicle holds (round trip: the goal)
     timings: dict[str, float] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)  # things the operator should know, e.g. the data's edge
 
     @property
     def ok(self) -> bool:
@@ -161,6 +162,7 @@ class PlanResult:
                 "left_for_tracking_m": round(self.clearance.distance - self.params.safety_distance, 6),
             },
             "stops": list(self.stops),
+            "warnings": list(self.warnings),
             "planner": dict(self.planner_stats),
             "map": {
                 "resolution_m": self.map_info.resolution,
@@ -219,8 +221,9 @@ def plan(
     timings["load_s"] = time.perf_counter() - t0
 
     covered = _covered_region(city, frame)
+    warnings: list[str] = []
     for name, p in (("start", s), ("goal", g)):
-        _check_end_point(name, p, covered, buildings, params)
+        _check_end_point(name, p, covered, buildings, params, warnings)
     straight = float(np.linalg.norm(g - s))
     if straight > params.max_range:
         raise Infeasible(
@@ -229,8 +232,11 @@ def plan(
         )
 
     t0 = time.perf_counter()
-    region = _mission_region(s, g, params).intersection(covered).including(np.vstack([s, g])[:, :2], pad=1.0)
-    resolution = params.resolution or choose_resolution(region, params.max_alt, params.voxel_budget)
+    # Beyond the data the ground is unknown and taken as free, up to --margin from it (with a warning)
+    m = params.margin
+    reach = Region(covered.xmin - m, covered.ymin - m, covered.xmax + m, covered.ymax + m)
+    region = _mission_region(s, g, params).intersection(reach).including(np.vstack([s, g])[:, :2], pad=1.0)
+    resolution = params.resolution or choose_resolution(region, params.max_alt, params.column_budget)
     try:
         space = build_voxel_map(buildings, region, resolution, params.clearance_needed, params.min_alt, params.max_alt)
     except ValueError as exc:
@@ -274,6 +280,12 @@ def plan(
         found.append("map: a waypoint leg crosses an occupied voxel")
     found += _ground_column_violations(s, g, buildings, params.safety_distance)
     timings["verify_s"] = time.perf_counter() - t0
+    beyond = max(_outside(covered, p) for p in waypoints)
+    if beyond > 0.5:
+        warnings.append(
+            f"the path runs up to {beyond:.0f} m beyond the edge of the data ({city.source} ends there); "
+            "buildings there are unknown and the map takes that ground as free"
+        )
 
     raw = np.vstack([raw_paths[0], *(p[1:] for p in raw_paths[1:])])
     return PlanResult(
@@ -294,6 +306,7 @@ def plan(
         buildings=buildings,
         stops=stops,
         timings=timings,
+        warnings=warnings,
     )
 
 
@@ -335,13 +348,26 @@ def _covered_region(city: City, frame: LocalFrame) -> Region:
     return Region(float(x0), float(y0), float(x1), float(y1))
 
 
-def _check_end_point(name: str, p: FloatArray, covered: Region, buildings: Buildings, params: PlanParams) -> None:
-    if not covered.contains(p[0], p[1]):
-        dx = max(covered.xmin - p[0], 0.0, p[0] - covered.xmax)
-        dy = max(covered.ymin - p[1], 0.0, p[1] - covered.ymax)
+def _outside(covered: Region, p: FloatArray) -> float:
+    """How far the point lies outside the area the data covers (0 inside)."""
+    dx = max(covered.xmin - p[0], 0.0, p[0] - covered.xmax)
+    dy = max(covered.ymin - p[1], 0.0, p[1] - covered.ymax)
+    return math.hypot(dx, dy)
+
+
+def _check_end_point(
+    name: str, p: FloatArray, covered: Region, buildings: Buildings, params: PlanParams, warnings: list[str]
+) -> None:
+    outside = _outside(covered, p)
+    if outside > params.margin:
         raise BadInput(
-            f"{name} is off the map: {math.hypot(dx, dy):.0f} m outside the area the GeoJSON covers, "
-            "where buildings are unknown"
+            f"{name} is off the map: {outside:.0f} m outside the area the GeoJSON covers, beyond the "
+            f"{params.margin:g} m --margin within which unknown ground is taken as free"
+        )
+    if outside > 0:
+        warnings.append(
+            f"{name} is {outside:.0f} m beyond the edge of the data; buildings there are unknown "
+            "and the map takes that ground as free"
         )
     if p[2] > params.max_alt:
         raise BadInput(f"{name} altitude {p[2]:g} m is above the {params.max_alt:g} m ceiling (--max-alt)")

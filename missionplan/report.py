@@ -44,6 +44,8 @@ def format_report(result: PlanResult) -> str:
     else:
         lines.append("constraints: VIOLATED, the mission is infeasible:")
         lines += [f"  - {v}" for v in result.violations]
+    if result.warnings:
+        lines += ["", "warnings"] + [f"  - {w}" for w in result.warnings]
     lines += ["", "waypoints (lat, lon, alt above home; e, n, u in metres)"]
     for i, (g, e) in enumerate(zip(result.waypoints_lla, result.waypoints, strict=False)):
         lines.append(f"  {i:3d}  {g[0]:12.7f} {g[1]:12.7f} {g[2]:7.1f}   {e[0]:9.1f} {e[1]:9.1f} {e[2]:7.1f}")

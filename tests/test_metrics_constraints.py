@@ -15,20 +15,24 @@ def test_paper_metrics_on_a_known_path() -> None:
     assert (m.turn_count, m.waypoint_count) == (2, 4)
     assert m.turn_sum_rad == pytest.approx(np.pi)
     assert m.min_interior_angle_deg == pytest.approx(90.0)
-    assert (m.max_altitude_m, m.min_clearance_m, m.planning_time_s) == (10.0, 3.0, 0.25)
+    assert m.path_length_m == pytest.approx(30.0)
+    assert m.max_altitude_m == 10.0
+    # measured on the path, in 3D: the highest point is not an end, and climbs add to the length
+    climb = compute_metrics(np.array([[0, 0, 10], [10, 0, 25], [20, 0, 5]], float), 0.0, 1.0)
+    assert climb.max_altitude_m == pytest.approx(25.0)
+    assert climb.path_length_m == pytest.approx(np.hypot(10, 15) + np.hypot(10, 20))
+    assert climb.turn_sum_rad == pytest.approx(np.arctan2(15, 10) + np.arctan2(20, 10))
     straight = compute_metrics(np.array([[0, 0, 5], [5, 0, 5], [9, 0, 5]], float), 0, 1)
     assert (straight.turn_count, straight.turn_sum_rad, straight.min_interior_angle_deg) == (0, 0.0, 180.0)
 
 
 def open_space(nx: int = 40, ny: int = 40, nz: int = 20) -> VoxelMap:
-    occ = np.zeros((nx, ny, nz), np.uint8)
-    occ[:, :, :2] = 1
-    return VoxelMap(occ, np.zeros(3), 1.0, 1.0, 2.0, float(nz))
+    return VoxelMap.empty((nx, ny, nz), np.zeros(3), 1.0, 1.0, 2.0, float(nz))  # ground: the 2 lowest layers
 
 
 def test_prune_keeps_only_the_corners_the_obstacles_force() -> None:
     space = open_space()
-    space.occupied[20, 0:30, :] = 1  # a wall with a gap at y >= 30
+    space.block(20, 21, 0, 30, 0, space.nz)  # a wall with a gap at y >= 30
     path = np.array([[5.5, 5.5, 5.5]] + [[5.5 + i, 5.5 + i * 1.0, 5.5] for i in range(1, 26)] + [[35.5, 35.5, 5.5]])
     path = np.vstack([[[5.5, 5.5, 5.5]], [[x, 31.5, 5.5] for x in np.arange(5.5, 36, 1.0)], [[35.5, 5.5, 5.5]]])
     assert space.path_free(path)
@@ -60,7 +64,7 @@ class NothingFree(VoxelMap):
 
 def test_sharp_turn_that_cannot_be_cut_is_kept_and_reported() -> None:
     base = open_space()
-    space = NothingFree(base.occupied, base.origin, 1.0, 1.0, 2.0, 20.0)
+    space = NothingFree(base.lo, base.hi, base.nz, base.ground, base.origin, 1.0, 1.0, 2.0, 20.0)
     hairpin = np.array([[5.5, 5.5, 5.5], [30.5, 8.5, 5.5], [5.5, 11.5, 5.5]])
     relieved = relieve_sharp_turns(hairpin, space, 30.0)
     assert (relieved == hairpin).all()

@@ -1,19 +1,27 @@
-/* A* on a 26-connected voxel grid, optimal on the grid.
+/* A* on a 26-connected voxel grid given as a 2.5-D column map, optimal on the grid.
  *
- * search(occupancy, shape, start, goal, heuristic, progress, progress_every)
- *   occupancy : C-contiguous uint8 buffer, index (ix*ny + iy)*nz + iz, nonzero = blocked
- *   heuristic : 0 = Euclidean (the paper's), 1 = octile (the exact obstacle-free 26-grid
- *               distance: admissible, consistent and never below Euclidean, so fewer expansions)
- *   progress  : None or a callable taking the number of expanded nodes, called every
- *               progress_every expansions; Ctrl-C is honoured at the same points.
+ * search(lo, hi, shape, ground, start, goal, heuristic, progress, progress_every[, dense_limit])
+ *   lo, hi      : C-contiguous uint16 buffers of nx*ny, index ix*ny + iy. Column (ix, iy) is blocked
+ *                 from lo to hi inclusive; lo > hi (lo = 65535, hi = 0) means no blocked interval.
+ *   shape       : (nx, ny, nz). Cells with iz < ground are blocked too, and so is outside the grid.
+ *   heuristic   : 0 = Euclidean (the paper's), 1 = octile (the exact obstacle-free 26-grid
+ *                 distance: admissible, consistent and never below Euclidean, so fewer expansions)
+ *   progress    : None or a callable taking the number of expanded nodes, called every
+ *                 progress_every expansions; Ctrl-C is honoured at the same points.
+ *   dense_limit : grids of at most this many cells (default DEFAULT_DENSE_LIMIT) keep per-cell
+ *                 state in dense arrays, 10 bytes a cell; larger grids keep it in pages of
+ *                 8 x 8 x 8 cells made as the search reaches them, found through a hash table
+ *                 (below), so memory follows the search, not the box.
  * Returns (cells, cost, expanded): cells a flat list [x0, y0, z0, x1, ...] from start to
  * goal (None when the goal is unreachable), cost in cell units.
  *
- * Why it is fast: a one-cell blocked border removes bounds checks from the inner loop,
- * neighbour offsets and step costs are precomputed, per-cell state is one byte plus a
- * parent direction byte and a double g, the open list is a bucketed heap (below) with
- * lazy deletion, and ties on f go to the larger g (the node nearer the goal), which keeps
- * the search from widening across plateaus of equal f.
+ * Why it is fast: in dense mode a one-cell blocked border removes bounds checks from the
+ * inner loop and the blocked bit lives beside the state bits; neighbour offsets and step
+ * costs are precomputed; per-cell state is one byte plus a parent direction byte and a
+ * double g; the open list is a bucketed heap (below) with lazy deletion, and ties on f go to
+ * the larger g (the node nearer the goal), which keeps the search from widening across
+ * plateaus of equal f. Paged mode runs the same loop (run() below, specialised twice by the
+ * compiler); only a node on its brick's surface takes the slower way to its neighbours.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -26,11 +34,12 @@
 #define CLOSED 2
 #define SEEN 4 /* g and parent are set; an unseen cell's g is infinite (g is never cleared) */
 #define NO_PARENT 255
+#define DEFAULT_DENSE_LIMIT ((Py_ssize_t)1 << 25) /* 33.5 M cells: about 0.34 GB of dense state */
 
 typedef struct {
     double f;
     float h;
-    uint32_t cell;
+    uint32_t node; /* see State: a cell index in the padded grid (dense) or page * PAGE + index in brick */
 } Entry;
 
 typedef struct {
@@ -191,24 +200,345 @@ static inline double heuristic(int kind, long dx, long dy, long dz) {
     return SQRT3 * c + SQRT2 * (b - c) + (a - b);
 }
 
-static PyObject *py_search(PyObject *self, PyObject *args) {
-    Py_buffer occ;
-    Py_ssize_t nx, ny, nz, sx, sy, sz, gx, gy, gz, progress_every;
+/* Per-cell state lives in three arrays indexed by a node number: flags (BLOCKED, CLOSED, SEEN),
+ * parent (the direction the best path came from) and g.
+ *
+ * Dense mode: the node is the cell's index in the grid padded by one blocked cell on every
+ * side, and the arrays cover the whole padded grid.
+ *
+ * Paged mode: the grid is cut into bricks of 8 x 8 x 8 cells, and a brick gets a page of state
+ * the first time the search touches it; node = page * PAGE + the cell's index in its brick.
+ * An open-addressing table with 64-bit brick keys maps bricks to pages. Pages only ever get
+ * added, so node numbers (4 bytes in the open list) survive the arrays' growth; page 0 is an
+ * all-blocked wall shared by every brick outside the grid. Blocked bits are filled from lo/hi
+ * once per page, so the inner loop is the dense one. Bricks rather than single cells as keys:
+ * a cell's 26 neighbours mostly share its brick (no lookup, few cache lines), and a page costs
+ * 10 bytes a cell where a table keyed by cell took 50-80 bytes a touched cell and ran 2.5-4x
+ * slower (measured on the 8 km city and a 4000 x 4000 x 60 grid). */
+#define BRICK_BITS 3
+#define BRICK (1 << BRICK_BITS)          /* cells along each side of a brick */
+#define PAGE (1 << (3 * BRICK_BITS))     /* cells in a brick */
+#define LOCAL(x, y, z) ((((x) << BRICK_BITS | (y)) << BRICK_BITS) | (z))
+#define WALL_PAGE 0
+#define NO_PAGE UINT32_MAX
+#define MAX_PAGES ((size_t)UINT32_MAX / PAGE)
+#define MAX_XY ((int64_t)1 << 24) /* brick keys hold 21 bits of brick x and of brick y */
+
+typedef struct {
+    uint64_t key;
+    uint32_t page; /* NO_PAGE marks a free slot */
+} Slot;
+
+typedef struct {
+    int32_t x, y, z;
+} Brick;
+
+typedef struct {
+    uint8_t *flags, *parent;
+    double *g;
+    Brick *bricks;          /* paged only, like everything below: each page's brick */
+    size_t pages, capacity; /* pages in use and allocated */
+    Slot *slots;
+    int shift;        /* the table has 1 << (64 - shift) slots */
+    size_t max_pages; /* grow the table beyond this many pages (load 1/2) */
+} State;
+
+static void state_free(State *st) {
+    free(st->flags);
+    free(st->parent);
+    free(st->g);
+    free(st->bricks);
+    free(st->slots);
+}
+
+static inline uint64_t brick_key(int64_t bx, int64_t by, int64_t bz) {
+    return (uint64_t)bx << 42 | (uint64_t)by << 21 | (uint64_t)bz;
+}
+
+/* The slot holding key, or the empty slot where it belongs (Fibonacci hashing, linear probing). */
+static inline size_t probe(const State *st, uint64_t key) {
+    const size_t mask = ((size_t)1 << (64 - st->shift)) - 1;
+    size_t i = (size_t)((key * 0x9E3779B97F4A7C15ull) >> st->shift);
+    while (st->slots[i].page != NO_PAGE && st->slots[i].key != key) i = (i + 1) & mask;
+    return i;
+}
+
+static int table_resize(State *st, int bits) {
+    const size_t n = (size_t)1 << bits;
+    Slot *slots = malloc(n * sizeof(Slot));
+    if (!slots) return -1;
+    memset(slots, 0xFF, n * sizeof(Slot));
+    free(st->slots);
+    st->slots = slots;
+    st->shift = 64 - bits;
+    st->max_pages = n / 2;
+    for (size_t p = WALL_PAGE + 1; p < st->pages; p++) {
+        const Brick b = st->bricks[p];
+        const uint64_t key = brick_key(b.x, b.y, b.z);
+        st->slots[probe(st, key)] = (Slot){key, (uint32_t)p};
+    }
+    return 0;
+}
+
+/* Room for `more` new pages, so that no array moves while a node's neighbours are relaxed. */
+static int reserve(State *st, size_t more) {
+    const size_t need = st->pages + more;
+    if (need > MAX_PAGES) return -1;
+    if (need > st->capacity) {
+        size_t cap = st->capacity ? st->capacity : 64;
+        while (cap < need) cap *= 2;
+        if (cap > MAX_PAGES) cap = MAX_PAGES;
+        uint8_t *flags = realloc(st->flags, cap * PAGE);
+        if (!flags) return -1;
+        st->flags = flags;
+        uint8_t *parent = realloc(st->parent, cap * PAGE);
+        if (!parent) return -1;
+        st->parent = parent;
+        double *g = realloc(st->g, cap * PAGE * sizeof(double));
+        if (!g) return -1;
+        st->g = g;
+        Brick *bricks = realloc(st->bricks, cap * sizeof(Brick));
+        if (!bricks) return -1;
+        st->bricks = bricks;
+        st->capacity = cap;
+    }
+    if (!st->slots || need > st->max_pages) {
+        int bits = st->slots ? 64 - st->shift : 12;
+        while (((size_t)1 << bits) / 2 < need) bits++;
+        if (table_resize(st, bits) < 0) return -1;
+    }
+    return 0;
+}
+
+typedef struct {
+    const uint16_t *lo, *hi;
+    int64_t nx, ny, nz, ground;
+    int64_t PY, PZ;         /* dense: padded strides */
+    int64_t bnx, bny, bnz;  /* paged: bricks along each axis */
+    int64_t goal_x, goal_y, goal_z;
     int kind;
     PyObject *progress;
-    if (!PyArg_ParseTuple(args, "y*(nnn)(nnn)(nnn)iOn", &occ, &nx, &ny, &nz, &sx, &sy, &sz, &gx, &gy, &gz, &kind,
-                          &progress, &progress_every))
+    Py_ssize_t progress_every;
+    int64_t offset[26]; /* node offset of neighbour k: in the padded grid, or inside a brick */
+    double step[26];
+    int dxs[26], dys[26], dzs[26];
+    State st;
+    Open open;
+    long long expanded;
+} Search;
+
+static inline int cell_blocked(const Search *s, int64_t x, int64_t y, int64_t z) {
+    if (x < 0 || y < 0 || z < s->ground || x >= s->nx || y >= s->ny || z >= s->nz) return 1;
+    const int64_t lo = s->lo[x * s->ny + y], hi = s->hi[x * s->ny + y];
+    return lo <= z && z <= hi;
+}
+
+/* The page of brick (bx, by, bz), made on first touch with its blocked bits read from the
+ * column map; room must have been reserved. */
+static uint32_t page_of(Search *s, int64_t bx, int64_t by, int64_t bz) {
+    if (bx < 0 || by < 0 || bz < 0 || bx >= s->bnx || by >= s->bny || bz >= s->bnz) return WALL_PAGE;
+    State *st = &s->st;
+    const uint64_t key = brick_key(bx, by, bz);
+    const size_t i = probe(st, key);
+    if (st->slots[i].page != NO_PAGE) return st->slots[i].page;
+    const uint32_t page = (uint32_t)st->pages++;
+    st->slots[i] = (Slot){key, page};
+    st->bricks[page] = (Brick){(int32_t)bx, (int32_t)by, (int32_t)bz};
+    uint8_t *flags = st->flags + (size_t)page * PAGE;
+    for (int lx = 0; lx < BRICK; lx++)
+        for (int ly = 0; ly < BRICK; ly++) {
+            uint8_t *col = flags + LOCAL(lx, ly, 0);
+            const int64_t x = bx * BRICK + lx, y = by * BRICK + ly;
+            for (int lz = 0; lz < BRICK; lz++) col[lz] = cell_blocked(s, x, y, bz * BRICK + lz) ? BLOCKED : 0;
+        }
+    return page;
+}
+
+/* Paged mode: the pages of the bricks around a node's own, cache[(ox * 3 + oy) * 3 + oz] for
+ * brick steps ox, oy, oz in 0..2 (1: the same brick), filled where a neighbour lies. */
+static inline void neighbour_pages(Search *s, uint32_t node, uint32_t cache[27]) {
+    const int l = (int)(node & (PAGE - 1));
+    const int lx = l >> (2 * BRICK_BITS), ly = (l >> BRICK_BITS) & (BRICK - 1), lz = l & (BRICK - 1);
+    const Brick b = s->st.bricks[node / PAGE];
+    for (int ox = lx == 0 ? 0 : 1; ox <= (lx == BRICK - 1 ? 2 : 1); ox++)
+        for (int oy = ly == 0 ? 0 : 1; oy <= (ly == BRICK - 1 ? 2 : 1); oy++)
+            for (int oz = lz == 0 ? 0 : 1; oz <= (lz == BRICK - 1 ? 2 : 1); oz++) {
+                const int c = (ox * 3 + oy) * 3 + oz;
+                cache[c] = c == 13 ? node / PAGE : page_of(s, b.x + ox - 1, b.y + oy - 1, b.z + oz - 1);
+            }
+}
+
+/* Paged mode: the node one step (dx, dy, dz) from a node, given neighbour_pages(). */
+static inline uint32_t paged_neighbour(uint32_t node, int dx, int dy, int dz, const uint32_t cache[27]) {
+    const int l = (int)(node & (PAGE - 1));
+    const int ax = (l >> (2 * BRICK_BITS)) + dx, ay = ((l >> BRICK_BITS) & (BRICK - 1)) + dy, az = (l & (BRICK - 1)) + dz;
+    /* -1 -> brick step 0, 0..BRICK-1 -> 1, BRICK -> 2 */
+    const int ox = (ax + BRICK) >> BRICK_BITS, oy = (ay + BRICK) >> BRICK_BITS, oz = (az + BRICK) >> BRICK_BITS;
+    return cache[(ox * 3 + oy) * 3 + oz] * PAGE + LOCAL(ax & (BRICK - 1), ay & (BRICK - 1), az & (BRICK - 1));
+}
+
+static inline void node_cell(const Search *s, uint32_t node, int paged, int64_t *x, int64_t *y, int64_t *z) {
+    if (paged) {
+        const Brick b = s->st.bricks[node / PAGE];
+        const int l = (int)(node & (PAGE - 1));
+        *x = (int64_t)b.x * BRICK + (l >> (2 * BRICK_BITS));
+        *y = (int64_t)b.y * BRICK + ((l >> BRICK_BITS) & (BRICK - 1));
+        *z = (int64_t)b.z * BRICK + (l & (BRICK - 1));
+    } else {
+        *x = (int64_t)node / (s->PY * s->PZ) - 1;
+        *y = ((int64_t)node / s->PZ) % s->PY - 1;
+        *z = (int64_t)node % s->PZ - 1;
+    }
+}
+
+/* The node a path reached `node` from. Neighbour 25 - k lies opposite neighbour k. */
+static uint32_t parent_node(Search *s, uint32_t node, int paged) {
+    const int k = s->st.parent[node];
+    if (!paged) return (uint32_t)((int64_t)node - s->offset[k]);
+    int64_t x, y, z;
+    node_cell(s, node, paged, &x, &y, &z);
+    x -= s->dxs[k], y -= s->dys[k], z -= s->dzs[k];
+    const uint32_t page = s->st.slots[probe(&s->st, brick_key(x / BRICK, y / BRICK, z / BRICK))].page;
+    return page * PAGE + LOCAL(x % BRICK, y % BRICK, z % BRICK); /* the page exists: the parent was expanded */
+}
+
+/* The search loop, written once. Called with paged a literal 0 or 1 from two wrappers, so the
+ * compiler specialises it. Returns 1 when the goal is reached, 0 when the open list runs dry,
+ * -1 on a Python error (set). */
+static inline __attribute__((always_inline)) int run(Search *s, const int paged, uint32_t start, uint32_t goal) {
+    State *st = &s->st;
+    const int64_t gx = s->goal_x, gy = s->goal_y, gz = s->goal_z;
+    const int kind = s->kind;
+    /* Local copies: stores through the uint8_t state arrays and calls into the open list could
+     * alias *s, and would make the compiler reload these in the inner loop. */
+    int64_t offset[26];
+    double step[26];
+    int dxs[26], dys[26], dzs[26];
+    memcpy(offset, s->offset, sizeof offset);
+    memcpy(step, s->step, sizeof step);
+    memcpy(dxs, s->dxs, sizeof dxs);
+    memcpy(dys, s->dys, sizeof dys);
+    memcpy(dzs, s->dzs, sizeof dzs);
+    long long next_report = s->progress_every; /* a compare per expansion, not a division */
+    st->g[start] = 0.0;
+    st->flags[start] |= SEEN;
+    st->parent[start] = NO_PARENT;
+    if (open_push(&s->open, (Entry){s->open.f0, (float)s->open.f0, start}) < 0) goto nomem;
+    Entry e;
+    while (open_pop(&s->open, &e)) {
+        const uint32_t node = e.node;
+        if (st->flags[node] & CLOSED) continue;
+        st->flags[node] |= CLOSED;
+        if (node == goal) return 1;
+        if (++s->expanded == next_report) {
+            next_report += s->progress_every;
+            if (PyErr_CheckSignals() < 0) return -1;
+            if (s->progress != Py_None) {
+                PyObject *r = PyObject_CallFunction(s->progress, "L", s->expanded);
+                if (!r) return -1;
+                Py_DECREF(r);
+            }
+        }
+        int64_t cx, cy, cz;
+        node_cell(s, node, paged, &cx, &cy, &cz);
+        /* Dense nodes and nodes inside their brick reach all 26 neighbours by a fixed offset. */
+        int inside = 1;
+        uint32_t cache[27];
+        if (paged) {
+            const unsigned l = node & (PAGE - 1), edge = BRICK - 2;
+            inside = (l >> (2 * BRICK_BITS)) - 1 < edge && ((l >> BRICK_BITS) & (BRICK - 1)) - 1 < edge &&
+                     (l & (BRICK - 1)) - 1 < edge;
+            if (!inside) {
+                if (reserve(st, 7) < 0) goto nomem; /* the other bricks around it */
+                neighbour_pages(s, node, cache);
+            }
+        }
+        /* after reserve(): no array moves until the next expansion */
+        uint8_t *const flags = st->flags, *const parent = st->parent;
+        double *const g = st->g;
+        const double gc = g[node];
+        for (int k = 0; k < 26; k++) {
+            const uint32_t nb =
+                inside ? (uint32_t)((int64_t)node + offset[k]) : paged_neighbour(node, dxs[k], dys[k], dzs[k], cache);
+            const uint8_t f = flags[nb];
+            if (f & (BLOCKED | CLOSED)) continue;
+            const double ng = gc + step[k];
+            if (!(f & SEEN) || ng < g[nb]) {
+                flags[nb] = f | SEEN;
+                g[nb] = ng;
+                parent[nb] = (uint8_t)k;
+                const double h = heuristic(kind, gx - (cx + dxs[k]), gy - (cy + dys[k]), gz - (cz + dzs[k]));
+                if (open_push(&s->open, (Entry){ng + h, (float)h, nb}) < 0) goto nomem;
+            }
+        }
+    }
+    return 0;
+nomem:
+    PyErr_NoMemory();
+    return -1;
+}
+
+static int run_dense(Search *s, uint32_t start, uint32_t goal) { return run(s, 0, start, goal); }
+
+static int run_paged(Search *s, uint32_t start, uint32_t goal) { return run(s, 1, start, goal); }
+
+/* Dense state over the padded grid, the blocked bit set from the column map. */
+static int dense_init(Search *s) {
+    const int64_t total = (s->nx + 2) * s->PY * s->PZ;
+    State *st = &s->st;
+    st->flags = malloc((size_t)total);
+    st->parent = malloc((size_t)total);
+    st->g = malloc((size_t)total * sizeof(double)); /* never cleared: pages of cells never seen stay untouched */
+    if (!st->flags || !st->parent || !st->g) return -1;
+    memset(st->flags, BLOCKED, (size_t)total);
+    const int64_t z0 = s->ground < 0 ? 0 : s->ground < s->nz ? s->ground : s->nz;
+    for (int64_t x = 0; x < s->nx; x++)
+        for (int64_t y = 0; y < s->ny; y++) {
+            uint8_t *col = st->flags + ((x + 1) * s->PY + (y + 1)) * s->PZ + 1;
+            memset(col + z0, 0, (size_t)(s->nz - z0));
+            const int64_t lo = s->lo[x * s->ny + y], top = s->hi[x * s->ny + y];
+            const int64_t hi = top < s->nz ? top : s->nz - 1;
+            if (lo <= hi) memset(col + lo, BLOCKED, (size_t)(hi - lo + 1));
+        }
+    return 0;
+}
+
+/* A uint16 buffer of exactly n items, C-contiguous, native byte order. */
+static int get_u16(PyObject *obj, Py_buffer *view, Py_ssize_t n, const char *name) {
+    if (PyObject_GetBuffer(obj, view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) return -1;
+    const char *fmt = view->format ? view->format : "B";
+    if (*fmt == '=' || *fmt == '@' || (*fmt == '<' && PY_LITTLE_ENDIAN) || (*fmt == '>' && PY_BIG_ENDIAN)) fmt++;
+    if (view->itemsize != 2 || strcmp(fmt, "H") != 0 || view->len != n * 2) {
+        PyErr_Format(PyExc_ValueError, "%s does not match shape: need a C-contiguous uint16 array of nx*ny = %zd",
+                     name, n);
+        PyBuffer_Release(view);
+        return -1;
+    }
+    return 0;
+}
+
+static PyObject *py_search(PyObject *self, PyObject *args) {
+    PyObject *lo_obj, *hi_obj, *progress;
+    Py_ssize_t nx, ny, nz, ground, sx, sy, sz, gx, gy, gz, progress_every, dense_limit = DEFAULT_DENSE_LIMIT;
+    int kind;
+    if (!PyArg_ParseTuple(args, "OO(nnn)n(nnn)(nnn)iOn|n", &lo_obj, &hi_obj, &nx, &ny, &nz, &ground, &sx, &sy, &sz,
+                          &gx, &gy, &gz, &kind, &progress, &progress_every, &dense_limit))
         return NULL;
 
     PyObject *result = NULL;
-    uint8_t *state = NULL, *parent = NULL;
-    double *g = NULL;
-    Open open = {NULL, 0, 0, 0, {NULL, 0, 0}, 0.0};
+    Py_buffer lo_view = {0}, hi_view = {0};
+    Search s;
+    memset(&s, 0, sizeof s);
 
-    if (nx <= 0 || ny <= 0 || nz <= 0 || occ.len != nx * ny * nz) {
-        PyErr_SetString(PyExc_ValueError, "occupancy buffer does not match shape");
+    if (nx <= 0 || ny <= 0 || nz <= 0) {
+        PyErr_SetString(PyExc_ValueError, "shape does not match: every dimension must be positive");
         goto done;
     }
+    if (nx >= MAX_XY || ny >= MAX_XY || nz > 0xFFFF) {
+        PyErr_SetString(PyExc_ValueError, "grid too large for A*: nx and ny below 16777216, nz at most 65535");
+        goto done;
+    }
+    if (get_u16(lo_obj, &lo_view, nx * ny, "lo") < 0 || get_u16(hi_obj, &hi_view, nx * ny, "hi") < 0) goto done;
     if (sx < 0 || sy < 0 || sz < 0 || sx >= nx || sy >= ny || sz >= nz || gx < 0 || gy < 0 || gz < 0 || gx >= nx ||
         gy >= ny || gz >= nz) {
         PyErr_SetString(PyExc_ValueError, "start or goal cell outside the grid");
@@ -220,94 +550,52 @@ static PyObject *py_search(PyObject *self, PyObject *args) {
     }
     if (progress_every <= 0) progress_every = 1 << 18;
 
-    /* Padded grid: cell (x, y, z) lives at ((x+1)*PY + (y+1))*PZ + (z+1). */
-    const int64_t PY = ny + 2, PZ = nz + 2, PX = nx + 2;
-    const int64_t total = PX * PY * PZ;
-    if (total >= (int64_t)UINT32_MAX) {
-        PyErr_SetString(PyExc_ValueError, "grid too large for A* (over 4 billion cells)");
-        goto done;
-    }
-    state = malloc((size_t)total);
-    parent = malloc((size_t)total);
-    g = malloc((size_t)total * sizeof(double));
-    if (!state || !parent || !g) {
-        PyErr_NoMemory();
-        goto done;
-    }
-    memset(state, BLOCKED, (size_t)total);
-    const uint8_t *src = (const uint8_t *)occ.buf;
-    for (Py_ssize_t x = 0; x < nx; x++)
-        for (Py_ssize_t y = 0; y < ny; y++) {
-            const uint8_t *row = src + (x * ny + y) * nz;
-            uint8_t *dst = state + ((x + 1) * PY + (y + 1)) * PZ + 1;
-            for (Py_ssize_t z = 0; z < nz; z++) dst[z] = row[z] ? BLOCKED : 0;
-        }
+    s.lo = lo_view.buf, s.hi = hi_view.buf;
+    s.nx = nx, s.ny = ny, s.nz = nz, s.ground = ground;
+    s.PY = ny + 2, s.PZ = nz + 2;
+    s.bnx = (nx + BRICK - 1) / BRICK, s.bny = (ny + BRICK - 1) / BRICK, s.bnz = (nz + BRICK - 1) / BRICK;
+    s.goal_x = gx, s.goal_y = gy, s.goal_z = gz;
+    s.kind = kind, s.progress = progress, s.progress_every = progress_every;
+    /* dense node numbers must fit the open list's 4-byte entries too */
+    const int paged = nx * ny * nz > dense_limit || (nx + 2) * s.PY * s.PZ >= (int64_t)UINT32_MAX;
 
-    int64_t offset[26];
-    double step[26];
-    int dxs[26], dys[26], dzs[26];
     int n = 0;
     for (int dx = -1; dx <= 1; dx++)
         for (int dy = -1; dy <= 1; dy++)
             for (int dz = -1; dz <= 1; dz++) {
                 int moved = (dx != 0) + (dy != 0) + (dz != 0);
                 if (!moved) continue;
-                dxs[n] = dx, dys[n] = dy, dzs[n] = dz;
-                offset[n] = (dx * PY + dy) * PZ + dz;
-                step[n] = moved == 1 ? 1.0 : moved == 2 ? SQRT2 : SQRT3;
+                s.dxs[n] = dx, s.dys[n] = dy, s.dzs[n] = dz;
+                s.offset[n] = paged ? (dx * BRICK + dy) * BRICK + dz : (dx * s.PY + dy) * s.PZ + dz;
+                s.step[n] = moved == 1 ? 1.0 : moved == 2 ? SQRT2 : SQRT3;
                 n++;
             }
 
-    const int64_t start = ((sx + 1) * PY + (sy + 1)) * PZ + (sz + 1);
-    const int64_t goal = ((gx + 1) * PY + (gy + 1)) * PZ + (gz + 1);
-    long long expanded = 0;
     int found = 0;
-    if (!(state[start] & BLOCKED) && !(state[goal] & BLOCKED)) {
-        g[start] = 0.0;
-        state[start] |= SEEN;
-        parent[start] = NO_PARENT;
-        double h0 = heuristic(kind, gx - sx, gy - sy, gz - sz);
-        open.f0 = h0;
-        if (open_push(&open, (Entry){h0, (float)h0, (uint32_t)start}) < 0) {
-            PyErr_NoMemory();
-            goto done;
+    uint32_t goal = 0;
+    if (!cell_blocked(&s, sx, sy, sz) && !cell_blocked(&s, gx, gy, gz)) {
+        s.open.f0 = heuristic(kind, gx - sx, gy - sy, gz - sz);
+        if (paged) {
+            if (reserve(&s.st, 3) < 0) {
+                PyErr_NoMemory();
+                goto done;
+            }
+            memset(s.st.flags, BLOCKED, PAGE); /* the wall */
+            s.st.pages = WALL_PAGE + 1;
+            const uint32_t start = page_of(&s, sx / BRICK, sy / BRICK, sz / BRICK) * PAGE +
+                                   LOCAL(sx % BRICK, sy % BRICK, sz % BRICK);
+            goal = page_of(&s, gx / BRICK, gy / BRICK, gz / BRICK) * PAGE + LOCAL(gx % BRICK, gy % BRICK, gz % BRICK);
+            found = run_paged(&s, start, goal);
+        } else {
+            if (dense_init(&s) < 0) {
+                PyErr_NoMemory();
+                goto done;
+            }
+            const int64_t start = ((sx + 1) * s.PY + (sy + 1)) * s.PZ + (sz + 1);
+            goal = (uint32_t)(((gx + 1) * s.PY + (gy + 1)) * s.PZ + (gz + 1));
+            found = run_dense(&s, (uint32_t)start, goal);
         }
-        Entry e;
-        while (open_pop(&open, &e)) {
-            int64_t cell = e.cell;
-            if (state[cell] & CLOSED) continue;
-            state[cell] |= CLOSED;
-            if (cell == goal) {
-                found = 1;
-                break;
-            }
-            if (++expanded % progress_every == 0) {
-                if (PyErr_CheckSignals() < 0) goto done;
-                if (progress != Py_None) {
-                    PyObject *r = PyObject_CallFunction(progress, "L", expanded);
-                    if (!r) goto done;
-                    Py_DECREF(r);
-                }
-            }
-            const long cx = (long)(cell / (PY * PZ)) - 1, cy = (long)((cell / PZ) % PY) - 1, cz = (long)(cell % PZ) - 1;
-            const double gc = g[cell];
-            for (int k = 0; k < 26; k++) {
-                int64_t nb = cell + offset[k];
-                const uint8_t st = state[nb];
-                if (st & (BLOCKED | CLOSED)) continue;
-                double ng = gc + step[k];
-                if (!(st & SEEN) || ng < g[nb]) {
-                    state[nb] = st | SEEN;
-                    g[nb] = ng;
-                    parent[nb] = (uint8_t)k;
-                    double h = heuristic(kind, gx - (cx + dxs[k]), gy - (cy + dys[k]), gz - (cz + dzs[k]));
-                    if (open_push(&open, (Entry){ng + h, (float)h, (uint32_t)nb}) < 0) {
-                        PyErr_NoMemory();
-                        goto done;
-                    }
-                }
-            }
-        }
+        if (found < 0) goto done;
     }
 
     PyObject *cells = Py_None;
@@ -315,33 +603,33 @@ static PyObject *py_search(PyObject *self, PyObject *args) {
     double cost = INFINITY;
     if (found) {
         Py_ssize_t length = 1;
-        for (int64_t c = goal; parent[c] != NO_PARENT; c -= offset[parent[c]]) length++;
+        for (uint32_t c = goal; s.st.parent[c] != NO_PARENT; c = parent_node(&s, c, paged)) length++;
         Py_DECREF(cells);
         cells = PyList_New(3 * length);
         if (!cells) goto done;
         Py_ssize_t i = length - 1;
-        for (int64_t c = goal;; c -= offset[parent[c]], i--) {
-            long x = (long)(c / (PY * PZ)) - 1, y = (long)((c / PZ) % PY) - 1, z = (long)(c % PZ) - 1;
-            PyList_SET_ITEM(cells, 3 * i, PyLong_FromLong(x));
-            PyList_SET_ITEM(cells, 3 * i + 1, PyLong_FromLong(y));
-            PyList_SET_ITEM(cells, 3 * i + 2, PyLong_FromLong(z));
-            if (parent[c] == NO_PARENT) break;
+        for (uint32_t c = goal;; c = parent_node(&s, c, paged), i--) {
+            int64_t x, y, z;
+            node_cell(&s, c, paged, &x, &y, &z);
+            PyList_SET_ITEM(cells, 3 * i, PyLong_FromLongLong(x));
+            PyList_SET_ITEM(cells, 3 * i + 1, PyLong_FromLongLong(y));
+            PyList_SET_ITEM(cells, 3 * i + 2, PyLong_FromLongLong(z));
+            if (s.st.parent[c] == NO_PARENT) break;
         }
-        cost = g[goal];
+        cost = s.st.g[goal];
     }
-    result = Py_BuildValue("NdL", cells, cost, expanded);
+    result = Py_BuildValue("NdL", cells, cost, s.expanded);
 
 done:
-    free(state);
-    free(parent);
-    free(g);
-    open_free(&open);
-    PyBuffer_Release(&occ);
+    state_free(&s.st);
+    open_free(&s.open);
+    if (lo_view.obj) PyBuffer_Release(&lo_view);
+    if (hi_view.obj) PyBuffer_Release(&hi_view);
     return result;
 }
 
 static PyMethodDef methods[] = {
-    {"search", py_search, METH_VARARGS, "A* over a 26-connected voxel grid."},
+    {"search", py_search, METH_VARARGS, "A* over a 26-connected voxel grid given as a column map."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -3,6 +3,11 @@
 Optimal on the grid with either heuristic. ``euclidean`` is the paper's; ``octile`` (the
 default) is the exact obstacle-free distance on the 26-grid, so it is still admissible
 and consistent but tighter, and expands far fewer nodes for the same path cost.
+
+The core reads the map's column bounds (``lo``/``hi``/``ground``) directly. Grids of up to
+about 33 M cells keep the search state dense (10 bytes a cell); larger ones, city maps of
+billions of cells, keep it in 8 x 8 x 8 bricks made as the search reaches them, so memory
+follows the cells searched rather than the map.
 """
 
 from __future__ import annotations
@@ -32,8 +37,10 @@ class AStar:
         s_cell, g_cell = space.cell_of(np.vstack([start, goal]))
         report = None if progress is None else (lambda n: progress(f"A*: {n:,} nodes expanded"))
         cells, cost, expanded = _astar.search(
-            space.occupied,
+            space.lo,
+            space.hi,
             space.shape,
+            int(space.ground),
             tuple(int(v) for v in s_cell),
             tuple(int(v) for v in g_cell),
             HEURISTICS[self.heuristic],

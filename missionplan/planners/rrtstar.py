@@ -168,7 +168,7 @@ def _propagate(node: int, delta: float, cost: npt.NDArray[np.float64], children:
 
 def _gamma(space: VoxelMap) -> float:
     """Karaman & Frazzoli's lower bound on gamma for d = 3, with a 10 % margin."""
-    free_volume = float((space.occupied == 0).sum()) * space.resolution**3
+    free_volume = space.free_volume()
     unit_ball = 4.0 / 3.0 * math.pi
     return float(1.1 * 2.0 * (1.0 + 1.0 / 3.0) ** (1 / 3) * (free_volume / unit_ball) ** (1 / 3))
 
