@@ -2,18 +2,14 @@
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
-from tests.conftest import collection, feature, square
+# run and city_file are also imported from here by test_cli_upload and test_flight_safety (until they switch)
+from tests.helpers import city_file, collection, feature, run, square
 
 LON, LAT = 8.54, 47.37
-
-
-def run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "missionplan", *args], capture_output=True, text=True, timeout=timeout)
 
 
 def assert_clean_error(proc: subprocess.CompletedProcess[str], code: int, message: str) -> None:
@@ -59,12 +55,6 @@ def test_start_and_goal_options_override_the_file(example_city: Path) -> None:
     assert proc.returncode == 0
     assert back["start"]["lat"] == pytest.approx(g["lat"]) and back["start"]["alt"] == 15
     assert back["goal"]["alt"] == 10  # the default altitude for a point given without one
-
-
-def city_file(tmp_path: Path, doc: object, name: str = "city.geojson") -> str:
-    path = tmp_path / name
-    path.write_text(json.dumps(doc))
-    return str(path)
 
 
 @pytest.fixture
@@ -151,7 +141,10 @@ def test_bad_options_exit_2(example_city: Path) -> None:
 def test_json_error_document_for_scripts(courtyard: str) -> None:
     proc = run("--geojson", courtyard, "--json", "-")
     assert proc.returncode == 3
-    assert json.loads(proc.stdout) == {"error": json.loads(proc.stdout)["error"], "exit_code": 3, "kind": "NoPath"}
+    # the document carries the same one-line message the user sees on stderr
+    message = proc.stderr.strip().removeprefix("missionplan: error: ")
+    assert message.startswith("no path") and "\n" not in message, proc.stderr
+    assert json.loads(proc.stdout) == {"error": message, "exit_code": 3, "kind": "NoPath"}
 
 
 def test_city_command_writes_a_plannable_city(tmp_path: Path) -> None:
@@ -161,6 +154,12 @@ def test_city_command_writes_a_plannable_city(tmp_path: Path) -> None:
     )
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(out.read_text())
-    roles = [f["properties"].get("role") for f in doc["features"] if f["geometry"]["type"] == "Point"]
-    assert roles == ["start", "goal"]
-    assert run("--geojson", str(out), "--quiet").returncode in (0, 4)
+    points = {f["properties"].get("role"): f["geometry"]["coordinates"] for f in doc["features"]
+              if f["geometry"]["type"] == "Point"}  # fmt: skip
+    assert list(points) == ["start", "goal"]
+    planned = run("--geojson", str(out), "--json", "-")
+    assert planned.returncode == 0, planned.stderr  # a path found, and it meets every constraint
+    plan = json.loads(planned.stdout)
+    assert plan["constraints"] == {"ok": True, "violations": []}
+    for role in ("start", "goal"):  # between the city's own end points
+        assert [plan[role]["lon"], plan[role]["lat"]] == pytest.approx(points[role], abs=1e-7)

@@ -1,38 +1,53 @@
 """End to end through the Python API, on the example and the real cities."""
 
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+import shapely
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import missionplan
-from geo import LocalFrame, load_city, path_clearance
+from geo import load_city
 from missionplan.metrics import path_length
+from tests.helpers import (
+    ORACLE_SPACING_M,
+    assert_keeps_safety_distance,
+    check_flyable,
+    collection,
+    feature,
+    sampled_clearance,
+    square,
+)
 
 
-def independent_clearance(city_file: Path | dict, result: missionplan.PlanResult) -> float:
-    """Clearance of the planned waypoints, recomputed from a fresh read of the original polygons."""
-    buildings = load_city(city_file).buildings.projected(LocalFrame(result.frame.lat0, result.frame.lon0))
-    enu = result.frame.to_enu(result.waypoints_lla)
-    return path_clearance(enu, buildings).distance
-
-
-def check_flyable(city_file: Path, result: missionplan.PlanResult) -> None:
-    p = result.params
-    assert result.ok, result.violations
-    assert independent_clearance(city_file, result) >= p.safety_distance
-    assert result.metrics.min_clearance_m >= p.safety_distance
-    assert result.metrics.path_length_m <= p.max_range
-    assert result.metrics.min_interior_angle_deg >= p.min_turn_angle
-    assert p.min_alt <= result.waypoints[:, 2].min() and result.waypoints[:, 2].max() <= p.max_alt
-    assert np.allclose(result.waypoints[0], result.start) and np.allclose(result.waypoints[-1], result.goal)
+def test_the_clearance_oracle_on_known_distances() -> None:
+    """The oracle itself, against distances worked out by hand: a 10 m x 10 m block, 20 m tall."""
+    block = [shapely.box(0, 0, 10, 10)]
+    bottoms, tops = [0.0], [20.0]
+    cases = {
+        "beside a wall": ([[-5, 13, 10], [15, 13, 10]], 3.0),
+        "over the roof": ([[2, 5, 24], [8, 5, 24]], 4.0),
+        "past a roof edge": ([[13, -10, 24], [13, 30, 24]], 5.0),  # 3 m out, 4 m up
+        "a climb beside a wall": ([[-1, 5, 0], [-1, 5, 30]], 1.0),
+        "diagonal past a corner": ([[12, 14, 10], [16, 10, 10]], 3 * np.sqrt(2)),  # nearest at (13, 13)
+        "through the block": ([[5, 5, 10], [5, 5, 30]], 0.0),
+    }
+    for what, (path, expected) in cases.items():
+        got = sampled_clearance(np.array(path, float), block, bottoms, tops)
+        assert expected <= got + 1e-12 <= expected + ORACLE_SPACING_M / 2 + 1e-12, (what, got)
+    floating = sampled_clearance(np.array([[5.0, 5.0, 2.0], [5.0, 5.0, 3.0]]), block, [10.0], [20.0])
+    assert floating == pytest.approx(7.0)  # under a lifted block the gap is to its bottom
 
 
 def test_example_city_plans_a_verified_path(example_city: Path) -> None:
+    started = time.perf_counter()
     result = missionplan.plan(example_city)
+    elapsed = time.perf_counter() - started
     check_flyable(example_city, result)
+    assert 0 < result.metrics.planning_time_s <= elapsed  # the planner's time, a part of the whole
     assert result.metrics.waypoint_count >= 3, "the example is meant to need turns"
     assert result.metrics.path_length_m == pytest.approx(path_length(result.waypoints))
     assert result.planner_stats["grid_path_cost_m"] >= result.metrics.path_length_m - 1e-6
@@ -110,7 +125,7 @@ def test_property_random_feasible_pairs_keep_the_safety_distance(s: tuple, g: tu
     except (missionplan.BadInput, missionplan.Infeasible, missionplan.NoPath):
         assume(False)
         return
-    assert independent_clearance(example, result) >= result.params.safety_distance
+    assert_keeps_safety_distance(example, result)
     if result.ok:
         check_flyable(example, result)
     else:  # only the range or turn limits may fail; safety never does
@@ -118,8 +133,6 @@ def test_property_random_feasible_pairs_keep_the_safety_distance(s: tuple, g: tu
 
 
 def test_takeoff_beside_a_low_roof_is_reported(tmp_path: Path) -> None:
-    from tests.conftest import collection, feature, square
-
     lon, lat = 8.54, 47.37
     shed = feature({"type": "Polygon", "coordinates": [square(lon, lat, 0.0002)]}, height=5)
     # start 0.5 m west of the shed's west wall at 12 m: 7 m from its roof edge, but the climb

@@ -1,0 +1,127 @@
+"""Helpers the test modules share: the CLI as a user runs it, city files, and an independent
+clearance oracle for checking planned paths."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import numpy.typing as npt
+import shapely
+
+from geo import LocalFrame, load_city
+from geo.heights import HeightRules
+
+# GeoJSON builders; they live in conftest for now and are re-exported here so tests import them from one place
+from tests.conftest import collection, feature, square
+
+if TYPE_CHECKING:
+    import missionplan
+
+__all__ = [
+    "ORACLE_SPACING_M",
+    "assert_keeps_safety_distance",
+    "check_flyable",
+    "city_file",
+    "collection",
+    "feature",
+    "independent_clearance",
+    "run",
+    "sampled_clearance",
+    "square",
+]
+
+ORACLE_SPACING_M = 0.05  # metres between samples along each leg; also the oracle's tolerance
+
+
+def run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    """``missionplan ARGS`` in a fresh interpreter, as a user runs it."""
+    return subprocess.run([sys.executable, "-m", "missionplan", *args], capture_output=True, text=True, timeout=timeout)
+
+
+def city_file(tmp_path: Path, doc: object, name: str = "city.geojson") -> str:
+    """Write a GeoJSON document to ``tmp_path / name``; returns the path as a string."""
+    path = tmp_path / name
+    path.write_text(json.dumps(doc))
+    return str(path)
+
+
+def sampled_clearance(
+    path: npt.ArrayLike,
+    footprints: npt.ArrayLike,
+    bottoms: npt.ArrayLike,
+    tops: npt.ArrayLike,
+    spacing: float = ORACLE_SPACING_M,
+) -> float:
+    """Distance from an ENU polyline to the building solids (footprint x [bottom, top]), by sampling.
+
+    Shares no code with geo/clearance.py. Each leg is sampled with at most ``spacing`` between
+    samples; the distance from a sample point to a prism is exact (the 2-D distance to the
+    footprint, 0 inside it, combined with the vertical gap to the [bottom, top] band). The minimum
+    over the samples is an upper bound of the true distance D and, distance being 1-Lipschitz
+    along the path, at most ``spacing / 2`` above it: D <= result <= D + spacing / 2.
+    """
+    pts = np.atleast_2d(np.asarray(path, float))
+    fps = np.asarray(footprints, dtype=object)
+    lo = np.asarray(bottoms, float)
+    hi = np.asarray(tops, float)
+    if len(fps) == 0:
+        return math.inf
+    samples = [pts[:1]]
+    for a, b in itertools.pairwise(pts):
+        n = max(1, math.ceil(float(np.linalg.norm(b - a)) / spacing))
+        t = np.arange(1, n + 1)[:, None] / n
+        samples.append(a + t * (b - a))
+    xyz = np.vstack(samples)
+    points = shapely.points(xyz[:, :2])
+    # a cheap upper bound first (the end points against every building) ...
+    best = math.inf
+    for p, z in ((points[0], xyz[0, 2]), (points[-1], xyz[-1, 2])):
+        flat = shapely.distance(p, fps)
+        gap = np.maximum.reduce([lo - z, z - hi, np.zeros(len(fps))])
+        best = min(best, float(np.min(np.hypot(flat, gap))))
+    # ... then every sample against the buildings whose 2-D distance to the samples could beat it
+    flat_to_all = shapely.distance(shapely.multipoints(xyz[:, :2]), fps)
+    for i in np.flatnonzero(flat_to_all <= best):
+        flat = shapely.distance(points, fps[i])
+        gap = np.maximum.reduce([lo[i] - xyz[:, 2], xyz[:, 2] - hi[i], np.zeros(len(xyz))])
+        best = min(best, float(np.min(np.hypot(flat, gap))))
+    return best
+
+
+def independent_clearance(
+    city: Path | str | dict[str, Any], result: missionplan.PlanResult, spacing: float = ORACLE_SPACING_M
+) -> float:
+    """Clearance of the planned waypoints by ``sampled_clearance``, from a fresh read of the
+    original polygons (with the plan's height rules) and the waypoints as they leave: lat/lon/alt."""
+    p = result.params
+    rules = HeightRules(p.meters_per_level, p.default_height)
+    buildings = load_city(city, rules).buildings.projected(LocalFrame(result.frame.lat0, result.frame.lon0))
+    enu = result.frame.to_enu(result.waypoints_lla)
+    return sampled_clearance(enu, buildings.footprints, buildings.bottoms, buildings.tops, spacing)
+
+
+def assert_keeps_safety_distance(city: Path | str | dict[str, Any], result: missionplan.PlanResult) -> None:
+    """By the independent oracle, the waypoints keep the safety distance, and the plan's own
+    clearance figure is the true one (the oracle is at most one spacing above the truth)."""
+    sampled = independent_clearance(city, result)
+    assert sampled - ORACLE_SPACING_M >= result.params.safety_distance, sampled
+    reported = result.metrics.min_clearance_m
+    assert sampled - ORACLE_SPACING_M <= reported <= sampled + 1e-6, (reported, sampled)
+
+
+def check_flyable(city: Path | str | dict[str, Any], result: missionplan.PlanResult) -> None:
+    """The plan meets every constraint, and its clearance holds up against the independent oracle."""
+    p = result.params
+    assert result.ok, result.violations
+    assert_keeps_safety_distance(city, result)
+    assert result.metrics.path_length_m <= p.max_range
+    assert result.metrics.min_interior_angle_deg >= p.min_turn_angle
+    assert p.min_alt <= result.waypoints[:, 2].min() and result.waypoints[:, 2].max() <= p.max_alt
+    assert np.allclose(result.waypoints[0], result.start) and np.allclose(result.waypoints[-1], result.goal)
