@@ -7,6 +7,7 @@ a violation with its reason; nothing is bent to fit.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -18,6 +19,8 @@ from missionplan.metrics import interior_angles_deg, path_length
 
 FloatArray = npt.NDArray[np.float64]
 CHAMFER_FRACTIONS = (0.5, 0.35, 0.25, 0.15, 0.1, 0.05)
+ALTITUDE_SHIFTS_CELLS = (1, 2, 4, -1, -2)  # tried by shorten(): a few cells up, and down
+LIFT_STEP_M = 10.0  # and lifted to every level this far apart (at least two cells)
 
 
 @dataclass(frozen=True)
@@ -127,10 +130,46 @@ def relieve_sharp_turns(path: npt.ArrayLike, space: VoxelMap, min_turn_angle_deg
     return np.array(pts)
 
 
+def at_other_altitudes(path: npt.ArrayLike, space: VoxelMap) -> list[FloatArray]:
+    """The route with its interior waypoints moved in altitude, where every leg stays free.
+
+    A 26-grid prices a climb far above its length (10 m up over 1 km costs 4 m on the grid and
+    5 cm in the air), so a grid path weaves between buildings at low altitude where a gentle
+    climb would fly straight over them; pruning only joins the points it has (issue: A* at city
+    scale). So pruning is also given the same route shifted a few cells up or down, and lifted
+    to each level of a ladder up to the ceiling (a waypoint already higher keeps its altitude).
+    """
+    pts = np.asarray(path, float)
+    if len(pts) < 3:
+        return []
+    _lo, hi = space.bounds
+    floor, ceiling = space.min_alt + 0.5 * space.resolution, float(hi[2]) - 0.5 * space.resolution
+    step = max(LIFT_STEP_M, 2 * space.resolution)
+    candidates = []
+    for cells in ALTITUDE_SHIFTS_CELLS:
+        moved = pts.copy()
+        moved[1:-1, 2] = np.clip(moved[1:-1, 2] + cells * space.resolution, floor, ceiling)
+        candidates.append(moved)
+    for level in np.arange(math.ceil(pts[1:-1, 2].max() / step) * step, ceiling, step):
+        lifted = pts.copy()
+        lifted[1:-1, 2] = np.maximum(lifted[1:-1, 2], level)
+        candidates.append(lifted)
+    return [c for c in candidates if not np.array_equal(c, pts) and space.path_free(c)]
+
+
 def shorten(path: npt.ArrayLike, space: VoxelMap, min_turn_angle_deg: float) -> FloatArray:
     """The shared post-processing every planner's path goes through, in order: line-of-sight
-    pruning, random shortcuts, tightening, then chamfers for corners sharper than the limit."""
-    return relieve_sharp_turns(tighten(shortcut(prune(path, space), space), space), space, min_turn_angle_deg)
+    pruning, random shortcuts and tightening; the same for the route at other altitudes, keeping
+    the shortest; then chamfers for corners sharper than the limit."""
+    best = tighten(shortcut(prune(path, space), space), space)
+    moved = False
+    for variant in at_other_altitudes(best, space):
+        candidate = tighten(prune(variant, space), space)
+        if path_length(candidate) < path_length(best) - 1e-6:
+            best, moved = candidate, True
+    if moved:  # polish the winner as the first path was
+        best = tighten(shortcut(best, space), space)
+    return relieve_sharp_turns(best, space, min_turn_angle_deg)
 
 
 def violations(path: npt.ArrayLike, limits: Limits, min_clearance_m: float, stops: Sequence[int] = ()) -> list[str]:

@@ -71,7 +71,8 @@ class PSO:
             inside = float(space.segments_blocked(path[:-1], path[1:]).sum())
             raise NoPathFound(
                 f"no feasible path: PSO's best particle still collides ({inside:.1f} m inside inflated "
-                f"obstacles after {self.iterations} iterations of {n} particles)"
+                f"obstacles after {self.iterations} iterations of {n} particles); more --waypoints "
+                "(a longer route needs more turns) or more --iterations may help"
             )
         return PlannerOutput(
             path=path,
