@@ -1,0 +1,171 @@
+/* missionplan's mission map: draws the page's JSON (#mp-data) with Leaflet. No network unless tiles are given. */
+(function () {
+  "use strict";
+  var t0 = performance.now();
+  var data = JSON.parse(document.getElementById("mp-data").textContent);
+  var root = document.documentElement;
+  var C = data.colours; /* the same as the legend's and the sheet's (panel.py) */
+
+  var map = L.map("mp-map", { zoomSnap: 0.25, maxZoom: 22, preferCanvas: false });
+  /* one SVG renderer for all vectors: its paths carry our classes, which the tests and the legend rely on */
+  var renderer = L.svg({ padding: 0.5 });
+  var overlays = {};
+  /* the view first: a renderer added before the map has a view would clip against no bounds */
+  var extent = L.latLngBounds(data.out.concat(data.back || [], [data.home.slice(0, 2), data.goal.slice(0, 2)]));
+  map.fitBounds(extent.pad(0.08));
+
+  if (data.tiles) {
+    var tiles = L.tileLayer(data.tiles.url, { maxZoom: 22, maxNativeZoom: 19, attribution: data.tiles.attribution });
+    var tileErrors = 0;
+    tiles.on("tileerror", function () {
+      tileErrors += 1;
+      root.setAttribute("data-mp-tile-errors", String(tileErrors));
+      document.getElementById("mp-tile-note").hidden = false;
+    });
+    tiles.addTo(map);
+  }
+
+  function esc(text) {
+    return String(text).replace(/[&<>"]/g, function (c) {
+      return { "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;" }[c];
+    });
+  }
+
+  /* buildings: one tooltip for the whole group, its text made when it opens (55k tooltips would not be light) */
+  var buildings = L.featureGroup();
+  data.buildings.forEach(function (b) {
+    var poly = L.polygon(b[6], {
+      renderer: renderer, className: "mp-building", color: "#33334d", weight: 0.6, opacity: 0.6,
+      fillColor: b[3], fillOpacity: 0.75,
+    });
+    poly.mp = b;
+    buildings.addLayer(poly);
+  });
+  buildings.bindTooltip(function (layer) {
+    var b = layer.mp;
+    var name = b[5] ? " (" + esc(b[5]) + ")" : "";
+    var span = b[2] > 0 ? b[1] + " m tall, from " + b[2] + " m up" : b[1] + " m tall";
+    return "<b>building #" + b[0] + name + "</b><br>" + span + "<br>height from: " + esc(b[4]) +
+      "<br>feature index " + b[0];
+  }, { sticky: true, className: "mp-tip" });
+  buildings.addTo(map);
+  overlays["Buildings (colour: height)"] = buildings;
+
+  if (data.rejected.length) {
+    var rejected = L.featureGroup();
+    data.rejected.forEach(function (r) {
+      var tip = "<b>rejected feature " + r[0] + "</b><br>" + esc(r[1]) + "<br>not an obstacle to the planner";
+      var style = { renderer: renderer, className: "mp-rejected", color: C.rejected, weight: 2, dashArray: "4 3", fill: false };
+      var layer = null;
+      if (r[2] === "Polygon" || r[2] === "MultiPolygon") layer = L.polygon(r[3], style);
+      else if (r[2] === "LineString" || r[2] === "MultiLineString") layer = L.polyline(r[3], style);
+      else if (r[2] === "Point") layer = L.circleMarker(r[3], Object.assign({ radius: 5 }, style));
+      if (layer) rejected.addLayer(layer.bindTooltip(tip, { sticky: true, className: "mp-tip" }));
+    });
+    rejected.addTo(map);
+    overlays["Rejected features"] = rejected;
+  }
+
+  if (data.volumes) {
+    var volumes = L.featureGroup();
+    data.volumes.forEach(function (v) {
+      volumes.addLayer(L.polygon(v.latlngs, {
+        renderer: renderer, className: "mp-volume", color: C.volume, weight: 1.5, fillOpacity: 0.08,
+      }).bindTooltip(esc(v.label), { sticky: true, className: "mp-tip" }));
+    });
+    volumes.addTo(map);
+    overlays["Operational volumes"] = volumes;
+  }
+
+  if (data.fence) {
+    var fence = L.polygon(data.fence.polygon, {
+      renderer: renderer, className: "mp-fence", color: C.fence, weight: 2, dashArray: "8 5", fill: false,
+    }).bindTooltip(esc(data.fence.label), { sticky: true, className: "mp-tip" });
+    fence.addTo(map);
+    overlays["Geofence"] = fence;
+  }
+
+  var route = L.featureGroup();
+  route.addLayer(L.polyline(data.out, { renderer: renderer, className: "mp-route", color: C.route, weight: 4 }));
+  if (data.back) {
+    route.addLayer(L.polyline(data.back, {
+      renderer: renderer, className: "mp-route-back", color: C.back, weight: 3, dashArray: "7 6",
+    }));
+  }
+  route.addTo(map);
+  overlays["Route" + (data.back ? " and the way back" : "")] = route;
+
+  var wps = L.featureGroup();
+  var labelled = data.waypoints.length <= 60;
+  data.waypoints.forEach(function (w) {
+    var seq = w[4] === null ? "" : " · mission seq " + w[4];
+    var m = L.circleMarker([w[0], w[1]], {
+      renderer: renderer, className: "mp-waypoint", radius: 5, color: "#7a0c0e", weight: 2,
+      fillColor: "#ffffff", fillOpacity: 1,
+    });
+    /* w[5]: this place's label ("0, 12" where a round trip comes home), null where an earlier waypoint has it */
+    m.bindTooltip("<b>" + (w[5] === null ? w[3] : w[5]) + "</b> " + w[2] + " m", {
+      permanent: labelled && w[5] !== null, direction: "right", offset: [6, 0], className: "mp-wp-label",
+    });
+    m.bindPopup("waypoint " + w[3] + seq + "<br>" + w[2] + " m above home<br>" + w[0] + ", " + w[1]);
+    wps.addLayer(m);
+  });
+  wps.addTo(map);
+  overlays["Waypoints"] = wps;
+
+  function pin(latlng, letter, cls, text) {
+    return L.marker(latlng, {
+      icon: L.divIcon({ className: "mp-pin " + cls, html: letter, iconSize: [22, 22], iconAnchor: [11, 11] }),
+      title: text, keyboard: false, zIndexOffset: 1000,
+    }).bindTooltip(esc(text), { direction: "top", offset: [0, -10], className: "mp-tip" });
+  }
+  var ends = L.featureGroup([
+    pin(data.home, "H", "mp-home", "home (start): " + data.home[2] + " m above home's ground"),
+    pin(data.goal, "G", "mp-goal", "goal: " + data.goal[2] + " m above home"),
+  ]).addTo(map);
+  overlays["Home and goal"] = ends;
+
+  if (data.closest) {
+    var c = data.closest;
+    var closest = L.featureGroup([
+      L.polyline([c.route, c.building], { renderer: renderer, className: "mp-closest", color: C.closest, weight: 3 }),
+      L.circleMarker(c.route, {
+        renderer: renderer, className: "mp-closest-point", radius: 6, color: C.closest, weight: 3, fill: false,
+      }).bindTooltip("smallest clearance: " + esc(c.label), { permanent: true, direction: "left", className: "mp-closest-label" }),
+    ]).addTo(map);
+    overlays["Smallest clearance"] = closest;
+  }
+
+  if (data.rtl) {
+    var r = data.rtl;
+    var rtl = L.featureGroup([
+      L.polyline([r.from, r.home], {
+        renderer: renderer, className: "mp-rtl", color: C.rtl, weight: 2.5, dashArray: "2 6", lineCap: "round",
+      }),
+      L.circleMarker(r.from, {
+        renderer: renderer, className: "mp-rtl-point", radius: 7, color: C.rtl, weight: 3, fillColor: "#ffd400",
+        fillOpacity: 1,
+      }).bindTooltip(esc(r.label), { direction: "bottom", className: "mp-tip" }),
+    ]);
+    if (r.building) {
+      rtl.addLayer(L.polygon(r.building, {
+        renderer: renderer, className: "mp-rtl-building", color: C.rtl, weight: 3, fill: false,
+      }));
+    }
+    rtl.addTo(map);
+    overlays["Failsafe RTL (unsafe)"] = rtl;
+  }
+
+  L.control.scale({ imperial: false, maxWidth: 160 }).addTo(map);
+  L.control.layers(null, overlays, { collapsed: true }).addTo(map);
+  map.attributionControl.addAttribution("missionplan");
+
+  root.setAttribute("data-mp-buildings", String(data.buildings.length));
+  root.setAttribute("data-mp-render-ms", (performance.now() - t0).toFixed(1)); /* this script's own time */
+  root.setAttribute("data-mp-ready-ms", performance.now().toFixed(1)); /* since the page's navigation began */
+  /* a task after the next frame runs once the map has been laid out and painted */
+  requestAnimationFrame(function () {
+    setTimeout(function () { root.setAttribute("data-mp-painted-ms", performance.now().toFixed(1)); }, 0);
+  });
+  root.setAttribute("data-mp-ready", "1");
+})();
