@@ -100,7 +100,9 @@ def test_a_segment_is_free_exactly_when_the_buildings_allow(a, b, res) -> None: 
         assert clearance >= space.safety_distance - 1e-9
     low, high = space.bounds
     ends = np.array([a, b])
-    in_air = (ends >= low).all() and (ends < high).all() and ends[:, 2].min() >= space.ground * res
+    # strictly inside: a segment on a face of the grid or of the ground layers touches those closed
+    # boxes, and the traversal (conservatively) counts a touched box as visited
+    in_air = (ends > low).all() and (ends < high).all() and ends[:, 2].min() > space.ground * res
     if in_air and clearance > space.safety_distance + res * math.sqrt(3) + 1e-6:
         assert space.segment_free(a, b), f"clearance {clearance:.3f} m yet blocked"
 
