@@ -7,6 +7,7 @@ a violation with its reason; nothing is bent to fit.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -20,7 +21,9 @@ from missionplan.metrics import interior_angles_deg, path_length
 FloatArray = npt.NDArray[np.float64]
 CHAMFER_FRACTIONS = (0.5, 0.35, 0.25, 0.15, 0.1, 0.05)
 ALTITUDE_SHIFTS_CELLS = (1, 2, 4, -1, -2)  # tried by shorten(): a few cells up, and down
-LIFT_STEP_M = 10.0  # and lifted to every level this far apart (at least two cells)
+LIFT_STEP_M = 10.0  # and lifted to every level this far apart (at least two cells),
+LIFT_SPACING_M = 25.0  # with points this far apart along the route for pruning to join,
+LIFT_SLOPE = 0.1  # climbing from the start and descending to the goal at most this steeply
 
 
 @dataclass(frozen=True)
@@ -150,11 +153,38 @@ def at_other_altitudes(path: npt.ArrayLike, space: VoxelMap) -> list[FloatArray]
         moved = pts.copy()
         moved[1:-1, 2] = np.clip(moved[1:-1, 2] + cells * space.resolution, floor, ceiling)
         candidates.append(moved)
-    for level in np.arange(math.ceil(pts[1:-1, 2].max() / step) * step, ceiling, step):
-        lifted = pts.copy()
-        lifted[1:-1, 2] = np.maximum(lifted[1:-1, 2], level)
-        candidates.append(lifted)
-    return [c for c in candidates if not np.array_equal(c, pts) and space.path_free(c)]
+    candidates = [c for c in candidates if space.path_free(c)]
+    dense = _resampled(pts, max(LIFT_SPACING_M, 4 * space.resolution))
+    along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(dense, axis=0), axis=1))])
+    # climb out of the start and down to the goal gently, so that pruning can join far points
+    ramp = np.minimum(dense[0, 2] + LIFT_SLOPE * along, dense[-1, 2] + LIFT_SLOPE * (along[-1] - along))
+    for level in np.arange(math.ceil(pts[1:-1, 2].min() / step) * step, ceiling, step):
+        target = np.maximum(dense[:, 2], np.minimum(level, ramp))
+        candidates.append(_lifted(dense, target, space))
+    return [c for c in candidates if not np.array_equal(c, pts)]
+
+
+def _resampled(pts: FloatArray, spacing: float) -> FloatArray:
+    """The polyline with points added along its legs, at most ``spacing`` apart."""
+    out = [pts[:1]]
+    for a, b in itertools.pairwise(pts):
+        n = max(1, math.ceil(float(np.linalg.norm(b - a)) / spacing))
+        out.append(a + (b - a) * (np.arange(1, n + 1)[:, None] / n))
+    return np.vstack(out)
+
+
+def _lifted(pts: FloatArray, target: FloatArray, space: VoxelMap) -> FloatArray:
+    """Interior points raised to ``target``, except where a raised leg is not free: those points go
+    back to their own altitude until every leg is (the path they came from is free)."""
+    out = pts.copy()
+    out[1:-1, 2] = target[1:-1]
+    for _ in range(len(pts)):
+        blocked = ~space.segments_free(out[:-1], out[1:])
+        if not blocked.any():
+            break
+        ends = np.union1d(np.flatnonzero(blocked), np.flatnonzero(blocked) + 1)  # both ends of each blocked leg
+        out[ends, 2] = pts[ends, 2]
+    return out
 
 
 def shorten(path: npt.ArrayLike, space: VoxelMap, min_turn_angle_deg: float) -> FloatArray:
