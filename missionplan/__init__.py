@@ -7,7 +7,7 @@ result.waypoints_lla, result.metrics, result.ok
 
 from missionplan.errors import BadInput, Infeasible, MissionPlanError, NoPath
 from missionplan.metrics import Metrics
-from missionplan.pipeline import PlanParams, PlanResult, plan
+from missionplan.pipeline import PlanParams, PlanResult, load, plan
 
 __version__ = "0.1.0"
 
@@ -20,5 +20,6 @@ __all__ = [
     "PlanParams",
     "PlanResult",
     "__version__",
+    "load",
     "plan",
 ]

@@ -188,8 +188,18 @@ def _point_dict(lla: FloatArray, enu: FloatArray) -> dict[str, float]:
     }
 
 
+def load(
+    geojson: str | os.PathLike[str] | Mapping[str, Any], meters_per_level: float = 3.0, default_height: float = 10.0
+) -> City:
+    """Read a city once, to plan many missions over it (``plan(city, ...)``); errors are BadInput."""
+    try:
+        return load_city(geojson, HeightRules(meters_per_level, default_height))
+    except GeoJSONError as exc:
+        raise BadInput(str(exc)) from None
+
+
 def plan(
-    geojson: str | os.PathLike[str] | Mapping[str, Any],
+    geojson: str | os.PathLike[str] | Mapping[str, Any] | City,
     start: LatLonAlt | None = None,
     goal: LatLonAlt | None = None,
     algo: str = "astar",
@@ -198,7 +208,8 @@ def plan(
     progress: Progress | None = None,
     **overrides: Any,
 ) -> PlanResult:
-    """Plan a verified path over a GeoJSON city (file path or parsed dict).
+    """Plan a verified path over a GeoJSON city (file path, parsed dict, or a City from ``load``:
+    that keeps the height rules it was read with).
 
     ``start`` and ``goal`` are (lat, lon) or (lat, lon, alt above home); when omitted they
     come from Point features with ``"role": "start"`` / ``"goal"``. Keyword overrides
@@ -209,10 +220,7 @@ def plan(
     params = _params(params, overrides)
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    try:
-        city = load_city(geojson, HeightRules(params.meters_per_level, params.default_height))
-    except GeoJSONError as exc:
-        raise BadInput(str(exc)) from None
+    city = geojson if isinstance(geojson, City) else load(geojson, params.meters_per_level, params.default_height)
     start_lla = _end_point("start", start, city, params)
     goal_lla = _end_point("goal", goal, city, params)
     frame = LocalFrame(start_lla[0], start_lla[1])
