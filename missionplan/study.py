@@ -2,9 +2,10 @@
 
     missionplan compare --scenarios a,b,c,d,e,f --algos astar,rrtstar,pso --seeds 10 --out results/
 
-Runs are independent processes' work (a pool of ``--workers``); planning time is measured inside
-each run, so two workers on two cores keep times comparable. A run that finds no path, or whose
-path breaks a constraint, counts as a failure for the success rate and is left out of the means.
+Runs are independent processes' work (a pool of ``--workers``, or Dask workers with ``--engine
+dask``); planning time is measured inside each run, so two workers on two cores keep times
+comparable. A run that finds no path, or whose path breaks a constraint, counts as a failure for
+the success rate and is left out of the means.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from missionplan.errors import MissionPlanError
+from missionplan.errors import BadInput, MissionPlanError
 from missionplan.jsonio import dumps
 from missionplan.scenarios import SCENARIOS, scenario_city
 
@@ -83,21 +84,24 @@ def run_study(
     workers: int = 2,
     overrides: dict[str, Any] | None = None,
     progress: Callable[[str], None] | None = None,
+    engine: str = "local",
+    scheduler: str | None = None,
 ) -> dict[str, Any]:
+    """Every case, on local processes (``engine="local"``) or Dask (``"dask"``: the cluster at
+    ``scheduler``, else a LocalCluster of ``workers``); a case's result does not depend on where it ran."""
     cases = [
         Case(s, a, seed, tuple(sorted((overrides or {}).items())))
         for s in scenarios
         for seed in range(seeds)
         for a in algos
     ]
-    rows: list[dict[str, Any]] = []
     started = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=max(1, workers)) as pool:
-        futures = [pool.submit(run_case, c) for c in cases]
-        for done, future in enumerate(as_completed(futures), start=1):
-            rows.append(future.result())
-            if progress:
-                progress(f"compare: {done}/{len(cases)} runs ({time.perf_counter() - started:.0f} s)")
+
+    def report(done: int) -> None:
+        if progress:
+            progress(f"compare: {done}/{len(cases)} runs ({time.perf_counter() - started:.0f} s)")
+
+    rows = _run_cases(cases, workers, engine, scheduler, report)
     rows.sort(key=lambda r: (r["scenario"], r["algo"], r["seed"]))
     summary = summarise(rows, scenarios, algos)
     verdicts = compare_with_paper(summary, scenarios)
@@ -107,6 +111,25 @@ def run_study(
 
     write_figures(out, rows, summary, scenarios, algos)
     return {"rows": rows, "summary": summary, "verdicts": verdicts}
+
+
+def _run_cases(
+    cases: list[Case], workers: int, engine: str, scheduler: str | None, report: Callable[[int], None]
+) -> list[dict[str, Any]]:
+    if engine == "dask":
+        from missionplan.batch.dask_engine import dask_client, run_on_dask
+
+        with dask_client(scheduler, workers) as client:
+            return run_on_dask(client, run_case, cases, report)
+    if engine != "local":
+        raise BadInput(f"unknown engine {engine!r}: local or dask")
+    rows: list[dict[str, Any]] = []
+    with ProcessPoolExecutor(max_workers=max(1, workers)) as pool:
+        futures = [pool.submit(run_case, c) for c in cases]
+        for done, future in enumerate(as_completed(futures), start=1):
+            rows.append(future.result())
+            report(done)
+    return rows
 
 
 def summarise(rows: list[dict[str, Any]], scenarios: Sequence[str], algos: Sequence[str]) -> list[dict[str, Any]]:

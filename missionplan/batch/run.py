@@ -1,0 +1,188 @@
+"""The batch driver: check the requests, plan them on an engine, write results as they come.
+
+    DIR/results.jsonl   one line per request, in completion order, flushed line by line
+    DIR/summary.csv     id, ok, length, turns, clearance, time, error (the same order)
+
+``resume=True`` keeps the lines already in results.jsonl (dropping a line cut off by an
+interruption, and the lines of requests that failed through no fault of their own, e.g. a
+task that kept killing its workers, so that they are tried again) and plans only the rest.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import time
+from collections.abc import Callable, Iterator
+from contextlib import ExitStack, closing
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TextIO
+
+from missionplan.batch.dask_engine import dask_client, import_distributed
+from missionplan.batch.engines import (
+    ENGINE_FAILURE,
+    CitySource,
+    Options,
+    Outcome,
+    default_workers,
+    options_param,
+    plan_many,
+)
+from missionplan.batch.requests import check_requests, iter_requests
+from missionplan.errors import EXIT_INFEASIBLE, EXIT_OK, BadInput
+from missionplan.jsonio import dumps
+from missionplan.pipeline import load
+
+RESULTS = "results.jsonl"
+SUMMARY = "summary.csv"
+SUMMARY_FIELDS = ("id", "ok", "length", "turns", "clearance", "time", "error")
+
+
+@dataclass
+class BatchReport:
+    requests: int  # in the requests file
+    resumed: int = 0  # already in results.jsonl, not planned again
+    planned: int = 0  # this run, within every constraint
+    failed: int = 0  # this run: an error line, or a path that breaks a constraint
+    failed_before: int = 0  # among the resumed
+    seconds: float = 0.0
+
+    @property
+    def exit_code(self) -> int:
+        return EXIT_OK if self.failed + self.failed_before == 0 else EXIT_INFEASIBLE
+
+    def line(self) -> str:
+        rate = (self.planned + self.failed) / self.seconds if self.seconds > 0 else 0.0
+        resumed = f" ({self.resumed} from an earlier run)" if self.resumed else ""
+        return (f"batch: {self.requests} requests{resumed}: {self.planned + self.failed} planned now in "
+                f"{self.seconds:.1f} s ({rate:.1f} missions/s), "
+                f"{self.failed + self.failed_before} not planned or outside the constraints")  # fmt: skip
+
+
+def summary_row(doc: dict[str, Any]) -> dict[str, Any]:
+    if "error" in doc:
+        return {"id": doc["id"], "ok": "false", "error": doc["error"]}
+    m = doc["metrics"]
+    return {
+        "id": doc["id"],
+        "ok": "true" if doc["constraints"]["ok"] else "false",
+        "length": m["path_length_m"],
+        "turns": m["turn_sum_rad"],
+        "clearance": m["min_clearance_m"],
+        "time": m["planning_time_s"],
+        "error": "; ".join(doc["constraints"]["violations"]),
+    }
+
+
+def run_batch_files(
+    geojson: str,
+    requests_path: str,
+    out_dir: str,
+    *,
+    algo: str,
+    params: dict[str, Any],
+    engine: str = "local",
+    scheduler: str | None = None,
+    workers: int | None = None,
+    resume: bool = False,
+    progress: Callable[[str], None] | None = None,
+) -> BatchReport:
+    """The whole batch; raises BadInput (exit 2) for a bad requests file, city or option, before planning."""
+    ids = check_requests(requests_path)
+    options = Options.make(algo, params)
+    if engine == "dask":
+        import_distributed()
+    meters_per_level = options_param(options, "meters_per_level")
+    default_height = options_param(options, "default_height")
+    load(geojson, meters_per_level, default_height)  # a bad city fails here, once, not in every request
+    out = Path(out_dir)
+    kept = {str(d["id"]): Outcome(d).ok for d in _keepable(out / RESULTS) if str(d["id"]) in ids} if resume else {}
+    report = BatchReport(len(ids), resumed=len(kept), failed_before=sum(not ok for ok in kept.values()))
+    remaining = len(ids) - len(kept)
+    with ExitStack() as stack:
+        # the engine first: a cluster that cannot be reached must not cost the results already written
+        target: Any = engine
+        if engine == "dask" and remaining:
+            target = stack.enter_context(dask_client(scheduler, workers or default_workers()))
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            _restart_files(out, resume)
+            results = stack.enter_context(open(out / RESULTS, "a", encoding="utf-8"))
+            summary = stack.enter_context(open(out / SUMMARY, "a", newline=""))
+        except OSError as exc:
+            raise BadInput(f"cannot write to {out}: {exc.strerror or exc}") from None
+        writer = csv.DictWriter(summary, fieldnames=SUMMARY_FIELDS)
+        todo = (r for r in iter_requests(requests_path) if r.id not in kept)
+        source = CitySource(geojson, meters_per_level, default_height)
+        started = time.perf_counter()
+        if not remaining:
+            return report
+        outcomes = stack.enter_context(closing(plan_many(source, todo, target, algo=algo, workers=workers, **params)))
+        for outcome in outcomes:
+            _write(results, writer, summary, outcome.doc)
+            if outcome.ok:
+                report.planned += 1
+            else:
+                report.failed += 1
+            report.seconds = time.perf_counter() - started
+            if progress:
+                progress(_progress_line(report, remaining))
+    return report
+
+
+def _write(results: TextIO, writer: csv.DictWriter[str], summary: TextIO, doc: dict[str, Any]) -> None:
+    results.write(dumps(doc, indent=None) + "\n")
+    results.flush()  # an interrupted batch keeps every line written so far
+    writer.writerow(summary_row(doc))
+    summary.flush()
+
+
+def _progress_line(report: BatchReport, total: int) -> str:
+    done = report.planned + report.failed
+    rate = done / report.seconds if report.seconds > 0 else 0.0
+    eta = (total - done) / rate if rate > 0 else float("nan")
+    eta_text = f"{eta // 60:.0f} min {eta % 60:02.0f} s" if eta == eta else "?"
+    return f"batch: {done}/{total} done, {report.failed} failed, {rate:.1f} missions/s, ETA {eta_text}"
+
+
+def read_results(path: Path) -> Iterator[dict[str, Any]]:
+    """The complete lines of a results.jsonl (a line cut off by an interruption is skipped)."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            for text in f:
+                if not text.endswith("\n"):
+                    return
+                try:
+                    doc = json.loads(text)
+                except json.JSONDecodeError:
+                    continue
+                if isinstance(doc, dict) and "id" in doc:
+                    yield doc
+    except FileNotFoundError:
+        return
+
+
+def _keepable(path: Path) -> Iterator[dict[str, Any]]:
+    """The lines of an earlier run worth keeping: the first for each id, unless the engine (not
+    the request) failed it, e.g. a task that kept killing its workers: that one is planned again."""
+    seen: set[str] = set()
+    for doc in read_results(path):
+        ident = str(doc["id"])
+        if ident not in seen and doc.get("exit_code") != ENGINE_FAILURE:
+            seen.add(ident)
+            yield doc
+
+
+def _restart_files(out: Path, resume: bool) -> None:
+    """results.jsonl and summary.csv afresh, or (resume) rewritten with the lines worth keeping,
+    streamed (lines of requests no longer in the requests file stay too)."""
+    tmp = out / (RESULTS + ".tmp")
+    with open(tmp, "w", encoding="utf-8") as results, open(out / SUMMARY, "w", newline="") as summary:
+        writer = csv.DictWriter(summary, fieldnames=SUMMARY_FIELDS)
+        writer.writeheader()
+        for doc in _keepable(out / RESULTS) if resume else ():
+            results.write(dumps(doc, indent=None) + "\n")
+            writer.writerow(summary_row(doc))
+    os.replace(tmp, out / RESULTS)
