@@ -1,5 +1,5 @@
 """Vehicles to test against: the bundled MAVLink emulator and launchers for real SITL binaries."""
 
-from sitl.emulator import DIALECTS, Faults, VehicleEmulator
+from sitl.emulator import DIALECTS, VEHICLES, Faults, VehicleEmulator
 
-__all__ = ["DIALECTS", "Faults", "VehicleEmulator"]
+__all__ = ["DIALECTS", "VEHICLES", "Faults", "VehicleEmulator"]

@@ -11,7 +11,7 @@ import signal
 import sys
 import time
 
-from sitl.emulator import DIALECTS, Faults, VehicleEmulator
+from sitl.emulator import DIALECTS, VEHICLES, Faults, VehicleEmulator
 
 
 def _home(text: str) -> tuple[float, float, float]:
@@ -27,6 +27,13 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m sitl", description="MAVLink vehicle emulator (PX4 or ArduPilot dialect)"
     )
     p.add_argument("--dialect", choices=DIALECTS, default="px4")
+    p.add_argument("--vehicle", choices=VEHICLES, default="copter", help="ArduPilot stores waypoints per vehicle")
+    p.add_argument(
+        "--storage-busy",
+        type=float,
+        metavar="S",
+        help="PX4: seconds its storage is busy after an upload (default 0.1, as observed; 0: never)",
+    )
     p.add_argument("--url", default="udpout:127.0.0.1:14550", help="pymavlink connection string of the vehicle side")
     p.add_argument("--home", type=_home, default=(47.3769, 8.5417, 488.0), metavar="LAT,LON,ALT_AMSL")
     p.add_argument("--system-id", type=int, default=1)
@@ -47,13 +54,14 @@ def main(argv: list[str] | None = None) -> int:
         seed=args.seed,
     )  # fmt: skip
     emulator = VehicleEmulator(args.url, args.dialect, args.home, system_id=args.system_id, faults=faults,
-                               speedup=args.speedup)  # fmt: skip
+                               speedup=args.speedup, vehicle=args.vehicle,
+                               storage_busy_s=args.storage_busy)  # fmt: skip
     signal.signal(signal.SIGTERM, lambda *_: emulator.stop())
     print(f"emulating a {args.dialect} vehicle on {args.url}, home {args.home}", file=sys.stderr)
     emulator.start()
     try:
         end = time.monotonic() + args.duration if args.duration else None
-        while not emulator._stop.is_set() and (end is None or time.monotonic() < end):
+        while emulator.running and (end is None or time.monotonic() < end):
             time.sleep(0.2)
     except KeyboardInterrupt:
         pass

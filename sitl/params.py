@@ -1,0 +1,74 @@
+"""The few vehicle parameters the planner reads and sets, in each autopilot's own units.
+
+ArduPilot Copter: RTL_ALT and WPNAV_RADIUS in centimetres. PX4: RTL_RETURN_ALT and NAV_ACC_RAD
+in metres. Read with PARAM_REQUEST_READ (by name or index) or PARAM_REQUEST_LIST, set with
+PARAM_SET; every change is answered with the new PARAM_VALUE.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from sitl import ardupilot, px4
+from sitl.faults import Radio
+from sitl.wire import mav
+
+DEFAULTS = {  # with each autopilot's fence parameters (AC_Fence, geofence_params)
+    "ardupilot": {"RTL_ALT": 1500.0, "WPNAV_RADIUS": 200.0, **ardupilot.FENCE_PARAMETERS},
+    "px4": {"RTL_RETURN_ALT": 30.0, "NAV_ACC_RAD": 2.0, **px4.FENCE_PARAMETERS},
+}
+
+
+def _name(raw: Any) -> str:
+    text = raw.decode(errors="replace") if isinstance(raw, bytes) else str(raw)
+    return text.rstrip("\x00")
+
+
+class Parameters:
+    def __init__(self, radio: Radio, dialect: str, rtl_altitude: float | None = None) -> None:
+        self.radio = radio
+        self.dialect = dialect
+        self.values: dict[str, float] = dict(DEFAULTS[dialect])
+        if rtl_altitude is not None:
+            if dialect == "ardupilot":
+                self.values["RTL_ALT"] = rtl_altitude * 100.0
+            else:
+                self.values["RTL_RETURN_ALT"] = rtl_altitude
+
+    @property
+    def rtl_altitude(self) -> float:
+        """The altitude RTL climbs to, metres above home."""
+        if self.dialect == "ardupilot":
+            return self.values["RTL_ALT"] / 100.0
+        return self.values["RTL_RETURN_ALT"]
+
+    @property
+    def acceptance_radius(self) -> float:
+        """The waypoint radius when an item gives none, metres."""
+        if self.dialect == "ardupilot":
+            return self.values["WPNAV_RADIUS"] / 100.0
+        return self.values["NAV_ACC_RAD"]
+
+    def on_read(self, msg: Any, src: tuple[int, int], now: float) -> None:
+        name = _name(msg.param_id)
+        names = list(self.values)
+        if not name and 0 <= msg.param_index < len(names):
+            name = names[msg.param_index]
+        if name in self.values:
+            self._send(name)
+
+    def on_list(self, msg: Any, src: tuple[int, int], now: float) -> None:
+        for name in self.values:
+            self._send(name)
+
+    def on_set(self, msg: Any, src: tuple[int, int], now: float) -> None:
+        name = _name(msg.param_id)
+        if name in self.values and math.isfinite(msg.param_value):
+            self.values[name] = float(msg.param_value)
+            self._send(name)
+
+    def _send(self, name: str) -> None:
+        names = list(self.values)
+        self.radio.send(self.radio.mav.param_value_encode(name.encode(), self.values[name], mav.MAV_PARAM_TYPE_REAL32,
+                                                          len(names), names.index(name)))  # fmt: skip
