@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from enum import IntEnum
 
 import numpy as np
@@ -89,6 +89,13 @@ class MissionItem:
         except ValueError:
             name = f"command {self.command}"
         return f"item {self.seq} ({name})"
+
+
+# MISSION_ITEM_INT's fields in wire order (pymavlink's encode arguments after the target ids),
+# and its seven command parameters (param1-4, x, y, z): the one list every reader and writer uses
+ITEM_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(MissionItem))
+PARAM_FIELDS: tuple[str, ...] = ITEM_FIELDS[ITEM_FIELDS.index("param1") : ITEM_FIELDS.index("z") + 1]
+FLOAT_FIELDS = frozenset(f.name for f in fields(MissionItem) if f.type in ("float", float))
 
 
 @dataclass(frozen=True)

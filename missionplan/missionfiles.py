@@ -17,14 +17,18 @@ import math
 from pathlib import Path
 from typing import Any
 
-from missionplan.mission import Autopilot, Frame, Mission, MissionItem
+from missionplan.mission import PARAM_FIELDS, Autopilot, Frame, Mission, MissionItem
 
 _PLAN_FRAME = {Frame.GLOBAL_RELATIVE_ALT_INT: Frame.GLOBAL_RELATIVE_ALT, Frame.GLOBAL_INT: Frame.GLOBAL}
 VEHICLE_QUADROTOR = 2
 
 
-def _coord(item: MissionItem, value: int) -> float:
-    return value / 1e7 if item.frame != Frame.MISSION else 0.0
+def _params(item: MissionItem) -> list[float]:
+    """param1-4, lat, lon, alt: positions in degrees (none for items in MAV_FRAME_MISSION)."""
+    values = [float(getattr(item, name)) for name in PARAM_FIELDS]
+    for i in (PARAM_FIELDS.index("x"), PARAM_FIELDS.index("y")):
+        values[i] = values[i] / 1e7 if item.frame != Frame.MISSION else 0.0
+    return values
 
 
 def plan_document(
@@ -32,7 +36,7 @@ def plan_document(
 ) -> dict[str, Any]:
     items = []
     for it in mission.items:
-        params = [it.param1, it.param2, it.param3, it.param4, _coord(it, it.x), _coord(it, it.y), it.z]
+        params = _params(it)
         items.append(
             {
                 "type": "SimpleItem",
@@ -75,8 +79,7 @@ def waypoints_text(mission: Mission, home_alt_amsl: float = 0.0) -> str:
     rows: list[list[Any]] = [home]
     for it in mission.items:
         frame = _PLAN_FRAME.get(Frame(it.frame), Frame(it.frame))
-        rows.append([it.seq + 1, 0, int(frame), it.command, it.param1, it.param2, it.param3, it.param4,
-                     _coord(it, it.x), _coord(it, it.y), it.z, it.autocontinue])  # fmt: skip
+        rows.append([it.seq + 1, 0, int(frame), it.command, *_params(it), it.autocontinue])
     for row in rows:
         lines.append("\t".join(str(v) if isinstance(v, int) else number(v) for v in row))
     return "\n".join(lines) + "\n"

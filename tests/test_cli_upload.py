@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+
+import pytest
 
 from geo import LocalFrame
 from sitl import Faults, VehicleEmulator
@@ -84,3 +88,64 @@ def test_mission_files_without_a_vehicle(example_city: Path, tmp_path: Path) -> 
     assert proc.returncode == 0, proc.stderr
     assert json.loads(plan.read_text())["fileType"] == "Plan"
     assert wpl.read_text().startswith("QGC WPL 110\n")
+
+
+@contextmanager
+def emulator_at_start(example_city: Path, dialect: str) -> Iterator[tuple[VehicleEmulator, str]]:
+    """One emulated vehicle at the example city's start, for several runs of the command."""
+    lat, lon = example_start(example_city)
+    port = free_udp_port()
+    with VehicleEmulator(f"udpout:127.0.0.1:{port}", dialect, (lat, lon, 420.0)) as emulator:
+        yield emulator, f"udpin:127.0.0.1:{port}"
+
+
+ISSUE_SEQUENCE = [  # the issue's eight consecutive uploads, in its order
+    [], ["--acceptance-radius", "2.5"], ["--end", "rtl-direct", "--force"], [], ["--speed", "9"], ["--end", "home"],
+    ["--acceptance-radius", "2.5"], ["--backend", "mavsdk", "--speed", "8"],
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("dialect", ["px4", "ardupilot"])
+def test_the_issues_eight_uploads_verify_one_after_another_on_one_vehicle(example_city: Path, dialect: str) -> None:
+    docs = []
+    with emulator_at_start(example_city, dialect) as (emulator, url):
+        for options in ISSUE_SEQUENCE:
+            # --max-range: the way home (--end home) doubles the route past the 200 m default
+            proc = run("--geojson", str(example_city), "--upload", url, "--max-range", "1000", *options, "--json", "-")
+            assert proc.returncode == 0, (options, proc.stderr)
+            docs.append(json.loads(proc.stdout))
+        speed = [it for it in emulator.mission if it.command == 178]
+    assert [d["upload"]["verified"] for d in docs] == [True] * 8
+    assert [d["upload"]["backend"] for d in docs][-1] == "mavsdk"
+    assert speed and speed[0].param2 == 8.0, "the last upload (MAVSDK, --speed 8) is what the vehicle holds"
+    radius_warnings = [any("WPNAV_RADIUS" in w for w in d["upload"]["warnings"]) for d in docs]
+    expected = [options[:1] == ["--acceptance-radius"] and dialect == "ardupilot" for options in ISSUE_SEQUENCE]
+    assert radius_warnings == expected, "ArduCopter's ignored radius is said, and only then"
+
+
+def test_warnings_are_printed_before_the_upload_but_not_under_quiet_or_json_stdout(example_city: Path) -> None:
+    with emulator_at_start(example_city, "ardupilot") as (_, url):
+        shown = run("--geojson", str(example_city), "--upload", url, "--acceptance-radius", "2.5")
+        quiet = run("--geojson", str(example_city), "--upload", url, "--acceptance-radius", "2.5", "--quiet")
+        as_json = run("--geojson", str(example_city), "--upload", url, "--acceptance-radius", "2.5", "--json", "-")
+    assert shown.returncode == quiet.returncode == as_json.returncode == 0
+    assert "missionplan: warning: --acceptance-radius 2.5: ArduPilot Copter does not store" in shown.stderr
+    assert "warning" not in quiet.stderr and "warning" not in as_json.stderr
+    assert any("WPNAV_RADIUS" in w for w in json.loads(as_json.stdout)["upload"]["warnings"])
+
+
+@pytest.mark.parametrize(
+    ("dialect", "name", "value"), [("ardupilot", "WPNAV_RADIUS", 250.0), ("px4", "NAV_ACC_RAD", 2.5)]
+)
+def test_set_wp_radius_sets_the_vehicles_parameter_and_reads_it_back(
+    example_city: Path, dialect: str, name: str, value: float
+) -> None:
+    with emulator_at_start(example_city, dialect) as (emulator, url):
+        proc = run("--geojson", str(example_city), "--upload", url, "--acceptance-radius", "2.5", "--set-wp-radius")
+        assert emulator.params[name] == value
+        alone = run("--geojson", str(example_city), "--upload", url, "--set-wp-radius")
+    assert proc.returncode == 0, proc.stderr
+    assert f"set {name} to {value:g} (read back)" in proc.stdout and "holds exactly" in proc.stdout
+    assert alone.returncode == 2 and "--set-wp-radius needs --acceptance-radius" in alone.stderr
+    offline = run("--geojson", str(example_city), "--acceptance-radius", "2.5", "--set-wp-radius")
+    assert offline.returncode == 2 and "--set-wp-radius needs --upload" in offline.stderr, "never silently ignored"

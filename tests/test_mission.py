@@ -79,3 +79,14 @@ def test_numbering_current_and_rtl_frame_rules() -> None:
         build_mission(WPS[:1])
     with pytest.raises(MissionError, match="unknown end action"):
         build_mission(WPS, end="crash")
+
+
+def test_one_field_list_in_wire_order() -> None:
+    from pymavlink.dialects.v20 import common
+
+    from missionplan.mission import FLOAT_FIELDS, ITEM_FIELDS, PARAM_FIELDS
+
+    wire = [f for f in common.MAVLink_mission_item_int_message.fieldnames if not f.startswith("target_")]
+    assert list(ITEM_FIELDS) == wire, "send_item passes the fields positionally in this order"
+    assert PARAM_FIELDS == ("param1", "param2", "param3", "param4", "x", "y", "z")
+    assert set(FLOAT_FIELDS) == {"param1", "param2", "param3", "param4", "z"}

@@ -19,6 +19,7 @@ os.environ.setdefault("MAVLINK20", "1")  # before pymavlink reads it
 from pymavlink import mavutil as mavutil  # re-exported: MAVLink 2 whoever imported pymavlink first
 
 from missionplan.errors import MissionPlanError
+from missionplan.vehicle import autopilots
 
 if mavutil.mavlink.WIRE_PROTOCOL_VERSION != "2.0":
     # pymavlink was imported before MAVLINK20 was set: reload its dialect as MAVLink 2
@@ -26,11 +27,6 @@ if mavutil.mavlink.WIRE_PROTOCOL_VERSION != "2.0":
 mavlink = mavutil.mavlink
 GCS_SYSTEM_ID = 255
 GCS_COMPONENT_ID = mavlink.MAV_COMP_ID_MISSIONPLANNER
-AUTOPILOT_NAMES = {
-    mavlink.MAV_AUTOPILOT_GENERIC: "generic (spec)",
-    mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA: "ArduPilot",
-    mavlink.MAV_AUTOPILOT_PX4: "PX4",
-}
 
 
 class LinkError(MissionPlanError):
@@ -48,7 +44,7 @@ class Vehicle:
 
     @property
     def autopilot_name(self) -> str:
-        return AUTOPILOT_NAMES.get(self.autopilot, f"autopilot {self.autopilot}")
+        return autopilots.label(self.autopilot)
 
 
 @dataclass(frozen=True)
@@ -86,6 +82,10 @@ class Link:
     @property
     def mav(self) -> Any:
         return self.conn.mav
+
+    def now(self) -> float:
+        """The clock the mission protocol's timers run on (a test's fake link brings its own)."""
+        return time.monotonic()
 
     @property
     def target(self) -> tuple[int, int]:

@@ -1,4 +1,5 @@
-"""The same upload and read-back through MAVSDK 4 (the ctypes binding) and its ``mission_raw`` plugin.
+"""The same session through MAVSDK 4 (the ctypes binding): ``mission_raw`` for the mission,
+``param`` for parameters, ``telemetry`` for home.
 
 MAVSDK runs the mission protocol itself (its own timeouts and retries, ArduPilot's
 MISSION_REQUEST converted internally); we hand it the items laid out for the autopilot and
@@ -10,14 +11,13 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
-from missionplan.mission import Autopilot, MissionItem
+from missionplan.mission import ITEM_FIELDS, MissionItem
+from missionplan.vehicle import autopilots
 from missionplan.vehicle.link import Home, LinkError, Vehicle
-from missionplan.vehicle.transfer import ProgressFn, TransferError
-
-_AUTOPILOT = {1: Autopilot.PX4, 2: Autopilot.ARDUPILOTMEGA, 3: Autopilot.GENERIC}
+from missionplan.vehicle.protocol import ProgressFn, TransferError, TransferSettings, UploadOutcome
 
 
 def mavsdk_url(url: str) -> str:
@@ -47,6 +47,8 @@ def silence_mavsdk_logs(forward: Callable[[str], None] | None = None) -> None:
 
 
 class MavsdkSession:
+    backend = "mavsdk"
+
     def __init__(self, url: str, timeout: float = 10.0, warn: Callable[[str], None] | None = None) -> None:
         try:
             from mavsdk import ComponentType, Configuration, Mavsdk
@@ -65,8 +67,14 @@ class MavsdkSession:
             self.close()
             raise LinkError(f"no vehicle heartbeat on {self.url} within {timeout:g} s (MAVSDK)")
         self._mission = MissionRaw(self._system)
-        autopilot = _AUTOPILOT.get(int(self._system.autopilot_type()), Autopilot.GENERIC)
-        self.vehicle = Vehicle(self._system.get_system_id(), 1, int(autopilot), int(self._system.vehicle_type()))
+        self._param: Any = None
+        autopilot = autopilots.from_mavsdk(int(self._system.autopilot_type()))
+        self.vehicle = Vehicle(self._system.get_system_id(), 1, autopilot, int(self._system.vehicle_type()))
+
+    @property
+    def mission_raw(self) -> Any:
+        """MAVSDK's mission_raw plugin, for the fence upload (``vehicle/fence_upload.py``)."""
+        return self._mission
 
     def close(self) -> None:
         mavsdk, self._mavsdk = getattr(self, "_mavsdk", None), None
@@ -86,11 +94,15 @@ class MavsdkSession:
             time.sleep(0.2)
         raise LinkError("the vehicle reported no home position (MAVSDK telemetry)")
 
-    def upload(self, items: list[MissionItem], timeout: float, progress: ProgressFn | None = None) -> float:
+    def upload(
+        self, items: Sequence[MissionItem], settings: TransferSettings, progress: ProgressFn | None = None
+    ) -> UploadOutcome:
+        """MAVSDK's own upload; it reports no plan id, resends or round trip."""
         from mavsdk.plugins.mission_raw import MissionItem as RawItem
-        from mavsdk.plugins.mission_raw import MissionRawResult
+        from mavsdk.plugins.mission_raw import MissionPlan, MissionRawResult
 
-        raw = [RawItem(**{name: getattr(it, name) for name in _FIELDS}) for it in items]
+        timeout = settings.timeout * (settings.retries + 1) * max(1, len(items) // 10 + 1)
+        raw = [RawItem(**{name: getattr(it, name) for name in ITEM_FIELDS}) for it in items]
         done = threading.Event()
         outcome: dict[str, Any] = {}
 
@@ -102,8 +114,6 @@ class MavsdkSession:
             outcome["result"] = result
             done.set()
 
-        from mavsdk.plugins.mission_raw import MissionPlan
-
         started = time.monotonic()
         self._mission.upload_mission_with_progress_async(MissionPlan(raw), on_progress)
         if not done.wait(timeout):
@@ -111,20 +121,44 @@ class MavsdkSession:
             raise TransferError(f"MAVSDK upload did not finish within {timeout:g} s")
         if outcome["result"] != MissionRawResult.SUCCESS:
             raise TransferError(f"MAVSDK upload failed: {outcome['result'].name}")
-        return time.monotonic() - started
+        return UploadOutcome(time.monotonic() - started, 0, 0)
 
-    def download(self) -> list[MissionItem]:
+    def download(
+        self,
+        settings: TransferSettings,
+        progress: ProgressFn | None = None,
+        after_upload: UploadOutcome | None = None,
+    ) -> tuple[list[MissionItem], int]:
+        """MAVSDK's own download (its retries; MAVSDK gives no opaque_id, so 0)."""
         from mavsdk.plugins.mission_raw import MissionRawError
 
         try:
             raw = self._mission.download_mission()
         except MissionRawError as exc:
             raise TransferError(f"MAVSDK download failed: {exc.result.name}") from None
-        return [
-            MissionItem(**{name: getattr(r, name) for name in _FIELDS})  # type: ignore[arg-type]
-            for r in raw
-        ]
+        return [MissionItem(**{name: getattr(r, name) for name in ITEM_FIELDS}) for r in raw], 0
 
+    def read_param(self, name: str) -> float | None:
+        from mavsdk.plugins.param import ParamError
 
-_FIELDS = ("seq", "frame", "command", "current", "autocontinue", "param1", "param2", "param3", "param4",
-           "x", "y", "z", "mission_type")  # fmt: skip
+        try:
+            return float(self._params().get_param_float(name))
+        except ParamError:
+            return None
+
+    def set_param(self, name: str, value: float) -> float:
+        """PARAM_SET through MAVSDK's param plugin, then read back."""
+        from mavsdk.plugins.param import ParamError
+
+        try:
+            self._params().set_param_float(name, float(value))
+            return float(self._params().get_param_float(name))
+        except ParamError as exc:
+            raise LinkError(f"the vehicle did not confirm {name} = {value:g} (MAVSDK: {exc})") from None
+
+    def _params(self) -> Any:
+        if self._param is None:
+            from mavsdk.plugins.param import Param
+
+            self._param = Param(self._system)
+        return self._param

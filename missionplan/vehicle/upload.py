@@ -1,26 +1,29 @@
-"""Upload a mission to a vehicle and prove it landed: connect, lay out, send, read back, compare.
+"""Upload a mission to a vehicle and prove it landed: lay out, warn, send, read back, compare.
 
-Either back end (pymavlink, the default, or MAVSDK) does the same four steps. A failure says
-what the vehicle holds now (ArduPilot uploads are not atomic: a broken upload can leave part
-of the new mission over the old one), and the planned mission stays with the caller.
+Either back end does the same steps through the ``Session`` protocol. What the vehicle cannot
+hold as sent is said before sending (``advice.storage_warnings``). A failure says what the
+vehicle holds now: after an acknowledged upload it holds the new mission even when the read-back
+fails; ArduPilot uploads are not atomic, so a broken one can leave part of the new mission over
+the old one. The planned mission stays with the caller.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 from missionplan.errors import MissionPlanError
 from missionplan.mission import Autopilot, Mission, MissionItem, for_autopilot
-from missionplan.vehicle import transfer
-from missionplan.vehicle.link import AUTOPILOT_NAMES, Home, Link, Vehicle
-from missionplan.vehicle.transfer import ProgressFn, Quirks, TransferError, TransferSettings
+from missionplan.vehicle import autopilots
+from missionplan.vehicle.advice import storage_warnings
+from missionplan.vehicle.protocol import ProgressFn, TransferError, TransferSettings, UploadOutcome
+from missionplan.vehicle.session import BACKENDS, PymavlinkSession, Session, Warn, open_session
 from missionplan.vehicle.verify import compare
 
-BACKENDS = ("pymavlink", "mavsdk")
-AUTOPILOTS = {"auto": None, "px4": Autopilot.PX4, "ardupilot": Autopilot.ARDUPILOTMEGA, "generic": Autopilot.GENERIC}
-Warn = Callable[[str], None]
+AUTOPILOTS = autopilots.OPTIONS  # --autopilot choices, from the one table
+__all__ = ["AUTOPILOTS", "BACKENDS", "PymavlinkSession", "Session", "UploadFailed", "UploadReport", "open_session",
+           "upload_mission"]  # fmt: skip
 
 
 class UploadFailed(MissionPlanError):
@@ -39,106 +42,48 @@ class UploadReport:
     url: str
     autopilot: str
     system_id: int
+    vehicle_type: int = 0
     items_sent: int = 0
     seconds: float = 0.0
     verified: bool = False
+    accepted: bool = False  # the vehicle acknowledged the whole upload
     opaque_id: int = 0
     resends: int = 0
     mismatches: list[str] = field(default_factory=list)
     vehicle_holds: str = ""
     vehicle_said: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)  # what the vehicle will not hold or fly as sent
     notes: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
 
-class Session(Protocol):
-    vehicle: Vehicle
-
-    def read_home(self, timeout: float = 5.0, warn: Warn | None = None) -> Home: ...
-    def close(self) -> None: ...
-
-
-class PymavlinkSession:
-    def __init__(self, url: str, timeout: float, settings: TransferSettings, signing_key: bytes | None = None) -> None:
-        self.link = Link(url, signing_key=signing_key)
-        self.settings = settings
-        try:
-            self.vehicle = self.link.wait_vehicle(timeout)
-        except MissionPlanError:
-            self.link.close()
-            raise
-        self.round_trip_s: float | None = None
-
-    def read_home(self, timeout: float = 5.0, warn: Warn | None = None) -> Home:
-        return self.link.read_home(timeout, warn)
-
-    def close(self) -> None:
-        self.link.close()
-
-
-def open_session(
-    url: str,
-    backend: str = "pymavlink",
-    *,
-    connect_timeout: float = 10.0,
-    settings: TransferSettings | None = None,
-    signing_key: bytes | None = None,
-    warn: Warn | None = None,
-) -> Any:
-    settings = settings or TransferSettings()
-    if backend == "pymavlink":
-        return PymavlinkSession(url, connect_timeout, settings, signing_key)
-    if backend == "mavsdk":
-        from missionplan.vehicle.mavsdk_backend import MavsdkSession
-
-        if signing_key is not None and warn:
-            warn("--signing-key is not applied by the MAVSDK back end")
-        return MavsdkSession(url, connect_timeout, warn)
-    raise ValueError(f"unknown back end {backend!r}; choose from {', '.join(BACKENDS)}")
-
-
-def quirks_for(autopilot: int) -> Quirks:
-    if autopilot == Autopilot.ARDUPILOTMEGA:
-        return Quirks(send_ahead=True, count_restarts=True)
-    if autopilot == Autopilot.PX4:
-        return Quirks(send_ahead=True, count_restarts=False, error_means_busy=True)
-    return Quirks()
-
-
 def upload_mission(
-    session: Any,
+    session: Session,
     mission: Mission,
     *,
     autopilot: int | None = None,
     home_alt_amsl: float = 0.0,
     settings: TransferSettings | None = None,
     progress: ProgressFn | None = None,
+    warn: Warn | None = None,
 ) -> UploadReport:
-    """Send, read back and compare; raises UploadFailed (with the report) unless all matches."""
+    """Warn, send, read back and compare; raises UploadFailed (with the report) unless all matches."""
     settings = settings or TransferSettings()
-    vehicle: Vehicle = session.vehicle
+    vehicle = session.vehicle
     dialect = vehicle.autopilot if autopilot is None else autopilot
     items = for_autopilot(mission, dialect, home_alt_amsl)
-    backend = "mavsdk" if not isinstance(session, PymavlinkSession) else "pymavlink"
-    report = UploadReport(
-        backend=backend,
-        url=getattr(session, "url", getattr(getattr(session, "link", None), "url", "")),
-        autopilot=AUTOPILOT_NAMES.get(dialect, f"autopilot {dialect}"),
-        system_id=vehicle.system,
-        items_sent=len(items),
-    )
+    report = _new_report(session, dialect, len(items))
     if autopilot is not None and autopilot != vehicle.autopilot:
-        report.notes.append(
-            f"laid out for {report.autopilot} (--autopilot), though the vehicle says {vehicle.autopilot_name}"
-        )
-    try:
-        held = _send_and_read_back(session, items, dialect, settings, progress, report)
-    except TransferError as exc:
-        report.vehicle_holds = describe_holdings(session, items, dialect, settings)
-        raise UploadFailed(f"upload failed: {exc}. {report.vehicle_holds}", report) from None
-    report.mismatches = compare(items, held, dialect)
+        report.notes.append(f"laid out for {report.autopilot} (--autopilot), though the vehicle says "
+                            f"{vehicle.autopilot_name}")  # fmt: skip
+    report.warnings = storage_warnings(items, dialect, vehicle.vehicle_type)
+    if warn is not None:
+        for text in report.warnings:
+            warn(text)
+    held = _send_and_read_back(session, items, settings, progress, report)
+    report.mismatches = compare(items, held, dialect, vehicle.vehicle_type)
     if report.mismatches:
         report.vehicle_holds = f"the vehicle holds {len(held)} items that differ from the mission sent"
         shown = "; ".join(report.mismatches[:3]) + (" ..." if len(report.mismatches) > 3 else "")
@@ -148,58 +93,86 @@ def upload_mission(
     return report
 
 
+def _new_report(session: Session, dialect: int, count: int) -> UploadReport:
+    return UploadReport(backend=session.backend, url=session.url, autopilot=autopilots.label(dialect),
+                        system_id=session.vehicle.system, vehicle_type=session.vehicle.vehicle_type,
+                        items_sent=count)  # fmt: skip
+
+
 def _send_and_read_back(
-    session: Any,
+    session: Session,
     items: list[MissionItem],
-    dialect: int,
     settings: TransferSettings,
     progress: ProgressFn | None,
     report: UploadReport,
 ) -> list[MissionItem]:
-    if isinstance(session, PymavlinkSession):
-        outcome = transfer.upload(session.link, items, settings, progress, quirks_for(dialect))
-        report.seconds, report.opaque_id, report.resends = outcome.seconds, outcome.opaque_id, outcome.resends
-        report.vehicle_said = outcome.vehicle_said
-        if outcome.ack_missing:
-            report.notes.append("the vehicle's final ACK never came; the read-back decided")
-        held, plan_id = transfer.download(session.link, settings, 0, progress, outcome.round_trip_s)
-        if outcome.opaque_id and plan_id and plan_id != outcome.opaque_id:
-            report.mismatches.append(f"plan id changed from {outcome.opaque_id} to {plan_id} (another upload?)")
-            raise TransferError(report.mismatches[-1])
-        return held
-    timeout = settings.timeout * (settings.retries + 1) * max(1, len(items) // 10 + 1)
-    report.seconds = session.upload(items, timeout, progress)
-    downloaded: list[MissionItem] = session.download()
-    return downloaded
+    try:
+        outcome = session.upload(items, settings, progress)
+    except TransferError as exc:
+        report.vehicle_holds = describe_holdings(session, items, settings)
+        raise UploadFailed(f"upload failed: {exc}. {report.vehicle_holds}", report) from None
+    _record(outcome, report)
+    try:
+        held, plan_id = session.download(settings, progress, outcome)
+    except TransferError as exc:
+        report.vehicle_holds = _unread(session, items, settings, outcome)
+        raise UploadFailed(f"read-back failed: {exc}. {report.vehicle_holds}", report) from None
+    if outcome.opaque_id and plan_id and plan_id != outcome.opaque_id:
+        report.mismatches.append(f"plan id changed from {outcome.opaque_id} to {plan_id} (another upload?)")
+        report.vehicle_holds = "the vehicle holds another plan than the one just uploaded"
+        raise UploadFailed(f"verification failed: {report.mismatches[-1]}", report)
+    return held
 
 
-def describe_holdings(session: Any, sent: list[MissionItem], dialect: int, settings: TransferSettings) -> str:
+def _record(outcome: UploadOutcome, report: UploadReport) -> None:
+    report.seconds, report.opaque_id, report.resends = outcome.seconds, outcome.opaque_id, outcome.resends
+    report.accepted = outcome.accepted
+    report.vehicle_said = outcome.vehicle_said
+    report.notes += outcome.notes
+    if outcome.ack_missing:
+        report.notes.append("the vehicle's final ACK never came; the read-back decided")
+
+
+def _unread(session: Session, items: list[MissionItem], settings: TransferSettings, outcome: UploadOutcome) -> str:
+    """What the vehicle holds when the upload went through but the read-back did not."""
+    if not outcome.accepted:
+        return describe_holdings(session, items, settings)
+    plan = f" as plan {outcome.opaque_id}" if outcome.opaque_id else ""
+    return (f"The vehicle acknowledged the upload{plan}, so it holds the new mission of {len(items)} items; "
+            "only reading it back to compare failed. Read it back again before flying it.")  # fmt: skip
+
+
+def describe_holdings(session: Session, sent: Sequence[MissionItem], settings: TransferSettings) -> str:
     """What the vehicle holds after a failed upload, read back and put in words."""
     quick = TransferSettings(timeout=settings.timeout, retries=2, retry_interval=settings.retry_interval)
     try:
-        if isinstance(session, PymavlinkSession):
-            held, _ = transfer.download(session.link, quick)
-        else:
-            held = session.download()
-    except (TransferError, MissionPlanError) as exc:
+        held, _ = session.download(quick)
+    except MissionPlanError as exc:
         return f"What the vehicle holds now could not be read back ({exc}); treat its mission as unknown."
-    first = 1 if dialect == Autopilot.ARDUPILOTMEGA else 0
+    autopilot, vehicle_type = session.vehicle.autopilot, session.vehicle.vehicle_type
+    first = 1 if autopilot == Autopilot.ARDUPILOTMEGA else 0
     mission = held[first:]
-    n = len(mission)
     if not mission:
         return "The vehicle now holds no mission."
-    if dialect == Autopilot.PX4:
-        return f"The vehicle kept its previous mission of {n} items (PX4 replaces a mission only on a complete upload)."
+    if not compare(sent, held, autopilot, vehicle_type):
+        return f"The vehicle holds this mission of {len(mission)} items after all (read back and compared)."
+    if autopilot == Autopilot.PX4:
+        return (f"The vehicle kept its previous mission of {len(mission)} items (PX4 replaces a mission only on "
+                "a complete upload).")  # fmt: skip
+    same = _matching_prefix(sent[first:], mission, autopilot, vehicle_type)
+    if autopilot != Autopilot.ARDUPILOTMEGA:
+        return f"The vehicle now holds {len(mission)} items, the first {same} of which match this mission."
+    if same == 0:
+        return f"The vehicle now holds {len(mission)} items, none of them from this mission (its previous mission)."
+    return (f"The vehicle now holds {len(mission)} items: the first {same} from this mission and "
+            f"{len(mission) - same} from its previous one (ArduPilot writes items as they arrive: uploads are not "
+            "atomic); do not fly it, send the mission again.")  # fmt: skip
+
+
+def _matching_prefix(sent: Sequence[MissionItem], held: Sequence[MissionItem], autopilot: int, kind: int) -> int:
     same = 0
-    for a, b in zip(sent[first:], mission, strict=False):
-        if compare([a], [b], dialect):
+    for a, b in zip(sent, held, strict=False):
+        if compare([a], [b], autopilot, kind):
             break
         same += 1
-    if dialect != Autopilot.ARDUPILOTMEGA:
-        return f"The vehicle now holds {n} items, the first {same} of which match this mission."
-    if same == 0:
-        return f"The vehicle now holds {n} items, none of them from this mission (its previous mission)."
-    return (
-        f"The vehicle now holds {n} items: the first {same} from this mission and {n - same} from its previous one "
-        "(ArduPilot writes items as they arrive: uploads are not atomic); do not fly it, send the mission again."
-    )
+    return same
