@@ -1,9 +1,18 @@
-"""missionplan: plan verified UAV paths through cities from GeoJSON buildings.
+"""missionplan: plan verified UAV paths through cities from GeoJSON buildings, upload them as missions.
 
 import missionplan
 result = missionplan.plan("city.geojson", start=(47.37, 8.54, 10), goal=(47.371, 8.542, 20))
 result.waypoints_lla, result.metrics, result.ok
+
+with missionplan.connect("udp:127.0.0.1:14550") as vehicle:      # see missionplan.vehicle_api
+    result = missionplan.plan("city.geojson", start=vehicle.home, goal=(47.371, 8.542, 20))
+    report = vehicle.upload(result, end="land")                  # read back and compared
+    report.verified, report.vehicle_holds
+
+In MAVProxy: ``module load missionplan`` (see missionplan.mavproxy); MAVProxy is imported only then.
 """
+
+from typing import Any
 
 from missionplan.errors import BadInput, Infeasible, MissionPlanError, NoPath
 from missionplan.metrics import Metrics
@@ -11,15 +20,53 @@ from missionplan.pipeline import PlanParams, PlanResult, load, plan
 
 __version__ = "0.1.0"
 
+_LAZY = {  # these import the MAVLink layer (pymavlink): only when asked for
+    "ConnectedVehicle": "missionplan.vehicle_api",
+    "VehicleWarning": "missionplan.vehicle_api",
+    "connect": "missionplan.vehicle_api",
+    "MissionOptions": "missionplan.workflow",
+    "MissionOutcome": "missionplan.workflow",
+    "run_mission": "missionplan.workflow",
+    "LinkError": "missionplan.vehicle.link",
+    "UploadFailed": "missionplan.vehicle.upload",
+    "UploadReport": "missionplan.vehicle.upload",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'missionplan' has no attribute {name!r}")
+
+
+def init(mpstate: Any, **kwargs: Any) -> Any:
+    """MAVProxy's entry point: ``module load missionplan`` imports this package and calls it."""
+    from missionplan.mavproxy.module import init as module_init
+
+    return module_init(mpstate, **kwargs)
+
+
 __all__ = [
     "BadInput",
+    "ConnectedVehicle",
     "Infeasible",
+    "LinkError",
     "Metrics",
+    "MissionOptions",
+    "MissionOutcome",
     "MissionPlanError",
     "NoPath",
     "PlanParams",
     "PlanResult",
+    "UploadFailed",
+    "UploadReport",
+    "VehicleWarning",
     "__version__",
+    "connect",
+    "init",
     "load",
     "plan",
+    "run_mission",
 ]

@@ -4,6 +4,8 @@ ArduPilot (RTL_ALT, default 15 m) and PX4 (RTL_RETURN_ALT, default 30 m) both cl
 that altitude where they are, fly straight to home at it, and descend (research on real SITLs:
 ArduPilot at 15 m went through a 30 m building, PX4 at 30 m through a 42 m one). A failsafe
 (link loss, low battery) can start it from any point of the mission, so every point is checked.
+Which return altitude to check is ``return_altitude``'s decision, the same for every front end:
+the one given (``--rtl-alt``), else the vehicle's own parameter, else the autopilot's default.
 
 At city scale the route's thousands of ways home are checked together: the straight legs home
 form a fan from the home point, and a building can only be near the legs whose direction
@@ -16,6 +18,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -67,6 +70,37 @@ class RTLCheck:
             "building": self.building,
             "needed_return_alt_m": round(self.needed_alt_m, 1),
         }
+
+
+@dataclass(frozen=True)
+class ReturnAltitude:
+    """The altitude a failsafe RTL climbs to, where that figure came from, and the vehicle's parameter."""
+
+    metres: float
+    source: str  # as reports print it: "--rtl-alt", "vehicle parameter RTL_ALT", "px4 default ..."
+    param: tuple[str, float] | None  # (name, units per metre); None when the autopilot's is not known
+
+
+def return_altitude(
+    dialect: str | None, given: float | None = None, read_param: Callable[[str], float | None] | None = None
+) -> ReturnAltitude:
+    """Where the return altitude comes from: ``given`` (--rtl-alt) first, then the vehicle's own
+    parameter (``read_param``, only when there is a vehicle), then the autopilot's default.
+
+    ``dialect`` is ``ardupilot``, ``px4`` or None (a spec-following or unknown autopilot, for
+    which no parameter is read and ArduPilot's lower default is assumed: the cautious one).
+    """
+    param = RETURN_ALT_PARAM.get(dialect) if dialect else None
+    if given is not None:
+        return ReturnAltitude(float(given), "--rtl-alt", param)
+    if dialect is not None and param is not None and read_param is not None:
+        value = read_param(param[0])
+        if value is None:
+            return ReturnAltitude(DEFAULT_RETURN_ALT_M[dialect], f"{dialect} default (the vehicle did not say "
+                                  f"{param[0]})", param)  # fmt: skip
+        return ReturnAltitude(value / param[1], f"vehicle parameter {param[0]}", param)
+    key = dialect or "ardupilot"
+    return ReturnAltitude(DEFAULT_RETURN_ALT_M[key], f"{key} default {param[0] if param else 'RTL_ALT'}", param)
 
 
 def rtl_path(point: FloatArray, return_alt: float) -> FloatArray:

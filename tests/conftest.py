@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from missionplan.vehicle.connection import free_udp_port
+from sitl.gcs import free_udp_port
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "city.geojson"

@@ -7,17 +7,13 @@ so the CLI can plan first and connect only when it needs to.
 from __future__ import annotations
 
 import hashlib
-import socket
 from collections.abc import Callable
-from typing import Any
 
 from missionplan.errors import BadInput, MissionPlanError
-from missionplan.mission import Autopilot
+from missionplan.vehicle import autopilots
 from missionplan.vehicle.link import Home
-from missionplan.vehicle.transfer import TransferSettings
-from missionplan.vehicle.upload import AUTOPILOTS, open_session
-
-DIALECT_NAMES = {int(Autopilot.ARDUPILOTMEGA): "ardupilot", int(Autopilot.PX4): "px4"}
+from missionplan.vehicle.protocol import TransferSettings
+from missionplan.vehicle.session import Session, open_session
 
 
 def signing_key(text: str) -> bytes:
@@ -25,12 +21,6 @@ def signing_key(text: str) -> bytes:
     if len(text) == 64 and all(c in "0123456789abcdefABCDEF" for c in text):
         return bytes.fromhex(text)
     return hashlib.sha256(text.encode()).digest()
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
 
 
 class VehicleConnection:
@@ -44,7 +34,7 @@ class VehicleConnection:
         settings: TransferSettings | None = None,
         signing_key: bytes | None = None,
         warn: Callable[[str], None] | None = None,
-        emulator_home: Callable[[], tuple[float, float]] | None = None,
+        launch: Callable[[str], tuple[str, Callable[[], None]]] | None = None,
     ) -> None:
         self.url = url
         self.backend = backend
@@ -53,10 +43,11 @@ class VehicleConnection:
         self.settings = settings or TransferSettings()
         self.signing_key = signing_key
         self.warn = warn
-        self.emulator_home = emulator_home  # where the emulator's home is, for sitl
+        # for a URL naming a simulated vehicle (sitl...): starts it, returns where to listen and a stop
+        self.launch = launch
         self.home_alt = 0.0  # AMSL, once the vehicle's home is known
-        self._session: Any = None
-        self._emulator: Any = None
+        self._session: Session | None = None
+        self._stop_vehicle: Callable[[], None] | None = None
 
     def __enter__(self) -> VehicleConnection:
         return self
@@ -64,17 +55,19 @@ class VehicleConnection:
     def __exit__(self, *exc: object) -> None:
         if self._session is not None:
             self._session.close()
-        if self._emulator is not None:
-            self._emulator.stop()
+        if self._stop_vehicle is not None:
+            self._stop_vehicle()
 
     @property
     def has_vehicle(self) -> bool:
         return bool(self.url)
 
-    def session(self) -> Any:
+    def session(self) -> Session:
         if self._session is None:
             if self.url and self.url.split(":")[0] == "sitl":
-                self._start_emulator()
+                if self.launch is None:
+                    raise BadInput(f"{self.url} names the bundled emulator, which this front end cannot start")
+                self.url, self._stop_vehicle = self.launch(self.url)
             if not self.url:
                 raise BadInput("no vehicle: give --upload URL")
             self._session = open_session(
@@ -101,31 +94,18 @@ class VehicleConnection:
 
     def dialect(self) -> str | None:
         """ardupilot or px4: from the vehicle when there is one, else from --autopilot."""
-        autopilot: int | None = AUTOPILOTS[self.autopilot]
+        autopilot = autopilots.OPTIONS[self.autopilot]
         if autopilot is None and self.has_vehicle:
             autopilot = int(self.session().vehicle.autopilot)
-        return DIALECT_NAMES.get(autopilot if autopilot is not None else -1)
+        return autopilots.dialect(autopilot)
+
+    def vehicle_type(self) -> int | None:
+        """The vehicle's MAV_TYPE (HEARTBEAT), None without a vehicle."""
+        return int(self.session().vehicle.vehicle_type) if self.has_vehicle else None
 
     def read_param(self, name: str) -> float | None:
-        link = getattr(self.session(), "link", None)
-        return link.read_param(name) if link is not None else None
+        return self.session().read_param(name)
 
     def set_param(self, name: str, value: float) -> float:
-        link = getattr(self.session(), "link", None)
-        if link is None:
-            raise BadInput("setting parameters needs the pymavlink back end")
-        return float(link.set_param(name, value))
-
-    def _start_emulator(self) -> None:
-        from sitl.emulator import VehicleEmulator
-
-        assert self.url is not None
-        dialect = self.url.partition(":")[2] or "px4"
-        if dialect not in ("px4", "ardupilot"):
-            raise BadInput(f"unknown emulator dialect {dialect!r}: use sitl, sitl:px4 or sitl:ardupilot")
-        if self.emulator_home is None:
-            raise BadInput("the emulator needs a home")
-        lat, lon = self.emulator_home()
-        port = free_udp_port()
-        self._emulator = VehicleEmulator(f"udpout:127.0.0.1:{port}", dialect, (lat, lon, 0.0)).start()
-        self.url = f"udpin:127.0.0.1:{port}"
+        """PARAM_SET and the value read back, through either back end."""
+        return self.session().set_param(name, value)
