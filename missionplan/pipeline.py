@@ -24,7 +24,7 @@ from geo.voxels import DEFAULT_COLUMN_BUDGET, Region, VoxelMap, build_voxel_map,
 from missionplan.constraints import Limits, shorten, violations
 from missionplan.errors import BadInput, Infeasible, NoPath
 from missionplan.metrics import Metrics, compute_metrics
-from missionplan.planners import PSO, AStar, NoPathFound, Progress, RRTStar, make_planner
+from missionplan.planners import PSO, AStar, NoPathFound, Progress, RRTStar, foreign_options, make_planner
 
 FloatArray = npt.NDArray[np.float64]
 LatLonAlt = Sequence[float]
@@ -200,7 +200,7 @@ def load(
 
 def plan(
     geojson: str | os.PathLike[str] | Mapping[str, Any] | City,
-    start: LatLonAlt | None = None,
+    start: LatLonAlt | Any | None = None,
     goal: LatLonAlt | None = None,
     algo: str = "astar",
     *,
@@ -211,7 +211,8 @@ def plan(
     """Plan a verified path over a GeoJSON city (file path, parsed dict, or a City from ``load``:
     that keeps the height rules it was read with).
 
-    ``start`` and ``goal`` are (lat, lon) or (lat, lon, alt above home); when omitted they
+    ``start`` and ``goal`` are (lat, lon) or (lat, lon, alt above home), and ``start`` may be a
+    vehicle's ``Home`` (its lat/lon, at ``default_alt``); when omitted they
     come from Point features with ``"role": "start"`` / ``"goal"``. Keyword overrides
     set ``PlanParams`` fields, e.g. ``plan(city, s, g, resolution=2, max_range=400)``.
     Raises ``BadInput`` (exit 2), ``NoPath`` (3) or ``Infeasible`` (4, when no path can
@@ -258,6 +259,8 @@ def plan(
         planner = make_planner(algo, **asdict(params))
     except ValueError as exc:
         raise BadInput(str(exc)) from None
+    for name in dict.fromkeys(_FLAG.get(n, n) for n in foreign_options(algo, asdict(params))):
+        warnings.append(f"--{name.replace('_', '-')} does nothing for {algo} (another planner's option)")
     legs = [(s, g), (g, s)] if params.return_home else [(s, g)]
     raw_paths: list[FloatArray] = []
     paths: list[FloatArray] = []
@@ -318,6 +321,9 @@ def plan(
     )
 
 
+_FLAG = {"w_start": "inertia", "w_end": "inertia", "informed": "no_informed"}  # options named otherwise on the CLI
+
+
 def _params(params: PlanParams | None, overrides: Mapping[str, Any]) -> PlanParams:
     params = params or PlanParams()
     known = set(PlanParams.__dataclass_fields__)
@@ -329,7 +335,9 @@ def _params(params: PlanParams | None, overrides: Mapping[str, Any]) -> PlanPara
     return params
 
 
-def _end_point(role: str, given: LatLonAlt | None, city: City, params: PlanParams) -> FloatArray:
+def _end_point(role: str, given: LatLonAlt | Any | None, city: City, params: PlanParams) -> FloatArray:
+    if given is not None and hasattr(given, "alt_amsl"):  # a vehicle's Home: its lat/lon at default_alt
+        given = (getattr(given, "lat"), getattr(given, "lon"))  # noqa: B009 (a Home, not a sequence)
     if given is not None:
         values = [float(v) for v in given]
         if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):

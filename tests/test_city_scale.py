@@ -13,6 +13,7 @@ from missionplan.citygen import CitySpec, generate_city
 from missionplan.constraints import at_other_altitudes, prune, shorten
 from missionplan.errors import BadInput
 from missionplan.metrics import path_length
+from tests.conftest import EXAMPLE
 
 SPEC = CitySpec(width_m=240, height_m=240, coverage=0.3, seed=5)
 
@@ -94,3 +95,13 @@ def test_shorten_also_tries_the_route_at_other_altitudes() -> None:
     # over the fence, not round it: within half a metre of the straight line
     assert path_length(out) < np.linalg.norm(g - s) + 0.5
     assert path_length(out) < path_length(prune(through_the_gap, space)) - 5.0
+
+
+def test_an_option_of_another_planner_is_said_to_do_nothing() -> None:
+    quiet = missionplan.plan(EXAMPLE)
+    assert not [w for w in quiet.warnings if "does nothing" in w]
+    loud = missionplan.plan(EXAMPLE, particles=10, w_start=0.8)
+    assert "--particles does nothing for astar (another planner's option)" in loud.warnings
+    assert "--inertia does nothing for astar (another planner's option)" in loud.warnings
+    own = missionplan.plan(EXAMPLE, algo="pso", particles=20, iterations=20, seed=1)
+    assert not [w for w in own.warnings if "--particles" in w]
