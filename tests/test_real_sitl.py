@@ -83,6 +83,20 @@ def test_eight_consecutive_uploads_with_mixed_options_all_verify(
                                  in failed)  # fmt: skip
 
 
+def test_corridor_fence_round_trip_on_a_real_sitl(
+    real_sitl: RunningSitl, example_city: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The plugin issue: the corridor fence uploads and reads back equal on the real autopilot."""
+    argv = ["--geojson", str(example_city), "--upload", real_sitl.url, "--connect-timeout", "30", "--json", "-",
+            "--fence", "corridor"]  # fmt: skip
+    code = missionplan.cli.main(argv)
+    out, err = capsys.readouterr()
+    doc = json.loads(out)
+    assert code == 0, err[-400:]
+    assert doc["upload"]["verified"] and doc["fence_upload"]["verified"], doc.get("fence_upload")
+    assert doc["fence_upload"]["items_sent"] == len(doc["fence"]["polygon"])
+
+
 # ---- the launcher, with a stand-in binary ------------------------------------------------
 
 FAKE_PX4 = """#!/bin/sh
