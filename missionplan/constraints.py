@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,7 +23,8 @@ CHAMFER_FRACTIONS = (0.5, 0.35, 0.25, 0.15, 0.1, 0.05)
 ALTITUDE_SHIFTS_CELLS = (1, 2, 4, -1, -2)  # tried by shorten(): a few cells up, and down
 LIFT_STEP_M = 10.0  # and lifted to every level this far apart (at least two cells),
 LIFT_SPACING_M = 25.0  # with points this far apart along the route for pruning to join,
-LIFT_SLOPE = 0.1  # climbing from the start and descending to the goal at most this steeply
+LIFT_SLOPE = 0.1  # climbing from the start and descending to the goal at most this steeply;
+LIFTS_WITHOUT_GAIN = 4  # the ladder stops after this many variants in a row that are no shorter
 
 
 @dataclass(frozen=True)
@@ -140,28 +141,41 @@ def at_other_altitudes(path: npt.ArrayLike, space: VoxelMap) -> list[FloatArray]
     5 cm in the air), so a grid path weaves between buildings at low altitude where a gentle
     climb would fly straight over them; pruning only joins the points it has (issue: A* at city
     scale). So pruning is also given the same route shifted a few cells up or down, and lifted
-    to each level of a ladder up to the ceiling (a waypoint already higher keeps its altitude).
+    to each level of a ladder up to the ceiling (a waypoint already higher keeps its altitude),
+    lowest first.
     """
+    return [*shifted_copies(path, space), *lifted_copies(path, space)]
+
+
+def shifted_copies(path: npt.ArrayLike, space: VoxelMap) -> Iterator[FloatArray]:
+    """The interior waypoints moved a few cells up or down together, where every leg stays free."""
     pts = np.asarray(path, float)
     if len(pts) < 3:
-        return []
+        return
     _lo, hi = space.bounds
     floor, ceiling = space.min_alt + 0.5 * space.resolution, float(hi[2]) - 0.5 * space.resolution
-    step = max(LIFT_STEP_M, 2 * space.resolution)
-    candidates = []
     for cells in ALTITUDE_SHIFTS_CELLS:
         moved = pts.copy()
         moved[1:-1, 2] = np.clip(moved[1:-1, 2] + cells * space.resolution, floor, ceiling)
-        candidates.append(moved)
-    candidates = [c for c in candidates if space.path_free(c)]
+        if space.path_free(moved) and not np.array_equal(moved, pts):
+            yield moved
+
+
+def lifted_copies(path: npt.ArrayLike, space: VoxelMap) -> Iterator[FloatArray]:
+    """The route through points every 25 m, lifted to each level of the ladder (lowest first)
+    under a ramp out of the start and into the goal; points whose legs would not be free stay."""
+    pts = np.asarray(path, float)
+    if len(pts) < 3:
+        return
+    _lo, hi = space.bounds
+    ceiling = float(hi[2]) - 0.5 * space.resolution
+    step = max(LIFT_STEP_M, 2 * space.resolution)
     dense = _resampled(pts, max(LIFT_SPACING_M, 4 * space.resolution))
     along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(dense, axis=0), axis=1))])
     # climb out of the start and down to the goal gently, so that pruning can join far points
     ramp = np.minimum(dense[0, 2] + LIFT_SLOPE * along, dense[-1, 2] + LIFT_SLOPE * (along[-1] - along))
     for level in np.arange(math.ceil(pts[1:-1, 2].min() / step) * step, ceiling, step):
-        target = np.maximum(dense[:, 2], np.minimum(level, ramp))
-        candidates.append(_lifted(dense, target, space))
-    return [c for c in candidates if not np.array_equal(c, pts)]
+        yield _lifted(dense, np.maximum(dense[:, 2], np.minimum(level, ramp)), space)
 
 
 def _resampled(pts: FloatArray, spacing: float) -> FloatArray:
@@ -193,10 +207,19 @@ def shorten(path: npt.ArrayLike, space: VoxelMap, min_turn_angle_deg: float) -> 
     the shortest; then chamfers for corners sharper than the limit."""
     best = tighten(shortcut(prune(path, space), space), space)
     moved = False
-    for variant in at_other_altitudes(best, space):
+    for variant in shifted_copies(best, space):
         candidate = tighten(prune(variant, space), space)
         if path_length(candidate) < path_length(best) - 1e-6:
             best, moved = candidate, True
+    worse = 0
+    for variant in lifted_copies(best, space):
+        candidate = tighten(prune(variant, space), space)
+        if path_length(candidate) < path_length(best) - 1e-6:
+            best, moved, worse = candidate, True, 0
+        else:  # once the levels clear the roofs, every higher one is only a longer climb
+            worse += 1
+            if worse >= LIFTS_WITHOUT_GAIN:
+                break
     if moved:  # polish the winner as the first path was
         best = tighten(shortcut(best, space), space)
     return relieve_sharp_turns(best, space, min_turn_angle_deg)
