@@ -25,7 +25,7 @@ from missionplan.mission import build_mission  # noqa: E402
 from missionplan.vehicle.upload import open_session, upload_mission  # noqa: E402
 from sitl import VehicleEmulator  # noqa: E402
 from tests.conftest import free_udp_port  # noqa: E402
-from tests.test_flight import fly_and_record  # noqa: E402
+from tests.helpers import fly_and_record  # noqa: E402
 from tests.test_flight_safety import BLOCK  # noqa: E402
 
 CITIES = ROOT.parent / "shared" / "data" / "cities"

@@ -8,6 +8,7 @@ import json
 import math
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -125,3 +126,30 @@ def check_flyable(city: Path | str | dict[str, Any], result: missionplan.PlanRes
     assert result.metrics.min_interior_angle_deg >= p.min_turn_angle
     assert p.min_alt <= result.waypoints[:, 2].min() and result.waypoints[:, 2].max() <= p.max_alt
     assert np.allclose(result.waypoints[0], result.start) and np.allclose(result.waypoints[-1], result.goal)
+
+
+def fly_and_record(session, timeout: float = 30.0) -> list[tuple[float, float, float]]:  # type: ignore[no-untyped-def]
+    """Start the uploaded mission (MAV_CMD_MISSION_START) and record the GLOBAL_POSITION_INT track to the end."""
+    from missionplan.vehicle.link import mavlink
+
+    link = session.link
+    ts, tc = link.target
+    link.mav.command_long_send(ts, tc, mavlink.MAV_CMD_MISSION_START, 0, 0, 0, 0, 0, 0, 0, 0)
+    track, reached = [], []
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        msg = link.recv(["GLOBAL_POSITION_INT", "MISSION_ITEM_REACHED", "MISSION_CURRENT"], 1.0)
+        if msg is None:
+            continue
+        if msg.get_type() == "GLOBAL_POSITION_INT":
+            track.append((msg.lat / 1e7, msg.lon / 1e7, msg.relative_alt / 1000.0))
+        elif msg.get_type() == "MISSION_ITEM_REACHED":
+            reached.append(msg.seq)
+        elif msg.mission_state == mavlink.MISSION_STATE_COMPLETE and reached:
+            settle = time.monotonic() + 0.5  # the last positions, on the ground
+            while (left := settle - time.monotonic()) > 0:
+                msg = link.recv(["GLOBAL_POSITION_INT"], left)
+                if msg is not None:
+                    track.append((msg.lat / 1e7, msg.lon / 1e7, msg.relative_alt / 1000.0))
+            return track
+    raise AssertionError(f"the flight did not complete in {timeout} s (reached {reached})")

@@ -12,7 +12,7 @@ import pytest
 from geo import LocalFrame
 from sitl import Faults, VehicleEmulator
 from tests.conftest import free_udp_port
-from tests.test_cli import run
+from tests.helpers import run
 
 
 def example_start(example_city: Path) -> tuple[float, float]:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -11,34 +10,10 @@ import pytest
 import missionplan
 from geo import LocalFrame, load_city, point_clearance
 from missionplan.mission import build_mission
-from missionplan.vehicle.link import mavlink
 from missionplan.vehicle.upload import open_session, upload_mission
 from sitl import VehicleEmulator
 from tests.conftest import free_udp_port
-
-
-def fly_and_record(session, timeout: float = 30.0) -> list[tuple[float, float, float]]:  # type: ignore[no-untyped-def]
-    link = session.link
-    ts, tc = link.target
-    link.mav.command_long_send(ts, tc, mavlink.MAV_CMD_MISSION_START, 0, 0, 0, 0, 0, 0, 0, 0)
-    track, reached = [], []
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        msg = link.recv(["GLOBAL_POSITION_INT", "MISSION_ITEM_REACHED", "MISSION_CURRENT"], 1.0)
-        if msg is None:
-            continue
-        if msg.get_type() == "GLOBAL_POSITION_INT":
-            track.append((msg.lat / 1e7, msg.lon / 1e7, msg.relative_alt / 1000.0))
-        elif msg.get_type() == "MISSION_ITEM_REACHED":
-            reached.append(msg.seq)
-        elif msg.mission_state == mavlink.MISSION_STATE_COMPLETE and reached:
-            settle = time.monotonic() + 0.5  # the last positions, on the ground
-            while (left := settle - time.monotonic()) > 0:
-                msg = link.recv(["GLOBAL_POSITION_INT"], left)
-                if msg is not None:
-                    track.append((msg.lat / 1e7, msg.lon / 1e7, msg.relative_alt / 1000.0))
-            return track
-    pytest.fail(f"the flight did not complete in {timeout} s (reached {reached})")
+from tests.helpers import fly_and_record
 
 
 @pytest.mark.parametrize("dialect", ["px4", "ardupilot"])

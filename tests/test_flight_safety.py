@@ -18,8 +18,7 @@ from missionplan.vehicle.link import mavlink
 from missionplan.vehicle.upload import open_session, upload_mission
 from sitl import VehicleEmulator
 from tests.conftest import free_udp_port
-from tests.test_cli import city_file, run
-from tests.test_flight import fly_and_record
+from tests.helpers import city_file, fly_and_record, run
 
 LON, LAT = 8.54, 47.37
 FRAME = LocalFrame(LAT, LON)
