@@ -234,6 +234,13 @@ def _mission_step(run: Run, progress: ProgressFn | None) -> int:
         return run.fail(BadInput(f"mission: {exc}"))
     run.mission = mission
     run.doc["mission"] = {"end": options.end, "items": [asdict(it) for it in mission.items]}
+    margin = result.params.tracking_margin
+    if options.acceptance_radius is not None and options.acceptance_radius > margin:
+        # a vehicle turns for the next leg once within the radius, so it can cut a corner by about
+        # that much: more than the margin the map was inflated by (emulator flights: ~0.6 R)
+        run.warn(f"the {options.acceptance_radius:g} m acceptance radius lets the vehicle cut corners by up to "
+                 f"about that much, more than the {margin:g} m tracking margin the plan keeps: plan with "
+                 f"--tracking-margin {options.acceptance_radius:g} or use a smaller radius")  # fmt: skip
     outside = fence_step(run) if options.fence else []
     autopilot = AUTOPILOTS[options.autopilot]
     layout = autopilot if autopilot is not None else Autopilot.PX4

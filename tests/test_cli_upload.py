@@ -149,3 +149,14 @@ def test_set_wp_radius_sets_the_vehicles_parameter_and_reads_it_back(
     assert alone.returncode == 2 and "--set-wp-radius needs --acceptance-radius" in alone.stderr
     offline = run("--geojson", str(example_city), "--acceptance-radius", "2.5", "--set-wp-radius")
     assert offline.returncode == 2 and "--set-wp-radius needs --upload" in offline.stderr, "never silently ignored"
+
+
+def test_an_acceptance_radius_beyond_the_tracking_margin_is_warned_about(example_city: Path) -> None:
+    wide = run("--geojson", str(example_city), "--upload", "sitl", "--acceptance-radius", "5")
+    assert wide.returncode == 0, wide.stderr
+    assert "5 m acceptance radius lets the vehicle cut corners" in wide.stderr
+    assert "--tracking-margin 5" in wide.stderr
+    covered = run("--geojson", str(example_city), "--upload", "sitl", "--acceptance-radius", "5",
+                  "--tracking-margin", "5")  # fmt: skip
+    assert covered.returncode == 0, covered.stderr
+    assert "cut corners" not in covered.stderr
