@@ -147,7 +147,7 @@ def _upload_progress(progress: TerminalProgress | None) -> Any:
 
 def _connection(args: argparse.Namespace, warn: Callable[[str], None]) -> VehicleConnection:
     return VehicleConnection(
-        args.upload, backend=args.backend, autopilot=args.autopilot, connect_timeout=args.connect_timeout,
+        args.upload, backend=args.backend, connect_timeout=args.connect_timeout,
         settings=TransferSettings(timeout=args.timeout, retries=args.retries),
         signing_key=signing_key(args.signing_key) if args.signing_key else None, warn=warn,
     )  # fmt: skip

@@ -16,14 +16,15 @@ import contextlib
 import queue
 import threading
 import time
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import AbstractContextManager
 from typing import Any
 
 from missionplan.errors import MissionPlanError
 from missionplan.mission import MissionItem
-from missionplan.vehicle import transfer
 from missionplan.vehicle.link import Home, Link, LinkError, Vehicle, mavlink
 from missionplan.vehicle.protocol import ProgressFn, TransferSettings, UploadOutcome, quirks_for
+from missionplan.vehicle.session import LinkSession
 
 INBOX_LIMIT = 20_000  # messages kept for a listening job that has stopped reading (then the oldest go)
 MAIN_CALL_TIMEOUT_S = 5.0
@@ -211,10 +212,11 @@ def _drain(inbox: queue.Queue[Any]) -> None:
             inbox.get_nowait()
 
 
-class MavproxySession:
+class MavproxySession(LinkSession):
     """The ``Session`` protocol over MAVProxy's link; ``last_held`` is the mission last read back."""
 
     backend = "mavproxy"
+    link: MavproxyLink
 
     def __init__(self, bridge: MavproxyBridge, timeout: float = 30.0) -> None:
         self.bridge = bridge
@@ -224,11 +226,8 @@ class MavproxySession:
         self.quirks = quirks_for(self.vehicle.autopilot)  # how this vehicle speaks the protocol
         self.last_held: list[MissionItem] | None = None
 
-    def upload(
-        self, items: Sequence[MissionItem], settings: TransferSettings, progress: ProgressFn | None = None
-    ) -> UploadOutcome:
-        with self.link.listening():
-            return transfer.upload(self.link, items, settings, progress, self.quirks)
+    def _exchange(self) -> AbstractContextManager[object]:
+        return self.link.listening()  # the vehicle's messages come to us meanwhile
 
     def download(
         self,
@@ -236,26 +235,12 @@ class MavproxySession:
         progress: ProgressFn | None = None,
         after_upload: UploadOutcome | None = None,
     ) -> tuple[list[MissionItem], int]:
-        rtt = after_upload.round_trip_s if after_upload is not None else None
-        with self.link.listening():
-            held, plan_id = transfer.download(self.link, settings, 0, progress, rtt, quirks=self.quirks,
-                                              just_uploaded=after_upload is not None)  # fmt: skip
+        held, plan_id = super().download(settings, progress, after_upload)
         self.last_held = held
         return held, plan_id
 
     def read_home(self, timeout: float = 5.0, warn: Callable[[str], None] | None = None) -> Home:
-        if self.bridge.home is not None:
-            return self.bridge.home
-        with self.link.listening():
-            return self.link.read_home(timeout, warn)
-
-    def read_param(self, name: str) -> float | None:
-        with self.link.listening():
-            return self.link.read_param(name)
-
-    def set_param(self, name: str, value: float) -> float:
-        with self.link.listening():
-            return float(self.link.set_param(name, value))
+        return self.bridge.home if self.bridge.home is not None else super().read_home(timeout, warn)
 
     def close(self) -> None:
         """MAVProxy's link stays open."""

@@ -6,14 +6,16 @@ code above them never asks which one it holds.
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Callable, Sequence
+from contextlib import AbstractContextManager
 from typing import Protocol
 
 from missionplan.errors import MissionPlanError
 from missionplan.mission import MissionItem
 from missionplan.vehicle import transfer
 from missionplan.vehicle.link import Home, Link, LinkError, Vehicle
-from missionplan.vehicle.protocol import ProgressFn, TransferSettings, UploadOutcome, quirks_for
+from missionplan.vehicle.protocol import ProgressFn, Quirks, TransferSettings, UploadOutcome, quirks_for
 
 BACKENDS = ("pymavlink", "mavsdk")
 Warn = Callable[[str], None]
@@ -46,9 +48,53 @@ class Session(Protocol):
     def close(self) -> None: ...
 
 
-class PymavlinkSession:
-    backend = "pymavlink"
+class LinkSession:
+    """The ``Session`` protocol over a ``Link`` (pymavlink's connection, or MAVProxy's through one):
+    subclasses open the link; ``_exchange`` wraps each exchange with the vehicle."""
 
+    backend = "pymavlink"
+    url: str
+    link: Link
+    vehicle: Vehicle
+    quirks: Quirks  # how this vehicle speaks the protocol
+
+    def _exchange(self) -> AbstractContextManager[object]:
+        return contextlib.nullcontext()
+
+    def upload(
+        self, items: Sequence[MissionItem], settings: TransferSettings, progress: ProgressFn | None = None
+    ) -> UploadOutcome:
+        with self._exchange():
+            return transfer.upload(self.link, items, settings, progress, self.quirks)
+
+    def download(
+        self,
+        settings: TransferSettings,
+        progress: ProgressFn | None = None,
+        after_upload: UploadOutcome | None = None,
+    ) -> tuple[list[MissionItem], int]:
+        rtt = after_upload.round_trip_s if after_upload is not None else None
+        with self._exchange():
+            return transfer.download(self.link, settings, 0, progress, rtt, quirks=self.quirks,
+                                     just_uploaded=after_upload is not None)  # fmt: skip
+
+    def read_home(self, timeout: float = 5.0, warn: Warn | None = None) -> Home:
+        with self._exchange():
+            return self.link.read_home(timeout, warn)
+
+    def read_param(self, name: str) -> float | None:
+        with self._exchange():
+            return self.link.read_param(name)
+
+    def set_param(self, name: str, value: float) -> float:
+        with self._exchange():
+            return float(self.link.set_param(name, value))
+
+    def close(self) -> None:
+        self.link.close()
+
+
+class PymavlinkSession(LinkSession):
     def __init__(self, url: str, timeout: float, settings: TransferSettings, signing_key: bytes | None = None) -> None:
         self.url = url
         self.link = Link(url, signing_key=signing_key)
@@ -58,34 +104,7 @@ class PymavlinkSession:
         except MissionPlanError:
             self.link.close()
             raise
-        self.quirks = quirks_for(self.vehicle.autopilot)  # how this vehicle speaks the protocol
-
-    def upload(
-        self, items: Sequence[MissionItem], settings: TransferSettings, progress: ProgressFn | None = None
-    ) -> UploadOutcome:
-        return transfer.upload(self.link, items, settings, progress, self.quirks)
-
-    def download(
-        self,
-        settings: TransferSettings,
-        progress: ProgressFn | None = None,
-        after_upload: UploadOutcome | None = None,
-    ) -> tuple[list[MissionItem], int]:
-        rtt = after_upload.round_trip_s if after_upload is not None else None
-        return transfer.download(self.link, settings, 0, progress, rtt, quirks=self.quirks,
-                                 just_uploaded=after_upload is not None)  # fmt: skip
-
-    def read_home(self, timeout: float = 5.0, warn: Warn | None = None) -> Home:
-        return self.link.read_home(timeout, warn)
-
-    def read_param(self, name: str) -> float | None:
-        return self.link.read_param(name)
-
-    def set_param(self, name: str, value: float) -> float:
-        return float(self.link.set_param(name, value))
-
-    def close(self) -> None:
-        self.link.close()
+        self.quirks = quirks_for(self.vehicle.autopilot)
 
 
 def open_session(
