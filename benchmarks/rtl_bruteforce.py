@@ -6,7 +6,6 @@ missionplan/rtl.py.
 
 from __future__ import annotations
 
-import itertools
 import math
 
 import numpy as np
@@ -15,6 +14,7 @@ import shapely
 
 from geo.clearance import TINY, Clearance, _flat_length, segment_prism_distance
 from geo.geojson import Buildings
+from missionplan.rtl import _along  # the same route points the product checks
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -78,14 +78,6 @@ def check_failsafe_rtl_bruteforce(
         needed = max(needed, _needed_alt(p, buildings, safety))
     distance, point, building = worst
     return distance >= safety, point, float(distance), building, needed
-
-
-def _along(route: FloatArray, spacing: float) -> FloatArray:
-    out = [route[0]]
-    for a, b in itertools.pairwise(route):
-        n = max(1, math.ceil(float(np.linalg.norm(b - a)) / spacing))
-        out.extend(a + (b - a) * (i / n) for i in range(1, n + 1))
-    return np.array(out)
 
 
 def _needed_alt(p: FloatArray, buildings: Buildings, safety: float) -> float:
