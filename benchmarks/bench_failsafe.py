@@ -34,7 +34,8 @@ sys.path.insert(0, str(ROOT))
 
 from geo import Buildings, LocalFrame, load_city, path_clearance, point_clearance  # noqa: E402
 from geo.clearance import building_index  # noqa: E402
-from missionplan.rtl import _along, buildings_in_the_way, check_failsafe_rtl, rtl_path  # noqa: E402
+from missionplan.metrics import resampled  # noqa: E402
+from missionplan.rtl import buildings_in_the_way, check_failsafe_rtl, rtl_path  # noqa: E402
 from tests.test_rtl_index import brute_failsafe_rtl  # noqa: E402
 
 CITY = Path("/tmp/cities/big.geojson")
@@ -110,7 +111,7 @@ def indexed(name: str, path: np.ndarray, alt: float, buildings: Buildings, repea
     median, times, check = timed(lambda: check_failsafe_rtl(path, buildings, alt, SAFETY, "bench"), repeat)
     d = check.to_dict()  # type: ignore[attr-defined]
     runs = " ".join(f"{t:.3f}" for t in times)
-    print(f"indexed  {name:36s} {len(_along(path, 5.0)):6d} {median:9.3f}  {runs:30s} safe={d['safe']}, "
+    print(f"indexed  {name:36s} {len(resampled(path, 5.0)):6d} {median:9.3f}  {runs:30s} safe={d['safe']}, "
           f"clearance {d['worst_clearance_m']} m ({d['building']}), needed {d['needed_return_alt_m']} m")  # fmt: skip
     return median
 
@@ -125,12 +126,12 @@ def brute_force(name: str, path: np.ndarray, alt: float, buildings: Buildings, r
         and got.building == (buildings.describe(building) if building >= 0 else None)
     )
     runs = " ".join(f"{t:.1f}" for t in times)
-    print(f"brute    {name:36s} {len(_along(path, 5.0)):6d} {median:9.3f}  {runs:30s} the same answer: {same}")
+    print(f"brute    {name:36s} {len(resampled(path, 5.0)):6d} {median:9.3f}  {runs:30s} the same answer: {same}")
     return median
 
 
 def other_checks(path: np.ndarray, buildings: Buildings, repeat: int) -> None:
-    points = _along(path, 5.0)
+    points = resampled(path, 5.0)
     print(f"\nthe other exact checks on the 10 km route ({len(path)} waypoints, {len(points)} points every 5 m):")
     for name, run in (
         ("path_clearance of the route", lambda: path_clearance(path, buildings)),

@@ -14,7 +14,7 @@ import shapely
 
 from geo.clearance import TINY, Clearance, _flat_length, segment_prism_distance
 from geo.geojson import Buildings
-from missionplan.rtl import _along  # the same route points the product checks
+from missionplan.metrics import resampled  # the same route points the product checks
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -68,7 +68,7 @@ def check_failsafe_rtl_bruteforce(
 ) -> tuple[bool, FloatArray, float, int, float]:
     """(safe, worst point, worst clearance, building index, needed altitude) of an RTL started from points
     every ``spacing`` metres along the route (ENU, home at the origin)."""
-    points = _along(np.asarray(route, float), spacing)
+    points = resampled(np.asarray(route, float), spacing)
     worst = (math.inf, points[0], -1)
     needed = 0.0
     for p in points:

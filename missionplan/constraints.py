@@ -7,7 +7,6 @@ a violation with its reason; nothing is bent to fit.
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -16,7 +15,7 @@ import numpy as np
 import numpy.typing as npt
 
 from geo.voxels import VoxelMap
-from missionplan.metrics import interior_angles_deg, path_length
+from missionplan.metrics import interior_angles_deg, path_length, resampled
 
 FloatArray = npt.NDArray[np.float64]
 CHAMFER_FRACTIONS = (0.5, 0.35, 0.25, 0.15, 0.1, 0.05)
@@ -170,21 +169,12 @@ def lifted_copies(path: npt.ArrayLike, space: VoxelMap) -> Iterator[FloatArray]:
     _lo, hi = space.bounds
     ceiling = float(hi[2]) - 0.5 * space.resolution
     step = max(LIFT_STEP_M, 2 * space.resolution)
-    dense = _resampled(pts, max(LIFT_SPACING_M, 4 * space.resolution))
+    dense = resampled(pts, max(LIFT_SPACING_M, 4 * space.resolution))
     along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(dense, axis=0), axis=1))])
     # climb out of the start and down to the goal gently, so that pruning can join far points
     ramp = np.minimum(dense[0, 2] + LIFT_SLOPE * along, dense[-1, 2] + LIFT_SLOPE * (along[-1] - along))
     for level in np.arange(math.ceil(pts[1:-1, 2].min() / step) * step, ceiling, step):
         yield _lifted(dense, np.maximum(dense[:, 2], np.minimum(level, ramp)), space)
-
-
-def _resampled(pts: FloatArray, spacing: float) -> FloatArray:
-    """The polyline with points added along its legs, at most ``spacing`` apart."""
-    out = [pts[:1]]
-    for a, b in itertools.pairwise(pts):
-        n = max(1, math.ceil(float(np.linalg.norm(b - a)) / spacing))
-        out.append(a + (b - a) * (np.arange(1, n + 1)[:, None] / n))
-    return np.vstack(out)
 
 
 def _lifted(pts: FloatArray, target: FloatArray, space: VoxelMap) -> FloatArray:

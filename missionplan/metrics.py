@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
@@ -48,6 +49,16 @@ class Metrics:
 
     def to_dict(self) -> dict[str, float | int]:
         return {k: (round(v, 6) if isinstance(v, float) and math.isfinite(v) else v) for k, v in asdict(self).items()}
+
+
+def resampled(path: npt.ArrayLike, spacing: float) -> FloatArray:
+    """The polyline with points added along its legs, at most ``spacing`` apart (the vertices kept)."""
+    pts = np.asarray(path, float)
+    out = [pts[:1]]
+    for a, b in itertools.pairwise(pts):
+        n = max(1, math.ceil(float(np.linalg.norm(b - a)) / spacing))
+        out.append(a + (b - a) * (np.arange(1, n + 1)[:, None] / n))
+    return np.vstack(out)
 
 
 def compute_metrics(

@@ -16,7 +16,6 @@ that touches a building; the needed altitude looks at the tallest buildings firs
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -39,6 +38,7 @@ from geo.clearance import (
     segment_candidates,
 )
 from geo.geojson import Buildings
+from missionplan.metrics import resampled
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -113,7 +113,7 @@ def check_failsafe_rtl(
     route: npt.ArrayLike, buildings: Buildings, return_alt: float, safety: float, source: str, spacing: float = 5.0
 ) -> RTLCheck:
     """RTL started from points every ``spacing`` metres along the route (ENU, home at the origin)."""
-    points = _along(np.asarray(route, float), spacing)
+    points = resampled(route, spacing)
     worst = _first_closest(points, buildings, return_alt)
     c = path_clearance(rtl_path(points[worst], return_alt), buildings)
     return RTLCheck(
@@ -144,14 +144,6 @@ def buildings_in_the_way(path: npt.ArrayLike, buildings: Buildings, safety: floa
     for n in np.flatnonzero(near_2d & ~exact & (floor < safety)):
         hit[n] = building_distance(a[n], c[n], buildings, int(near[n])) < safety
     return [f"{buildings.describe(b)}, {buildings.tops[b]:.0f} m tall" for b in np.unique(near[hit])]
-
-
-def _along(route: FloatArray, spacing: float) -> FloatArray:
-    out = [route[0]]
-    for a, b in itertools.pairwise(route):
-        n = max(1, math.ceil(float(np.linalg.norm(b - a)) / spacing))
-        out.extend(a + (b - a) * (i / n) for i in range(1, n + 1))
-    return np.array(out)
 
 
 def _first_closest(points: FloatArray, buildings: Buildings, return_alt: float) -> int:
