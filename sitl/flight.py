@@ -1,13 +1,20 @@
-"""How the emulated vehicle flies its stored mission: a point mass, like a multicopter.
+"""How the emulated vehicle flies its stored mission, like a multicopter of each autopilot.
 
-It has a speed and an acceleration limit and steers at its current target. It turns toward the
-next waypoint once within the acceptance radius and slows before sharp corners, so it cuts
-corners: on a 90° zigzag at 5 m/s about 1.0 m (ArduPilot) and 1.2 m (PX4) inside the planned
-legs, as real SITLs strayed 1.0 and 1.3 m (the default accelerations are chosen for that). RTL
-climbs to the return-altitude parameter, flies straight home and lands, as both autopilots do.
+Through a waypoint it does not stop at, each dialect follows its autopilot's rule (``sitl.corners``
+has them, from PX4's PositionSmoothing / TrajectoryConstraints / TrajMath and ArduPilot's
+AC_WPNav / SCurve): PX4 slows so the turn fits a circle tangent to both legs at the acceptance
+radius, switches to the next waypoint within that radius and steers at the L1 point on the new
+leg; ArduPilot blends the next leg's profile into this one's deceleration only while the turn's
+mid point stays within WPNAV_RADIUS of the waypoint. Neither overshoots outward (PX4 by at most
+~0.13 m, chasing the L1 point). On a 40 m, 90° zigzag at 5 m/s (default radii, 2 m) the track
+strays about 1.1 m (PX4) and 1.25 m (ArduPilot) from the legs, passing 1.35 and 1.8 m from the
+corner; the real SITLs strayed 1.3 and 1.0 m. Waypoint legs accelerate at MPC_ACC_HOR or
+WPNAV_ACCEL; takeoff, landing and RTL are a point mass at ``max_accel`` steering at its target.
+RTL climbs to the return-altitude parameter, flies straight home and lands, as both autopilots do.
 
 It flies what the vehicle stored, so a value the autopilot dropped is not flown: ArduPilot
-Copter keeps no acceptance radius in NAV_WAYPOINT and flies WPNAV_RADIUS.
+Copter keeps no acceptance radius in NAV_WAYPOINT and flies WPNAV_RADIUS; PX4 flies the item's
+param2, or NAV_ACC_RAD when that is 0.
 """
 
 from __future__ import annotations
@@ -17,6 +24,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from geo.frame import LocalFrame
+from sitl.corners import ArduPilotTrack, Px4Guidance, Px4Limits, Vec
 from sitl.faults import Radio
 from sitl.params import Parameters
 from sitl.wire import Item, mav
@@ -43,9 +51,12 @@ class Leg:
     radius: float  # reached within this many metres
     stop: bool = False  # come to rest there (else carry the speed into the next leg)
     hold: float = 0.0  # seconds to hover once there
-    corner_speed: float = 0.0
     vertical: bool = False
     holding: float = 0.0
+    waypoint: bool = False  # flown by the dialect's corner rule (sitl.corners)
+    origin: Vec = (0.0, 0.0, 0.0)  # the waypoint before (where the leg starts)
+    following: Vec | None = None  # the next waypoint, when the vehicle flies on through this one
+    accept: float = 0.0  # the waypoint's acceptance radius (PX4's _target_acceptance_radius)
 
 
 class FlightModel:
@@ -68,12 +79,16 @@ class FlightModel:
         self.reached: list[int] = []
         self.sim_time = 0.0
         self._legs: list[Leg] = []
+        self._track = ArduPilotTrack(0.0, 0.0)  # ArduPilot: the legs AC_WPNav blends
+        self._guidance: Px4Guidance | None = None  # PX4: PositionSmoothing's turn state
+        self._last_waypoint: Vec | None = None  # where the previous waypoint leg ended
 
     def start(self) -> int:
         """MAV_CMD_MISSION_START: the MAV_RESULT."""
         if len(self.mission()) <= self.first_item or self.state.active:
             return int(mav.MAV_RESULT_DENIED)
         self.state = FlightState(speed=self.cruise_speed, active=True, index=self.first_item)
+        self._track, self._guidance, self._last_waypoint = ArduPilotTrack(0.0, 0.0), None, None
         self._legs = self._legs_of(self.state.index)
         self.track = [(self.sim_time, 0.0, 0.0, 0.0)]
         self.reached = []
@@ -116,6 +131,9 @@ class FlightModel:
         return float(e), float(n), self._up(item)
 
     def _acceptance(self, item: Item) -> float:
+        """PX4: the item's param2, else NAV_ACC_RAD. Copter: always WPNAV_RADIUS (AC_WPNav never reads the item)."""
+        if self.params.dialect == "ardupilot":
+            return self.params.acceptance_radius
         return float(item.param2) if item.param2 > 0 else self.params.acceptance_radius
 
     def _legs_of(self, index: int) -> list[Leg]:
@@ -125,17 +143,27 @@ class FlightModel:
         if item.command == mav.MAV_CMD_NAV_TAKEOFF:
             return [Leg((f.e, f.n, self._up(item)), 0.05, stop=True, vertical=True)]
         if item.command == mav.MAV_CMD_NAV_WAYPOINT:
-            at = self._target(item)
-            stop = item.param1 > 0 or not self._next_is_waypoint(index)
-            corner = self._corner_speed(index, at)
-            return [Leg(at, 0.05 if stop else self._acceptance(item), stop=stop, hold=item.param1,
-                        corner_speed=0.0 if stop else corner)]  # fmt: skip
+            return [self._waypoint_leg(index, item)]
         if item.command == mav.MAV_CMD_NAV_LAND:
             e, n, _ = self._target(item) if (item.x or item.y) else (f.e, f.n, 0.0)
             return [Leg((e, n, f.u), 0.05, stop=True), Leg((e, n, 0.0), 0.02, stop=True, vertical=True)]
         if item.command == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             return self._rtl_legs()
         return []
+
+    def _waypoint_leg(self, index: int, item: Item) -> Leg:
+        f = self.state
+        at = self._target(item)
+        stop = item.param1 > 0 or not self._next_is_waypoint(index)
+        following = None if stop else self._following(index)
+        origin = self._last_waypoint if self._last_waypoint is not None else (f.e, f.n, f.u)
+        radius = self._acceptance(item)
+        if self.params.dialect == "ardupilot":
+            corner = self.params.values["WPNAV_ACCEL_C"] / 100.0 or 2.0 * self.params.waypoint_accel
+            self._track.radius, self._track.corner_accel = radius, corner
+            self._track.fly_to((f.e, f.n, f.u), at, following, f.speed, self.params.waypoint_accel)
+        return Leg(at, 0.05 if stop else radius, stop=stop, hold=item.param1, waypoint=True, origin=origin,
+                   following=following, accept=radius)  # fmt: skip
 
     def _rtl_legs(self) -> list[Leg]:
         f = self.state
@@ -150,20 +178,9 @@ class FlightModel:
             return bool(item.command == mav.MAV_CMD_NAV_WAYPOINT)
         return False
 
-    def _corner_speed(self, index: int, at: tuple[float, float, float]) -> float:
-        """Speed through the corner at this waypoint: full on a straight, slower the sharper the turn."""
-        f = self.state
+    def _following(self, index: int) -> Vec | None:
         nxt = next((it for it in self.mission()[index + 1 :] if it.command == mav.MAV_CMD_NAV_WAYPOINT), None)
-        if nxt is None:
-            return 0.0
-        e, n, u = self._target(nxt)
-        a = (at[0] - f.e, at[1] - f.n, at[2] - f.u)
-        b = (e - at[0], n - at[1], u - at[2])
-        na, nb = math.sqrt(sum(x * x for x in a)), math.sqrt(sum(x * x for x in b))
-        if na < 1e-6 or nb < 1e-6:
-            return f.speed
-        cos = sum(x * y for x, y in zip(a, b, strict=True)) / (na * nb)
-        return f.speed * max(0.25, (1.0 + cos) / 2.0)
+        return None if nxt is None else self._target(nxt)
 
     # ---- integration ---------------------------------------------------------------------
 
@@ -180,28 +197,68 @@ class FlightModel:
             return
         d = (leg.target[0] - f.e, leg.target[1] - f.n, leg.target[2] - f.u)
         dist = math.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
+        if leg.waypoint and self.params.dialect == "ardupilot":
+            if self._fly_ardupilot(dt):
+                self._arrive(leg)
+            return
         if dist <= leg.radius:
-            if leg.stop:  # at rest on the target (on the ground, for a landing)
-                f.vel = (0.0, 0.0, 0.0)
-                f.e, f.n, f.u = leg.target
-            if leg.hold > 0 and leg.holding == 0.0:
-                leg.holding = leg.hold
-                return
-            self._legs.pop(0)
+            self._arrive(leg)
+            return
+        if leg.waypoint:
+            want = self._px4_velocity(leg, dist)
+            self._accelerate(want, self.params.waypoint_accel, dt)
             return
         cruise = self.climb_rate if leg.vertical else f.speed
-        braking = math.sqrt(leg.corner_speed**2 + 2 * self.max_accel * max(0.0, dist - leg.radius))
+        braking = math.sqrt(2 * self.max_accel * max(0.0, dist - leg.radius))
         speed = min(cruise, max(braking, 0.3))  # never stall short of the target
-        want = [x / dist * speed for x in d]
+        self._accelerate((d[0] / dist * speed, d[1] / dist * speed, d[2] / dist * speed), self.max_accel, dt)
+
+    def _arrive(self, leg: Leg) -> None:
+        f = self.state
+        if leg.stop:  # at rest on the target (on the ground, for a landing)
+            f.vel = (0.0, 0.0, 0.0)
+            f.e, f.n, f.u = leg.target
+        self._last_waypoint = leg.target if leg.waypoint else None
+        if leg.hold > 0 and leg.holding == 0.0:
+            leg.holding = leg.hold
+            return
+        self._legs.pop(0)
+
+    def _accelerate(self, want: Vec, accel: float, dt: float) -> None:
+        """Steer the point mass toward the velocity ``want``, at most ``accel``."""
+        f = self.state
         dv = [w - v for w, v in zip(want, f.vel, strict=True)]
         norm = math.sqrt(sum(x * x for x in dv))
-        limit = self.max_accel * dt
+        limit = accel * dt
         if norm > limit:
             dv = [x * limit / norm for x in dv]
         f.vel = (f.vel[0] + dv[0], f.vel[1] + dv[1], f.vel[2] + dv[2])
         f.e += f.vel[0] * dt
         f.n += f.vel[1] * dt
         f.u = max(0.0, f.u + f.vel[2] * dt)
+
+    def _px4_velocity(self, leg: Leg, dist: float) -> Vec:
+        """PositionSmoothing's velocity setpoint for the triplet (origin, target, following)."""
+        f = self.state
+        v = self.params.values
+        limits = Px4Limits(v["MPC_ACC_HOR"], v["MPC_JERK_AUTO"], v["MPC_XY_TRAJ_P"], f.speed)
+        if self._guidance is None:
+            self._guidance = Px4Guidance(limits)
+        self._guidance.lim = limits
+        want = self._guidance.velocity((f.e, f.n, f.u), f.vel, leg.origin, leg.target, leg.following, leg.accept)
+        speed = math.sqrt(sum(x * x for x in want))
+        if leg.stop and speed < 0.3:  # never stall short of the target
+            d = (leg.target[0] - f.e, leg.target[1] - f.n, leg.target[2] - f.u)
+            want = (d[0] / dist * 0.3, d[1] / dist * 0.3, d[2] / dist * 0.3)
+        return want
+
+    def _fly_ardupilot(self, dt: float) -> bool:
+        """The vehicle on AC_WPNav's target; True once this waypoint is passed (half way round the corner)."""
+        f = self.state
+        pos, vel, finished = self._track.advance(dt)
+        f.e, f.n, f.u = pos[0], pos[1], max(0.0, pos[2])
+        f.vel = vel
+        return finished
 
     def _item_done(self) -> None:
         f = self.state

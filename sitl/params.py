@@ -1,8 +1,9 @@
 """The few vehicle parameters the planner reads and sets, in each autopilot's own units.
 
-ArduPilot Copter: RTL_ALT and WPNAV_RADIUS in centimetres. PX4: RTL_RETURN_ALT and NAV_ACC_RAD
-in metres. Read with PARAM_REQUEST_READ (by name or index) or PARAM_REQUEST_LIST, set with
-PARAM_SET; every change is answered with the new PARAM_VALUE.
+ArduPilot Copter: RTL_ALT and WPNAV_RADIUS in centimetres, WPNAV_ACCEL(_C) in cm/s². PX4:
+RTL_RETURN_ALT and NAV_ACC_RAD in metres, MPC_ACC_HOR in m/s², MPC_JERK_AUTO in m/s³. Read with
+PARAM_REQUEST_READ (by name or index) or PARAM_REQUEST_LIST, set with PARAM_SET; every change is
+answered with the new PARAM_VALUE.
 """
 
 from __future__ import annotations
@@ -14,9 +15,14 @@ from sitl import ardupilot, px4
 from sitl.faults import Radio
 from sitl.wire import mav
 
+# NAV_ACC_RAD: navigator_params.c defines 10 m, but rc.mc_defaults sets 2 m for every multicopter.
+# The corner model (sitl.corners) reads WPNAV_ACCEL / WPNAV_ACCEL_C (AC_WPNav: 250 cm/s², 0 = twice
+# WPNAV_ACCEL) and MPC_ACC_HOR / MPC_JERK_AUTO / MPC_XY_TRAJ_P (mc_pos_control params: 3, 4, 0.5).
+ARDUPILOT = {"RTL_ALT": 1500.0, "WPNAV_RADIUS": 200.0, "WPNAV_ACCEL": 250.0, "WPNAV_ACCEL_C": 0.0}
+PX4 = {"RTL_RETURN_ALT": 30.0, "NAV_ACC_RAD": 2.0, "MPC_ACC_HOR": 3.0, "MPC_JERK_AUTO": 4.0, "MPC_XY_TRAJ_P": 0.5}
 DEFAULTS = {  # with each autopilot's fence parameters (AC_Fence, geofence_params)
-    "ardupilot": {"RTL_ALT": 1500.0, "WPNAV_RADIUS": 200.0, **ardupilot.FENCE_PARAMETERS},
-    "px4": {"RTL_RETURN_ALT": 30.0, "NAV_ACC_RAD": 2.0, **px4.FENCE_PARAMETERS},
+    "ardupilot": {**ARDUPILOT, **ardupilot.FENCE_PARAMETERS},
+    "px4": {**PX4, **px4.FENCE_PARAMETERS},
 }
 
 
@@ -49,6 +55,13 @@ class Parameters:
         if self.dialect == "ardupilot":
             return self.values["WPNAV_RADIUS"] / 100.0
         return self.values["NAV_ACC_RAD"]
+
+    @property
+    def waypoint_accel(self) -> float:
+        """Horizontal acceleration on waypoint legs, m/s² (WPNAV_ACCEL, MPC_ACC_HOR)."""
+        if self.dialect == "ardupilot":
+            return self.values["WPNAV_ACCEL"] / 100.0
+        return self.values["MPC_ACC_HOR"]
 
     def on_read(self, msg: Any, src: tuple[int, int], now: float) -> None:
         name = _name(msg.param_id)

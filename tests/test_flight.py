@@ -66,5 +66,6 @@ def corner_miss(dialect: str, acceptance_radius: float) -> float:
 def test_the_vehicle_flies_what_it_stored_of_the_acceptance_radius() -> None:
     """PX4 keeps NAV_WAYPOINT's param2 and turns that far before the corner; ArduCopter drops it and
     flies its WPNAV_RADIUS (2 m), so a 6 m acceptance radius changes nothing there."""
-    assert corner_miss("px4", 6.0) > 4.0
-    assert corner_miss("ardupilot", 6.0) < 2.5
+    px4, ardupilot = corner_miss("px4", 6.0), corner_miss("ardupilot", 6.0)
+    assert px4 > 2.8, "PX4 turns from 6 m before the corner (at its L1 point, 6 m on)"
+    assert ardupilot < 2.1 and px4 > ardupilot + 1.0, "ArduCopter's turn stays within its 2 m WPNAV_RADIUS"

@@ -73,7 +73,8 @@ def test_the_tracking_margin_keeps_the_flown_track_at_the_safety_distance(dialec
     margin = missionplan.plan(CORNER, resolution=0.5)  # default margin 1.5 m
     assert tight.ok and margin.ok
     assert margin.params.tracking_margin == 1.5 and margin.metrics.min_clearance_m >= 2.5
-    assert flown_clearance(CORNER, tight, dialect) < 1.0, "without the margin the cut corner loses the distance"
+    if dialect == "px4":  # ArduCopter does not blend over the short chamfer leg here (test_corner_stops has it)
+        assert flown_clearance(CORNER, tight, dialect) < 1.0, "without the margin the cut corner loses the distance"
     assert flown_clearance(CORNER, margin, dialect) >= 1.0, "with it the flown track keeps it"
 
 
