@@ -25,7 +25,7 @@ its link only when a step needs it, after the report is printed).
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -41,8 +41,10 @@ from missionplan.vehicle.protocol import ProgressFn, TransferSettings
 from missionplan.vehicle.session import Session
 from missionplan.vehicle.upload import UploadFailed, UploadReport, upload_mission
 from missionplan.workflow_steps import (
+    CORNER_HOLD_S,
     Run,
     VehicleAccess,
+    corner_stops_step,
     failsafe_rtl_step,
     fence_step,
     fence_upload_step,
@@ -187,9 +189,10 @@ def check_failsafe(
 
 
 def mission_for(result: PlanResult, end: str, acceptance_radius: float | None = None,
-                speed: float | None = None) -> Mission:  # fmt: skip
-    """The items for a plan, as the CLI builds them: a planned way home ends with a landing there."""
-    holds = {i: GOAL_HOLD_S for i in result.stops}
+                speed: float | None = None, corner_stops: Sequence[int] = ()) -> Mission:  # fmt: skip
+    """The items for a plan, as the CLI builds them: a planned way home ends with a landing there;
+    the vehicle stops (a short hold) at ``corner_stops``, corners it must not cut."""
+    holds = {i: CORNER_HOLD_S for i in corner_stops} | {i: GOAL_HOLD_S for i in result.stops}
     return build_mission(result.waypoints_lla, end="land" if end in ("home", "rtl") else end,
                          acceptance_radius=acceptance_radius, speed=speed, holds=holds)  # fmt: skip
 
@@ -228,19 +231,13 @@ def start_from_home(home: Home, city: Any, default_alt: float, warn: Say | None 
 def _mission_step(run: Run, progress: ProgressFn | None) -> int:
     """Build the mission, write its files, and upload it if there is a vehicle; returns the exit code."""
     options, result = run.options, run.result
+    stops = corner_stops_step(run)
     try:
-        mission = mission_for(result, options.end, options.acceptance_radius, options.speed)
+        mission = mission_for(result, options.end, options.acceptance_radius, options.speed, stops)
     except MissionError as exc:
         return run.fail(BadInput(f"mission: {exc}"))
     run.mission = mission
     run.doc["mission"] = {"end": options.end, "items": [asdict(it) for it in mission.items]}
-    margin = result.params.tracking_margin
-    if options.acceptance_radius is not None and options.acceptance_radius > margin:
-        # a vehicle turns for the next leg once within the radius, so it can cut a corner by about
-        # that much: more than the margin the map was inflated by (emulator flights: ~0.6 R)
-        run.warn(f"the {options.acceptance_radius:g} m acceptance radius lets the vehicle cut corners by up to "
-                 f"about that much, more than the {margin:g} m tracking margin the plan keeps: plan with "
-                 f"--tracking-margin {options.acceptance_radius:g} or use a smaller radius")  # fmt: skip
     outside = fence_step(run) if options.fence else []
     autopilot = AUTOPILOTS[options.autopilot]
     layout = autopilot if autopilot is not None else Autopilot.PX4

@@ -275,3 +275,55 @@ def refuse_fence(run: Run, found: list[str]) -> int:
 
 __all__ = ["ParamNotSet", "Run", "VehicleAccess", "failsafe_rtl_step", "fence_step", "fence_upload_step",
            "refuse_fence", "set_wp_radius"]  # fmt: skip
+
+
+# What each autopilot flies when nothing else says: ArduCopter's WPNAV_RADIUS default (200 cm,
+# AC_WPNav.cpp) and PX4's NAV_ACC_RAD default (navigator_params.c).
+DEFAULT_WP_RADIUS = {int(Autopilot.ARDUPILOTMEGA): 2.0, int(Autopilot.PX4): 10.0}
+CORNER_HOLD_S = 1.0  # the shortest hold ArduPilot stores (whole seconds): a stop, no hover
+CORNER_TRACKING_M = 0.3  # a position controller's error about its turn (the emulator's PX4 model: 0.13 m)
+
+
+def flown_radius(run: Run) -> tuple[float, str]:
+    """The acceptance radius the vehicle will fly at each waypoint, and where that comes from.
+
+    PX4 multicopters fly the item's radius, else NAV_ACC_RAD; ArduCopter always flies WPNAV_RADIUS
+    (it does not store the item's). The parameter is read when there is a vehicle, else the
+    autopilot's default is taken; with no autopilot known, the largest of what either would fly.
+    """
+    from missionplan.vehicle.advice import wp_radius_param
+
+    item = run.options.acceptance_radius
+    autopilot = run.vehicle.autopilot()
+    if autopilot == Autopilot.PX4 and item:
+        return float(item), "the waypoints' radius (--acceptance-radius)"
+    if autopilot == Autopilot.ARDUPILOTMEGA and item and run.options.set_wp_radius:
+        return float(item), "--set-wp-radius"
+    if autopilot not in DEFAULT_WP_RADIUS:
+        radius = max([item or 0.0, *DEFAULT_WP_RADIUS.values()])
+        return radius, "the largest either autopilot would fly (autopilot unknown: give --autopilot)"
+    param = wp_radius_param(autopilot, run.vehicle.vehicle_type() or MAV_TYPE_QUADROTOR)
+    name, scale = param if param is not None else ("", 1.0)
+    if run.vehicle.has_vehicle and name and (held := run.vehicle.read_param(name)) is not None and held > 0:
+        return held / scale, f"{name} read from the vehicle"
+    return DEFAULT_WP_RADIUS[autopilot], f"{autopilots.label(autopilot)}'s default {name}"
+
+
+def corner_stops_step(run: Run) -> list[int]:
+    """The waypoints the vehicle must stop at, so that no corner it cuts at its radius comes
+    nearer a building than the safety distance; recorded in the document and said."""
+    from missionplan.corners import corners_to_stop
+
+    result = run.result
+    radius, source = flown_radius(run)
+    # the hull holds the turn; the controller's error on top of it comes out of the tracking margin
+    needed = result.params.safety_distance + min(result.params.tracking_margin, CORNER_TRACKING_M)
+    check = corners_to_stop(result.waypoints, radius, source, result.buildings, needed, result.stops,
+                            run.vehicle.dialect())  # fmt: skip
+    run.doc["corners"] = check.to_dict()
+    if check.stops:
+        listed = ", ".join(str(i) for i in check.stops)
+        run.say(f"corners: at a {radius:g} m acceptance radius ({source}) the vehicle would cut waypoint(s) "
+                f"{listed} within {check.needed_m:g} m (the safety distance and a tracking allowance); it stops there "
+                f"({CORNER_HOLD_S:g} s hold)")  # fmt: skip
+    return list(check.stops)

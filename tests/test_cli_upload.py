@@ -151,12 +151,19 @@ def test_set_wp_radius_sets_the_vehicles_parameter_and_reads_it_back(
     assert offline.returncode == 2 and "--set-wp-radius needs --upload" in offline.stderr, "never silently ignored"
 
 
-def test_an_acceptance_radius_beyond_the_tracking_margin_is_warned_about(example_city: Path) -> None:
-    wide = run("--geojson", str(example_city), "--upload", "sitl", "--acceptance-radius", "5")
-    assert wide.returncode == 0, wide.stderr
-    assert "5 m acceptance radius lets the vehicle cut corners" in wide.stderr
-    assert "--tracking-margin 5" in wide.stderr
-    covered = run("--geojson", str(example_city), "--upload", "sitl", "--acceptance-radius", "5",
-                  "--tracking-margin", "5")  # fmt: skip
-    assert covered.returncode == 0, covered.stderr
-    assert "cut corners" not in covered.stderr
+def test_a_wide_acceptance_radius_stops_the_vehicle_at_the_corners_it_would_cut(example_city: Path) -> None:
+    def corners(radius: str) -> tuple[dict, list[int], str]:
+        proc = run("--geojson", str(example_city), "--upload", "sitl", "--acceptance-radius", radius, "--json", "-")
+        assert proc.returncode == 0, proc.stderr
+        doc = json.loads(proc.stdout)
+        held = [it["seq"] for it in doc["mission"]["items"] if it["command"] == 16 and it["param1"] > 0]
+        return doc["corners"], held, proc.stdout
+
+    narrow, held, _ = corners("1")
+    assert narrow["radius_m"] == 1.0 and narrow["stops"] == [] and held == []
+    wide, held, _ = corners("10")
+    assert wide["radius_m"] == 10.0 and "--acceptance-radius" in wide["radius_source"]
+    assert wide["stops"] and held == wide["stops"], "a 1 s hold at each corner it must not cut (item k = waypoint k)"
+    assert wide["smallest_corner_clearance_m"] >= wide["needed_m"]
+    text = run("--geojson", str(example_city), "--upload", "sitl", "--acceptance-radius", "10")
+    assert text.returncode == 0 and "it stops there (1 s hold)" in text.stdout
