@@ -16,6 +16,7 @@ import numpy.typing as npt
 
 from geo.voxels import VoxelMap
 from missionplan.metrics import interior_angles_deg, path_length, resampled
+from missionplan.reroute import rerouted_copies
 
 FloatArray = npt.NDArray[np.float64]
 CHAMFER_FRACTIONS = (0.5, 0.35, 0.25, 0.15, 0.1, 0.05)
@@ -194,7 +195,31 @@ def _lifted(pts: FloatArray, target: FloatArray, space: VoxelMap) -> FloatArray:
 def shorten(path: npt.ArrayLike, space: VoxelMap, min_turn_angle_deg: float) -> FloatArray:
     """The shared post-processing every planner's path goes through, in order: line-of-sight
     pruning, random shortcuts and tightening; the same for the route at other altitudes, keeping
-    the shortest; then chamfers for corners sharper than the limit."""
+    the shortest; then other ways round (``reroute``), kept only where the result is shorter; then
+    chamfers for corners sharper than the limit."""
+    best = _shortened(path, space)
+    rerouted = best
+    for variant in rerouted_copies(best, space):  # other ways round, which the grid priced wrongly
+        candidate = tighten(prune(variant, space), space)
+        if path_length(candidate) < path_length(rerouted) - 1e-6:
+            rerouted = candidate
+    finished = relieve_sharp_turns(best, space, min_turn_angle_deg)
+    if rerouted is best:
+        return finished
+    # polished as the first path was, and kept only if no longer, with no more sharp turns, than without it
+    other = relieve_sharp_turns(tighten(shortcut(rerouted, space), space), space, min_turn_angle_deg)
+    sharp, length = _sharp_turns(other, min_turn_angle_deg), path_length(other)
+    if sharp <= _sharp_turns(finished, min_turn_angle_deg) and length < path_length(finished) - 1e-6:
+        return other
+    return finished
+
+
+def _sharp_turns(path: FloatArray, min_turn_angle_deg: float) -> int:
+    return int((interior_angles_deg(path) < min_turn_angle_deg).sum())
+
+
+def _shortened(path: npt.ArrayLike, space: VoxelMap) -> FloatArray:
+    """Pruning, shortcuts and tightening, and the same for the route at other altitudes: the shortest."""
     best = tighten(shortcut(prune(path, space), space), space)
     moved = False
     for variant in shifted_copies(best, space):
@@ -212,7 +237,7 @@ def shorten(path: npt.ArrayLike, space: VoxelMap, min_turn_angle_deg: float) -> 
                 break
     if moved:  # polish the winner as the first path was
         best = tighten(shortcut(best, space), space)
-    return relieve_sharp_turns(best, space, min_turn_angle_deg)
+    return best
 
 
 def violations(path: npt.ArrayLike, limits: Limits, min_clearance_m: float, stops: Sequence[int] = ()) -> list[str]:
