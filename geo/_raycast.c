@@ -1,8 +1,12 @@
 /* Segment checks against a 2.5-D column map (Amanatides & Woo traversal).
  *
- * segments_free / segments_reach / segments_blocked(lo, hi, shape, ground, origin, resolution, segments) -> bytes
+ * segments_free / segments_reach / segments_blocked(lo, hi, shape, ground, origin, resolution, segments,
+ *                                                  top=None) -> bytes
  *   lo, hi    : C-contiguous uint16 buffers of nx*ny columns, index ix*ny + iy: cell (ix, iy, iz) is
  *               blocked when lo <= iz <= hi (an empty column has lo = 65535 > hi) or iz < ground
+ *   top       : None, or a uint16 buffer like lo: the column's ceiling, cells iz > top are blocked
+ *               (terrain maps: the above-ground altitude limit). Each kernel is compiled twice,
+ *               with and without the ceiling test, so flat maps run the same code as before.
  *   shape     : (nx, ny, nz)
  *   ground    : cells below this layer are blocked (the minimum-altitude rule)
  *   origin    : (x0, y0, z0), the corner of cell (0, 0, 0)
@@ -29,16 +33,19 @@ static double tie_of(const double *a, const double *b) {
 static int inside(double u, Py_ssize_t n) { return u >= 0.0 && u < (double)n; }
 
 typedef struct {
-    const uint16_t *lo, *hi;
+    const uint16_t *lo, *hi, *top; /* top: NULL when there is no ceiling */
     Py_ssize_t nx, ny, nz, ground;
 } Columns;
 
-static int blocked(const Columns *g, const Py_ssize_t *cell) {
+#define SPECIALISED static inline __attribute__((always_inline))
+
+/* has_top is a literal at every call site (the kernels below are instantiated twice). */
+SPECIALISED int blocked(const Columns *g, const Py_ssize_t *cell, const int has_top) {
     Py_ssize_t c = cell[0] * g->ny + cell[1], k = cell[2];
-    return k < g->ground || (g->lo[c] <= k && k <= g->hi[c]);
+    return k < g->ground || (g->lo[c] <= k && k <= g->hi[c]) || (has_top && k > g->top[c]);
 }
 
-static int segment_free(const Columns *g, const double *a, const double *b) {
+SPECIALISED int segment_free(const Columns *g, const double *a, const double *b, const int has_top) {
     Py_ssize_t nx = g->nx, ny = g->ny, nz = g->nz;
     if (!inside(a[0], nx) || !inside(a[1], ny) || !inside(a[2], nz) || !inside(b[0], nx) || !inside(b[1], ny) ||
         !inside(b[2], nz))
@@ -68,7 +75,7 @@ static int segment_free(const Columns *g, const double *a, const double *b) {
         budget += last[k] > cell[k] ? last[k] - cell[k] : cell[k] - last[k];
     }
     for (;;) {
-        if (blocked(g, cell)) return 0;
+        if (blocked(g, cell, has_top)) return 0;
         if (cell[0] == last[0] && cell[1] == last[1] && cell[2] == last[2]) return 1;
         if (--budget < 0) break; /* rounding near a tie: finish by checking the end cell */
         double t = fmin(tmax[0], fmin(tmax[1], tmax[2]));
@@ -78,18 +85,19 @@ static int segment_free(const Columns *g, const double *a, const double *b) {
          * within TIE_CELLS (rounding of cell centres), so a side cell is clipped by at most
          * 1e-9 cells; the map is inflated by a micrometre more than asked to cover that. */
         for (int k = 0; k < 3; k++) {
-            if (tmax[k] - t > tie) continue;
+            /* an axis at its last cell has no crossing left: a tie at t ~ 1 is rounding */
+            if (tmax[k] - t > tie || cell[k] == last[k]) continue;
             cell[k] += step[k];
             if (cell[k] < 0 || cell[k] >= n[k]) return 0;
             tmax[k] += tdelta[k];
         }
     }
-    return !blocked(g, last);
+    return !blocked(g, last, has_top);
 }
 
 /* How far along a-b (a fraction of its length) one can go before entering a blocked cell or
  * leaving the grid: 1 when the whole segment is free, 0 when a itself is not. */
-static double reach(const Columns *g, const double *a, const double *b) {
+SPECIALISED double reach(const Columns *g, const double *a, const double *b, const int has_top) {
     Py_ssize_t n[3] = {g->nx, g->ny, g->nz};
     for (int k = 0; k < 3; k++)
         if (!inside(a[k], n[k])) return 0.0;
@@ -110,12 +118,12 @@ static double reach(const Columns *g, const double *a, const double *b) {
     }
     double t = 0.0;
     for (;;) {
-        if (blocked(g, cell)) return t;
+        if (blocked(g, cell, has_top)) return t;
         double next = fmin(tmax[0], fmin(tmax[1], tmax[2]));
         if (next >= 1.0 || (cell[0] == last[0] && cell[1] == last[1] && cell[2] == last[2])) return 1.0;
         t = next;
         for (int k = 0; k < 3; k++) {
-            if (tmax[k] - next > tie) continue;
+            if (tmax[k] - next > tie || cell[k] == last[k]) continue;
             cell[k] += step[k];
             if (cell[k] < 0 || cell[k] >= n[k]) return t;
             tmax[k] += tdelta[k];
@@ -125,7 +133,7 @@ static double reach(const Columns *g, const double *a, const double *b) {
 
 /* Length (in cell units) of the part of segment a-b that lies in blocked cells or outside the
  * grid: a smooth measure of how badly a path collides, for optimisers such as PSO. */
-static double blocked_length(const Columns *g, const double *a, const double *b) {
+SPECIALISED double blocked_length(const Columns *g, const double *a, const double *b, const int has_top) {
     Py_ssize_t n[3] = {g->nx, g->ny, g->nz};
     double d[3], length = 0.0;
     for (int k = 0; k < 3; k++) {
@@ -166,7 +174,7 @@ static double blocked_length(const Columns *g, const double *a, const double *b)
     double t = t0;
     for (;;) {
         double next = fmin(t1, fmin(tmax[0], fmin(tmax[1], tmax[2])));
-        if (blocked(g, cell)) total += (next - t) * length;
+        if (blocked(g, cell, has_top)) total += (next - t) * length;
         if (next >= t1) break;
         t = next;
         int k = tmax[0] <= tmax[1] ? (tmax[0] <= tmax[2] ? 0 : 2) : (tmax[1] <= tmax[2] ? 1 : 2);
@@ -180,20 +188,36 @@ static double blocked_length(const Columns *g, const double *a, const double *b)
 /* The three questions, each answered per segment as a double. */
 typedef double (*Kernel)(const Columns *, const double *, const double *);
 
-static double free_kernel(const Columns *g, const double *a, const double *b) { return (double)segment_free(g, a, b); }
+static double free_flat(const Columns *g, const double *a, const double *b) { return (double)segment_free(g, a, b, 0); }
+static double free_top(const Columns *g, const double *a, const double *b) { return (double)segment_free(g, a, b, 1); }
+static double reach_flat(const Columns *g, const double *a, const double *b) { return reach(g, a, b, 0); }
+static double reach_top(const Columns *g, const double *a, const double *b) { return reach(g, a, b, 1); }
+static double blocked_flat(const Columns *g, const double *a, const double *b) { return blocked_length(g, a, b, 0); }
+static double blocked_top(const Columns *g, const double *a, const double *b) { return blocked_length(g, a, b, 1); }
 
-/* Parse (lo, hi, shape, ground, origin, resolution, segments), run the kernel on every segment in
- * cell coordinates, and return M float64 values (times the resolution when they are lengths). */
-static PyObject *run_kernel(PyObject *args, Kernel kernel, int in_metres) {
-    Py_buffer lo, hi, seg;
+/* Parse (lo, hi, shape, ground, origin, resolution, segments, top=None), run the kernel (the one
+ * with the ceiling test when top is given) on every segment in cell coordinates, and return M
+ * float64 values (times the resolution when they are lengths). */
+static PyObject *run_kernel(PyObject *args, PyObject *kwargs, Kernel flat, Kernel with_top, int in_metres) {
+    static char *keywords[] = {"lo", "hi", "shape", "ground", "origin", "resolution", "segments", "top", NULL};
+    Py_buffer lo, hi, seg, top = {0};
+    PyObject *top_obj = Py_None;
     Columns g;
     double ox, oy, oz, res;
-    if (!PyArg_ParseTuple(args, "y*y*(nnn)n(ddd)dy*", &lo, &hi, &g.nx, &g.ny, &g.nz, &g.ground, &ox, &oy, &oz, &res,
-                          &seg))
+    if (!PyArg_ParseTupleAndKeywords(args, kwargs, "y*y*(nnn)n(ddd)dy*|$O", keywords, &lo, &hi, &g.nx, &g.ny, &g.nz,
+                                     &g.ground, &ox, &oy, &oz, &res, &seg, &top_obj))
         return NULL;
     PyObject *result = NULL;
+    Kernel kernel = flat;
     Py_ssize_t columns = g.nx * g.ny * (Py_ssize_t)sizeof(uint16_t);
-    if (g.nx <= 0 || g.ny <= 0 || g.nz <= 0 || lo.len != columns || hi.len != columns) {
+    g.top = NULL;
+    if (top_obj != Py_None) {
+        if (PyObject_GetBuffer(top_obj, &top, PyBUF_C_CONTIGUOUS) < 0) goto done;
+        g.top = (const uint16_t *)top.buf;
+        kernel = with_top;
+    }
+    if (g.nx <= 0 || g.ny <= 0 || g.nz <= 0 || lo.len != columns || hi.len != columns ||
+        (g.top && top.len != columns)) {
         PyErr_SetString(PyExc_ValueError, "column buffers do not match shape");
         goto done;
     }
@@ -227,17 +251,27 @@ done:
     PyBuffer_Release(&lo);
     PyBuffer_Release(&hi);
     PyBuffer_Release(&seg);
+    if (top.obj) PyBuffer_Release(&top);
     return result;
 }
 
-static PyObject *py_segments_free(PyObject *self, PyObject *args) { return run_kernel(args, free_kernel, 0); }
-static PyObject *py_segments_reach(PyObject *self, PyObject *args) { return run_kernel(args, reach, 0); }
-static PyObject *py_segments_blocked(PyObject *self, PyObject *args) { return run_kernel(args, blocked_length, 1); }
+static PyObject *py_segments_free(PyObject *self, PyObject *args, PyObject *kw) {
+    return run_kernel(args, kw, free_flat, free_top, 0);
+}
+static PyObject *py_segments_reach(PyObject *self, PyObject *args, PyObject *kw) {
+    return run_kernel(args, kw, reach_flat, reach_top, 0);
+}
+static PyObject *py_segments_blocked(PyObject *self, PyObject *args, PyObject *kw) {
+    return run_kernel(args, kw, blocked_flat, blocked_top, 1);
+}
 
+#define KW (PyCFunction)(void (*)(void))
 static PyMethodDef methods[] = {
-    {"segments_free", py_segments_free, METH_VARARGS, "Which segments pass only through free cells."},
-    {"segments_reach", py_segments_reach, METH_VARARGS, "Fraction of each segment before its first blocked cell."},
-    {"segments_blocked", py_segments_blocked, METH_VARARGS, "Length of each segment in blocked cells or off the grid."},
+    {"segments_free", KW py_segments_free, METH_VARARGS | METH_KEYWORDS, "Which segments pass only through free cells."},
+    {"segments_reach", KW py_segments_reach, METH_VARARGS | METH_KEYWORDS,
+     "Fraction of each segment before its first blocked cell."},
+    {"segments_blocked", KW py_segments_blocked, METH_VARARGS | METH_KEYWORDS,
+     "Length of each segment in blocked cells or off the grid."},
     {NULL, NULL, 0, NULL},
 };
 

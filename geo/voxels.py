@@ -5,6 +5,15 @@ blocked interval of cell indices, ``lo[i, j] <= k <= hi[i, j]``, in two uint16 a
 a column whatever the height, which lets city-scale maps use metre cells. Cells below the
 ``ground`` layer (the ``min_alt`` rule) are blocked too; outside the grid counts as blocked.
 
+Given a ``GroundGrid`` (terrain), the map's vertical origin moves down to the lowest ground, a
+whole number of cells below home's ground (0); each column's floor (the ground, kept at
+``min_alt`` AGL and at the safety distance) joins its blocked interval from k = 0, and
+``max_alt`` becomes a per-column ceiling ``top`` (cells above it are blocked): see
+``geo.terrain_map`` for the rule and why it is conservative. ``ground`` (the scalar) is then
+the lowest floor over the map, so a flat ``GroundGrid`` gives exactly the map without one
+(when ``min_alt`` >= d, since terrain is an obstacle too). Without terrain, ``top`` is None
+and nothing changes.
+
 A cell is free only when its whole closed box is farther than the safety distance from
 every building solid. The distance between a box and a prism splits into a horizontal and
 a vertical part, d^2 = d_xy^2 + d_z^2, so each column needs one exact 2D distance (square to
@@ -29,113 +38,53 @@ import shapely
 
 from geo import _raster, _raycast  # type: ignore[attr-defined]
 from geo.geojson import Buildings
+from geo.grid_budget import (
+    DEFAULT_COLUMN_BUDGET,
+    FINE_VOXEL_BUDGET,
+    MAX_COLUMNS,
+    MAX_LAYERS,
+    RESOLUTION_STEPS,
+    Region,
+    _check_fits,
+    _gib,
+    _span,
+    choose_resolution,
+    grid_shape,
+)
+from geo.ground import GroundGrid
+from geo.terrain_map import terrain_columns
+
+__all__ = [
+    "DEFAULT_COLUMN_BUDGET",
+    "EMPTY",
+    "FINE_VOXEL_BUDGET",
+    "MAX_COLUMNS",
+    "MAX_LAYERS",
+    "RESOLUTION_STEPS",
+    "Region",
+    "VoxelMap",
+    "build_voxel_map",
+    "choose_resolution",
+    "grid_shape",
+]
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
 ColumnArray = npt.NDArray[np.uint16]
 
-RESOLUTION_STEPS = (1.0, 2.0, 4.0, 5.0, 8.0, 10.0)
-DEFAULT_COLUMN_BUDGET = 64_000_000  # 256 MB of column bounds: 16 km x 16 km at 2 m (a 20 km diagonal route)
-FINE_VOXEL_BUDGET = 64_000_000  # finer than 2 m only while the grid has no more voxels than this
-EMPTY = 65535  # lo of a column with nothing blocked (its hi is 0)
-MAX_LAYERS = EMPTY - 1  # nz must stay below EMPTY so that every cell index differs from it
-MAX_COLUMNS = 1 << 28  # 1 GiB of column bounds, refused beyond: 16 km x 16 km at 1 m
+EMPTY = MAX_LAYERS + 1  # 65535: lo of a column with nothing blocked (its hi is 0)
 MAX_DENSE_BYTES = 512 << 20  # the most that ``occupied`` will materialise
-
-
-@dataclass(frozen=True)
-class Region:
-    """A horizontal rectangle in the local frame (metres)."""
-
-    xmin: float
-    ymin: float
-    xmax: float
-    ymax: float
-
-    @property
-    def width(self) -> float:
-        return self.xmax - self.xmin
-
-    @property
-    def height(self) -> float:
-        return self.ymax - self.ymin
-
-    def contains(self, x: float, y: float) -> bool:
-        return self.xmin <= x <= self.xmax and self.ymin <= y <= self.ymax
-
-    def including(self, points: FloatArray, pad: float) -> Region:
-        """Grown where needed so that each (x, y) point lies at least ``pad`` inside."""
-        lo = np.minimum(points.min(axis=0) - pad, [self.xmin, self.ymin])
-        hi = np.maximum(points.max(axis=0) + pad, [self.xmax, self.ymax])
-        return Region(float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
-
-    def intersection(self, other: Region) -> Region:
-        return Region(
-            max(self.xmin, other.xmin),
-            max(self.ymin, other.ymin),
-            min(self.xmax, other.xmax),
-            min(self.ymax, other.ymax),
-        )
-
-
-def grid_shape(region: Region, max_alt: float, resolution: float) -> tuple[int, int, int]:
-    """(nx, ny, nz) of the grid over ``region`` up to ``max_alt`` at ``resolution``."""
-    r = float(resolution)
-    return max(1, math.ceil(region.width / r)), max(1, math.ceil(region.height / r)), math.floor(max_alt / r + 1e-9)
-
-
-def _fits(shape: tuple[int, int, int], columns: int) -> bool:
-    return shape[0] * shape[1] <= columns and shape[2] <= MAX_LAYERS
-
-
-def choose_resolution(
-    region: Region, max_alt: float, budget: int = DEFAULT_COLUMN_BUDGET, fine_voxels: int = FINE_VOXEL_BUDGET
-) -> float:
-    """The finest standard resolution whose map over the region stays within the column budget, and
-    whose grid, below 2 m, stays within ``fine_voxels`` (a search's effort grows with the voxels it
-    could visit: 1 m costs A* about eight times 2 m). So 2 m reaches any route the budget allows."""
-    for r in RESOLUTION_STEPS:
-        shape = grid_shape(region, max_alt, r)
-        if r < 2.0 and shape[0] * shape[1] * shape[2] > fine_voxels:
-            continue
-        if _fits(shape, budget):
-            return r
-    return RESOLUTION_STEPS[-1]
-
-
-def _finest_fitting(region: Region, max_alt: float) -> float:
-    """The finest resolution, to two significant figures, whose map stays within the hard limits."""
-    r = max(math.sqrt(max(region.width * region.height, 0.0) / MAX_COLUMNS), max_alt / MAX_LAYERS, 1e-6)
-    step = 10.0 ** (math.floor(math.log10(r)) - 1)
-    r = math.ceil(r / step) * step
-    while not _fits(grid_shape(region, max_alt, r), MAX_COLUMNS):
-        r += step
-    return float(f"{r:.3g}")
-
-
-def _gib(n_bytes: int) -> str:
-    return f"{n_bytes / 2**30:,.1f} GiB" if n_bytes >= 2**30 else f"{n_bytes / 2**20:,.0f} MiB"
-
-
-def _check_fits(region: Region, max_alt: float, r: float, shape: tuple[int, int, int]) -> None:
-    if _fits(shape, MAX_COLUMNS):
-        return
-    columns = shape[0] * shape[1]
-    raise ValueError(
-        f"a {r:g} m map over {region.width:g} m x {region.height:g} m up to {max_alt:g} m would need "
-        f"{columns:,} columns ({_gib(4 * columns)} of column bounds) of {shape[2]:,} layers; "
-        f"the limits are {MAX_COLUMNS:,} columns ({_gib(4 * MAX_COLUMNS)}) and {MAX_LAYERS:,} layers: "
-        f"a resolution of {_finest_fitting(region, max_alt):g} m or coarser fits"
-    )
 
 
 @dataclass
 class VoxelMap:
     """Blocked intervals on a column grid in the local ENU frame; the planners' whole view of the world.
 
-    Cell (i, j, k) is blocked iff ``k < ground`` or ``lo[i, j] <= k <= hi[i, j]``; a column with
-    nothing blocked has ``lo = EMPTY`` (65535) and ``hi = 0``.
+    Cell (i, j, k) is blocked iff ``k < ground`` or ``lo[i, j] <= k <= hi[i, j]`` or, with a
+    ceiling, ``k > top[i, j]``; a column with nothing blocked has ``lo = EMPTY`` (65535) and
+    ``hi = 0``. ``top`` is None on flat maps (no ceiling below the grid's top); ``terrain`` is the
+    ground the map was built on, if any.
     """
 
     lo: ColumnArray  # (nx, ny), C order: lowest blocked cell of the column, EMPTY when none
@@ -147,14 +96,19 @@ class VoxelMap:
     safety_distance: float
     min_alt: float
     max_alt: float
+    top: ColumnArray | None = None  # (nx, ny): highest allowed cell of each column (the AGL ceiling)
+    terrain: GroundGrid | None = None
 
     def __post_init__(self) -> None:
-        for name in ("lo", "hi"):
+        for name in ("lo", "hi", "top"):
             a = getattr(self, name)
+            if name == "top" and a is None:
+                continue
             if not (isinstance(a, np.ndarray) and a.dtype == np.uint16 and a.ndim == 2 and a.flags.c_contiguous):
                 raise ValueError(f"VoxelMap.{name} must be a C-contiguous 2-D uint16 array")
-        if self.lo.shape != self.hi.shape:
-            raise ValueError(f"VoxelMap.lo {self.lo.shape} and hi {self.hi.shape} differ in shape")
+        if self.lo.shape != self.hi.shape or (self.top is not None and self.top.shape != self.lo.shape):
+            tops = "" if self.top is None else f" and top {self.top.shape}"
+            raise ValueError(f"VoxelMap.lo {self.lo.shape}, hi {self.hi.shape}{tops} differ in shape")
         if not 1 <= self.nz <= MAX_LAYERS or not 0 <= self.ground <= self.nz:
             raise ValueError(
                 f"need 1 <= nz <= {MAX_LAYERS} and 0 <= ground <= nz, got nz={self.nz}, ground={self.ground}"
@@ -171,15 +125,17 @@ class VoxelMap:
         safety_distance: float,
         min_alt: float,
         max_alt: float,
+        top: npt.ArrayLike | None = None,
     ) -> VoxelMap:
-        """A map with nothing blocked but the ground rule (for tests and synthetic worlds)."""
+        """A map with nothing blocked but the ground rule and, given ``top`` (a scalar or an
+        (nx, ny) array of cell indices), a ceiling (for tests and synthetic worlds)."""
         nx, ny, nz = shape
         ground = min(nz, max(0, math.ceil(min_alt / resolution - 1e-9)))
         lo = np.full((nx, ny), EMPTY, np.uint16)
         origin_array = np.asarray(origin, np.float64)
-        return cls(
-            lo, np.zeros((nx, ny), np.uint16), nz, ground, origin_array, resolution, safety_distance, min_alt, max_alt
-        )
+        ceiling = None if top is None else np.ascontiguousarray(np.broadcast_to(top, (nx, ny)), np.uint16)
+        hi = np.zeros((nx, ny), np.uint16)
+        return cls(lo, hi, nz, ground, origin_array, resolution, safety_distance, min_alt, max_alt, ceiling)
 
     def block(self, i0: int, i1: int, j0: int, j1: int, k0: int, k1: int) -> None:
         """Block cells i0 <= i < i1, j0 <= j < j1, k0 <= k < k1 (clipped to the grid), hull-merged."""
@@ -210,6 +166,8 @@ class VoxelMap:
         dense = np.less_equal(self.lo[:, :, None], k)
         dense &= self.hi[:, :, None] >= k
         dense[:, :, : self.ground] = True
+        if self.top is not None:
+            dense |= self.top[:, :, None] < k
         out = dense.view(np.uint8)
         out.flags.writeable = False  # writes would be lost: block cells with block() instead
         return out
@@ -218,9 +176,14 @@ class VoxelMap:
         """Cubic metres of free cells: the count of (occupied == 0) times r^3, from the columns."""
         nx, ny, nz = self.shape
         first = np.maximum(self.lo, self.ground).astype(np.int32)
-        last = np.minimum(self.hi, nz - 1).astype(np.int32)
-        blocked = int(np.maximum(last + 1 - first, 0).sum())  # an empty column gives a negative span
-        return float(nx * ny * (nz - self.ground) - blocked) * self.resolution**3
+        if self.top is None:
+            last = np.minimum(self.hi, nz - 1).astype(np.int32)
+            blocked = int(np.maximum(last + 1 - first, 0).sum())  # an empty column gives a negative span
+            return float(nx * ny * (nz - self.ground) - blocked) * self.resolution**3
+        cap = np.minimum(self.top, nz - 1).astype(np.int32)  # the highest allowed cell of each column
+        allowed = np.maximum(cap + 1 - self.ground, 0)
+        blocked_below = np.maximum(np.minimum(self.hi, cap).astype(np.int32) + 1 - first, 0)
+        return float((allowed - blocked_below).sum()) * self.resolution**3
 
     @property
     def bounds(self) -> tuple[FloatArray, FloatArray]:
@@ -246,6 +209,8 @@ class VoxelMap:
         free = np.zeros(len(cells), bool)
         i, j, k = cells[inside].T
         free[inside] = (k >= self.ground) & ((k < self.lo[i, j]) | (k > self.hi[i, j]))
+        if self.top is not None:
+            free[inside] &= k <= self.top[i, j]
         return free
 
     def segments_free(self, a: npt.ArrayLike, b: npt.ArrayLike) -> BoolArray:
@@ -259,7 +224,9 @@ class VoxelMap:
         segments = np.ascontiguousarray(np.hstack([np.broadcast_to(pa, pb.shape), pb]), dtype=np.float64)
         traverse = getattr(_raycast, f"segments_{kind}")
         origin = tuple(float(v) for v in self.origin)
-        raw: bytes = traverse(self.lo, self.hi, self.shape, self.ground, origin, self.resolution, segments)
+        raw: bytes = traverse(
+            self.lo, self.hi, self.shape, self.ground, origin, self.resolution, segments, top=self.top
+        )
         return raw
 
     def segments_blocked(self, a: npt.ArrayLike, b: npt.ArrayLike) -> FloatArray:
@@ -285,28 +252,46 @@ def build_voxel_map(
     safety_distance: float,
     min_alt: float,
     max_alt: float,
+    ground: GroundGrid | None = None,
 ) -> VoxelMap:
-    """Rasterise projected buildings (footprints in metres) over ``region`` up to ``max_alt``."""
+    """Rasterise projected buildings (footprints in metres) over ``region`` up to ``max_alt``.
+
+    With ``ground`` the altitude limits are above the ground under each point, the terrain is
+    an obstacle kept at the safety distance, and buildings' bottoms and tops are taken as
+    given: metres above home's ground, already standing on the terrain."""
     if not resolution > 0:
         raise ValueError("resolution must be positive")
     if not safety_distance >= 0:
         raise ValueError("safety distance must not be negative")
     r = float(resolution)
-    shape = grid_shape(region, max_alt, r)
+    shape = grid_shape(region, max_alt, r, ground)
     if shape[2] < 1:
         raise ValueError(f"max altitude {max_alt} m is below one cell of {r} m")
-    _check_fits(region, max_alt, r, shape)
+    _check_fits(region, max_alt, r, shape, ground)
     nx, ny, nz = shape
+    oz = 0.0 if ground is None else _span(region, max_alt, r, ground)[0]
     lo = np.full((nx, ny), EMPTY, np.uint16)
     hi = np.zeros((nx, ny), np.uint16)
-    origin = np.array([region.xmin, region.ymin, 0.0])
+    origin = np.array([region.xmin, region.ymin, oz])
     # a micrometre more than asked: the traversal may clip a cell corner by 1e-9 cells (_raycast.c)
     d = float(safety_distance) + 1e-6
     extent = Region(region.xmin, region.ymin, region.xmin + nx * r, region.ymin + ny * r)
     coords, ring_start, part_ring, bottoms, tops = _polygon_arrays(buildings, extent, d)
+    if oz != 0.0:
+        bottoms, tops = bottoms - oz, tops - oz  # heights from the map's origin
     _raster.rasterise(lo, hi, shape, (region.xmin, region.ymin), r, d, coords, ring_start, part_ring, bottoms, tops)
-    ground = min(nz, max(0, math.ceil(min_alt / r - 1e-9)))
-    return VoxelMap(lo, hi, nz, ground, origin, r, float(safety_distance), float(min_alt), float(max_alt))
+    limits = (r, float(safety_distance), float(min_alt), float(max_alt))
+    if ground is None:
+        floor = min(nz, max(0, math.ceil(min_alt / r - 1e-9)))
+        return VoxelMap(lo, hi, nz, floor, origin, *limits)
+    below, ceilings = terrain_columns(ground, region.xmin, region.ymin, oz, r, shape, *limits[1:])
+    # the lowest floor stays the scalar rule; what each column's floor adds joins its interval
+    floor = int(below.min())
+    raised = below > floor
+    np.minimum(lo, floor, out=lo, where=raised)
+    np.maximum(hi, below - 1, out=hi, where=raised)
+    top = None if int(ceilings.min()) >= nz - 1 else ceilings
+    return VoxelMap(lo, hi, nz, floor, origin, *limits, top=top, terrain=ground)
 
 
 def _polygon_arrays(

@@ -1,9 +1,12 @@
 /* A* on a 26-connected voxel grid given as a 2.5-D column map, optimal on the grid.
  *
- * search(lo, hi, shape, ground, start, goal, heuristic, progress, progress_every[, dense_limit])
+ * search(lo, hi, shape, ground, start, goal, heuristic, progress, progress_every[, dense_limit], *, top=None)
  *   lo, hi      : C-contiguous uint16 buffers of nx*ny, index ix*ny + iy. Column (ix, iy) is blocked
  *                 from lo to hi inclusive; lo > hi (lo = 65535, hi = 0) means no blocked interval.
  *   shape       : (nx, ny, nz). Cells with iz < ground are blocked too, and so is outside the grid.
+ *   top         : None, or a uint16 buffer like lo: the column's ceiling, cells iz > top are blocked
+ *                 (terrain maps). It only enters where blocked bits are made (dense_init, page_of),
+ *                 never the search loop, so a flat map's search runs exactly as before.
  *   heuristic   : 0 = Euclidean (the paper's), 1 = octile (the exact obstacle-free 26-grid
  *                 distance: admissible, consistent and never below Euclidean, so fewer expansions)
  *   progress    : None or a callable taking the number of expanded nodes, called every
@@ -311,7 +314,7 @@ static int reserve(State *st, size_t more) {
 }
 
 typedef struct {
-    const uint16_t *lo, *hi;
+    const uint16_t *lo, *hi, *top; /* top: NULL when there is no ceiling */
     int64_t nx, ny, nz, ground;
     int64_t PY, PZ;         /* dense: padded strides */
     int64_t bnx, bny, bnz;  /* paged: bricks along each axis */
@@ -330,7 +333,7 @@ typedef struct {
 static inline int cell_blocked(const Search *s, int64_t x, int64_t y, int64_t z) {
     if (x < 0 || y < 0 || z < s->ground || x >= s->nx || y >= s->ny || z >= s->nz) return 1;
     const int64_t lo = s->lo[x * s->ny + y], hi = s->hi[x * s->ny + y];
-    return lo <= z && z <= hi;
+    return (lo <= z && z <= hi) || (s->top && z > s->top[x * s->ny + y]);
 }
 
 /* The page of brick (bx, by, bz), made on first touch with its blocked bits read from the
@@ -499,6 +502,10 @@ static int dense_init(Search *s) {
             const int64_t lo = s->lo[x * s->ny + y], top = s->hi[x * s->ny + y];
             const int64_t hi = top < s->nz ? top : s->nz - 1;
             if (lo <= hi) memset(col + lo, BLOCKED, (size_t)(hi - lo + 1));
+            if (s->top) {
+                const int64_t ceiling = s->top[x * s->ny + y]; /* the highest allowed cell */
+                if (ceiling + 1 < s->nz) memset(col + ceiling + 1, BLOCKED, (size_t)(s->nz - ceiling - 1));
+            }
         }
     return 0;
 }
@@ -517,16 +524,19 @@ static int get_u16(PyObject *obj, Py_buffer *view, Py_ssize_t n, const char *nam
     return 0;
 }
 
-static PyObject *py_search(PyObject *self, PyObject *args) {
-    PyObject *lo_obj, *hi_obj, *progress;
+static PyObject *py_search(PyObject *self, PyObject *args, PyObject *kwargs) {
+    static char *keywords[] = {"lo",       "hi",       "shape",          "ground",      "start", "goal",
+                               "heuristic", "progress", "progress_every", "dense_limit", "top",   NULL};
+    PyObject *lo_obj, *hi_obj, *progress, *top_obj = Py_None;
     Py_ssize_t nx, ny, nz, ground, sx, sy, sz, gx, gy, gz, progress_every, dense_limit = DEFAULT_DENSE_LIMIT;
     int kind;
-    if (!PyArg_ParseTuple(args, "OO(nnn)n(nnn)(nnn)iOn|n", &lo_obj, &hi_obj, &nx, &ny, &nz, &ground, &sx, &sy, &sz,
-                          &gx, &gy, &gz, &kind, &progress, &progress_every, &dense_limit))
+    if (!PyArg_ParseTupleAndKeywords(args, kwargs, "OO(nnn)n(nnn)(nnn)iOn|n$O", keywords, &lo_obj, &hi_obj, &nx, &ny,
+                                     &nz, &ground, &sx, &sy, &sz, &gx, &gy, &gz, &kind, &progress, &progress_every,
+                                     &dense_limit, &top_obj))
         return NULL;
 
     PyObject *result = NULL;
-    Py_buffer lo_view = {0}, hi_view = {0};
+    Py_buffer lo_view = {0}, hi_view = {0}, top_view = {0};
     Search s;
     memset(&s, 0, sizeof s);
 
@@ -539,6 +549,7 @@ static PyObject *py_search(PyObject *self, PyObject *args) {
         goto done;
     }
     if (get_u16(lo_obj, &lo_view, nx * ny, "lo") < 0 || get_u16(hi_obj, &hi_view, nx * ny, "hi") < 0) goto done;
+    if (top_obj != Py_None && get_u16(top_obj, &top_view, nx * ny, "top") < 0) goto done;
     if (sx < 0 || sy < 0 || sz < 0 || sx >= nx || sy >= ny || sz >= nz || gx < 0 || gy < 0 || gz < 0 || gx >= nx ||
         gy >= ny || gz >= nz) {
         PyErr_SetString(PyExc_ValueError, "start or goal cell outside the grid");
@@ -550,7 +561,7 @@ static PyObject *py_search(PyObject *self, PyObject *args) {
     }
     if (progress_every <= 0) progress_every = 1 << 18;
 
-    s.lo = lo_view.buf, s.hi = hi_view.buf;
+    s.lo = lo_view.buf, s.hi = hi_view.buf, s.top = top_obj != Py_None ? top_view.buf : NULL;
     s.nx = nx, s.ny = ny, s.nz = nz, s.ground = ground;
     s.PY = ny + 2, s.PZ = nz + 2;
     s.bnx = (nx + BRICK - 1) / BRICK, s.bny = (ny + BRICK - 1) / BRICK, s.bnz = (nz + BRICK - 1) / BRICK;
@@ -625,11 +636,13 @@ done:
     open_free(&s.open);
     if (lo_view.obj) PyBuffer_Release(&lo_view);
     if (hi_view.obj) PyBuffer_Release(&hi_view);
+    if (top_view.obj) PyBuffer_Release(&top_view);
     return result;
 }
 
 static PyMethodDef methods[] = {
-    {"search", py_search, METH_VARARGS, "A* over a 26-connected voxel grid given as a column map."},
+    {"search", (PyCFunction)(void (*)(void))py_search, METH_VARARGS | METH_KEYWORDS,
+     "A* over a 26-connected voxel grid given as a column map."},
     {NULL, NULL, 0, NULL},
 };
 

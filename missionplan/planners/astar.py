@@ -4,7 +4,8 @@ Optimal on the grid with either heuristic. ``euclidean`` is the paper's; ``octil
 default) is the exact obstacle-free distance on the 26-grid, so it is still admissible
 and consistent but tighter, and expands far fewer nodes for the same path cost.
 
-The core reads the map's column bounds (``lo``/``hi``/``ground``) directly. Grids of up to
+The core reads the map's column bounds (``lo``/``hi``/``ground``, and on terrain maps the
+per-column ceiling ``top``) directly. Grids of up to
 about 33 M cells keep the search state dense (10 bytes a cell); larger ones, city maps of
 billions of cells, keep it in 8 x 8 x 8 bricks made as the search reaches them, so memory
 follows the cells searched rather than the map.
@@ -46,8 +47,17 @@ class AStar:
             HEURISTICS[self.heuristic],
             report,
             self.progress_every,
+            top=space.top,
         )
         if cells is None:
+            free_ends = space.is_free(np.vstack([start, goal]))
+            where = [name for name, free in zip(("start", "goal"), free_ends, strict=True) if not free]
+            if where:
+                limits = "" if space.top is None else ", or above the ceiling of max_alt over the ground"
+                raise NoPathFound(
+                    f"the {' and '.join(where)} lies in a blocked cell of the map (within the safety distance of "
+                    f"a building or the ground, below min_alt{limits})"
+                )
             raise NoPathFound(f"A* expanded {expanded:,} nodes and no free path connects start and goal on the map")
         centres = space.center_of(np.asarray(cells, np.int64).reshape(-1, 3))
         # start -> its own cell centre stays inside that cell; likewise at the goal.
