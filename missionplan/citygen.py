@@ -4,20 +4,29 @@ Used for the bundled example, the benchmarks and the paper's scenarios. Determin
 seed. Coverage is the fraction of the ground that footprints cover; streets form a regular
 grid whose blocks are cut into lots, each lot holding at most one building (a rectangle,
 an L or, on big lots, a courtyard block with a hole).
+
+``relief_grid`` and ``write_relief_tif`` make the ground to go with a city: a GeoTIFF in
+EPSG:4326 as SRTM ships (1 arc-second posts, finer for small cities), a few smooth hills, a
+valley and gentle noise, spanning ``relief_m`` from its lowest to its highest post.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import shapely
 
 from geo.frame import LocalFrame
 
 DEFAULT_ORIGIN = (47.3769, 8.5417)  # Zurich, where the notes' frame accuracy was measured
+ARC_SECOND = 1.0 / 3600.0
+RELIEF_BASE_M = 408.0  # Zurich's lake shore, metres above mean sea level
+MIN_POSTS = 12  # across the city's narrower side, at least
 
 
 @dataclass(frozen=True)
@@ -192,3 +201,91 @@ def _rounded(geometry: Any) -> Any:
         return [walk(x) for x in c]
 
     return {"type": geometry["type"], "coordinates": walk(geometry["coordinates"])}
+
+
+@dataclass(frozen=True)
+class Relief:
+    """Ground heights (metres above mean sea level) on a lon/lat grid: row 0 is the northern edge."""
+
+    west: float  # degrees, the western edge of the first column's pixels
+    north: float  # degrees, the northern edge of the first row's pixels
+    res_deg: float  # pixel size in degrees, both ways
+    heights: npt.NDArray[np.float64]  # (rows, cols), pixel centres
+
+
+def relief_grid(
+    spec: CitySpec, relief_m: float, seed: int | None = None, *, base_m: float = RELIEF_BASE_M,
+    margin_m: float | None = None,
+) -> Relief:  # fmt: skip
+    """Synthetic ground for the city of ``spec``: its extent plus ``margin_m`` (a quarter of its size,
+    100 m at least), heights from ``base_m`` to ``base_m + relief_m``. Deterministic for a seed
+    (``spec.seed`` by default)."""
+    if not (math.isfinite(relief_m) and relief_m >= 0):
+        raise ValueError(f"relief must be a non-negative number of metres, got {relief_m}")
+    size = max(spec.width_m, spec.height_m)
+    margin = max(100.0, size / 4) if margin_m is None else float(margin_m)
+    lat0, lon0 = spec.origin
+    metres_per_degree = 111_320.0
+    across = min(spec.width_m / math.cos(math.radians(lat0)), spec.height_m) / metres_per_degree  # degrees
+    res = ARC_SECOND
+    while across / res < MIN_POSTS:  # 1, 1/3, 1/9 ... arc-second, as SRTM and the USGS 3DEP products
+        res /= 3
+    frame = LocalFrame(lat0, lon0)
+    hx, hy = spec.width_m / 2 + margin, spec.height_m / 2 + margin
+    ex = np.array([-hx, hx, hx, -hx, 0.0, 0.0, -hx, hx])
+    ey = np.array([-hy, -hy, hy, hy, -hy, hy, 0.0, 0.0])
+    lon, lat = frame.en_to_lonlat(ex, ey)
+    west, east = math.floor(lon.min() / res) * res - res, math.ceil(lon.max() / res) * res + res
+    south, north = math.floor(lat.min() / res) * res - res, math.ceil(lat.max() / res) * res + res
+    cols, rows = round((east - west) / res), round((north - south) / res)
+    clon = west + (np.arange(cols) + 0.5) * res
+    clat = north - (np.arange(rows) + 0.5) * res
+    x, y = frame.lonlat_to_en(*np.meshgrid(clon, clat))
+    shape = _landscape(x, y, size, np.random.default_rng(spec.seed if seed is None else seed))
+    span = float(shape.max() - shape.min())
+    heights = base_m + (shape - shape.min()) * (relief_m / span if span > 0 else 0.0)
+    return Relief(float(west), float(north), float(res), heights)
+
+
+def write_relief_tif(
+    path: str | Path, spec: CitySpec, relief_m: float, seed: int | None = None, *, base_m: float = RELIEF_BASE_M,
+    margin_m: float | None = None,
+) -> Path:  # fmt: skip
+    """Write ``relief_grid``'s ground as a float32 GeoTIFF in EPSG:4326 (heights in metres, orthometric)."""
+    import rasterio  # type: ignore[import-untyped]  # only the relief needs it
+    from rasterio.transform import from_origin  # type: ignore[import-untyped]
+
+    relief = relief_grid(spec, relief_m, seed, base_m=base_m, margin_m=margin_m)
+    rows, cols = relief.heights.shape
+    path = Path(path)
+    profile = {
+        "driver": "GTiff", "width": cols, "height": rows, "count": 1, "dtype": "float32", "crs": "EPSG:4326",
+        "transform": from_origin(relief.west, relief.north, relief.res_deg, relief.res_deg), "compress": "deflate",
+    }  # fmt: skip
+    with rasterio.open(path, "w", **profile) as ds:
+        ds.write(relief.heights.astype(np.float32), 1)
+        ds.units = ("metre",)
+        ds.update_tags(SOURCE="missionplan synthetic relief", VERTICAL_DATUM="orthometric (as EGM96)")
+    return path
+
+
+def _landscape(x: npt.NDArray[np.float64], y: npt.NDArray[np.float64], size: float, rng: np.random.Generator) -> Any:
+    """Unscaled relief at ENU (x, y): gaussian hills, a valley that falls along its length, soft noise."""
+    h = np.zeros_like(x)
+    extent = float(max(np.abs(x).max(), np.abs(y).max()))
+    for _ in range(int(rng.integers(2, 5))):
+        cx, cy = rng.uniform(-extent, extent, 2)
+        sx, sy = size * rng.uniform(0.15, 0.4, 2)
+        h += rng.uniform(0.5, 1.0) * np.exp(-((x - cx) ** 2) / (2 * sx**2) - (y - cy) ** 2 / (2 * sy**2))
+    angle = rng.uniform(0, math.pi)
+    ux, uy = math.cos(angle), math.sin(angle)
+    ox, oy = rng.uniform(-0.3, 0.3, 2) * size
+    across = -(x - ox) * uy + (y - oy) * ux
+    along = (x - ox) * ux + (y - oy) * uy
+    h -= rng.uniform(0.6, 1.0) * np.exp(-(across**2) / (2 * (size * rng.uniform(0.08, 0.15)) ** 2))
+    h += 0.25 * along / size  # the valley floor falls one way, as a river's does
+    for _ in range(12):
+        wave = size * rng.uniform(0.1, 0.6)
+        k = rng.uniform(0, 2 * math.pi)
+        h += 0.08 * (wave / size) * np.cos(2 * math.pi * (x * math.cos(k) + y * math.sin(k)) / wave + rng.uniform(0, 7))
+    return h
