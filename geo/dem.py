@@ -26,10 +26,6 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-import rasterio  # type: ignore[import-untyped]
-import rasterio.errors  # type: ignore[import-untyped]
-import rasterio.fill  # type: ignore[import-untyped]
-import rasterio.windows  # type: ignore[import-untyped]
 import shapely
 from pyproj import CRS, Transformer
 
@@ -89,6 +85,8 @@ def read_dem(
     path = Path(path)
     if not path.exists():
         raise DemError(f"DEM {path}: no such file")
+    import rasterio.errors  # here, not at the top: importing rasterio costs about 0.4 s, flat plans skip it
+
     try:
         with rasterio.open(path) as ds:
             return _read(ds, path, frame, (xmin, ymin, xmax, ymax), geoid_offset, step)
@@ -217,6 +215,8 @@ def _sample(ds: Any, path: Path, cols: FloatArray, rows: FloatArray) -> tuple[Fl
     r1 = min(ds.height, max(math.ceil(rows.max()) + 2, r0 + 2))
     if c1 - c0 < 2 or r1 - r0 < 2:
         raise DemError(f"DEM {path} is {ds.width} x {ds.height} cells: too small to interpolate")
+    import rasterio.windows
+
     window = rasterio.windows.Window(c0, r0, c1 - c0, r1 - r0)
     data = ds.read(1, window=window, masked=True)
     values = np.ma.getdata(data).astype(np.float64) * float(ds.scales[0] or 1.0) + float(ds.offsets[0] or 0.0)
@@ -233,6 +233,8 @@ def _sample(ds: Any, path: Path, cols: FloatArray, rows: FloatArray) -> tuple[Fl
         )
     if voids:
         values[~valid] = np.nan
+        import rasterio.fill
+
         values = rasterio.fill.fillnodata(values, mask=valid.astype(np.uint8), max_search_distance=FILL_PIXELS)
         left = int(np.isnan(values).sum())
         if left:

@@ -15,6 +15,7 @@ import argparse
 import sys
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any, TextIO
 
 from missionplan.citygen import CitySpec, add_end_points, generate_city
@@ -241,6 +242,12 @@ def run_city(args: argparse.Namespace) -> int:
         add_end_points(city, spec, tuple(args.start), tuple(args.goal), alt=args.alt)
     _write_json(city, args.output, indent=None)
     print(f"wrote {args.output}: {len(city['features'])} features", file=sys.stderr)
+    if args.relief is not None:
+        from missionplan.citygen import write_relief_tif
+
+        tif = Path(args.output).with_suffix(".tif")
+        write_relief_tif(tif, spec, args.relief)
+        print(f"wrote {tif}: {args.relief:g} m of relief under the city (use --dem {tif})", file=sys.stderr)
     return EXIT_OK
 
 

@@ -11,7 +11,7 @@ import math
 
 from missionplan import __version__
 from missionplan.citygen import DEFAULT_ORIGIN, CitySpec
-from missionplan.mission import END_ACTIONS
+from missionplan.mission import ALT_FRAMES, END_ACTIONS
 from missionplan.pipeline import PlanParams
 from missionplan.planners import ALGORITHMS
 from missionplan.vehicle.autopilots import OPTIONS as AUTOPILOT_OPTIONS
@@ -89,10 +89,30 @@ def plan_parser() -> argparse.ArgumentParser:
         help="how far the map reaches around start and goal (default 60)",
     )
     p.add_argument(
+        "--dem",
+        metavar="FILE",
+        help="ground elevation raster (GeoTIFF, VRT...; any CRS, heights in metres above mean sea level): "
+        "buildings stand on it, altitude limits and start/goal altitudes are above it (default: flat ground)",
+    )
+    p.add_argument(
+        "--geoid-offset",
+        type=float,
+        default=d.geoid_offset,
+        metavar="M",
+        help="added to the DEM's heights: for an ellipsoidal DEM, minus the geoid height at home (default 0)",
+    )
+    p.add_argument(
         "--heuristic",
         choices=("octile", "euclidean"),
         default=d.heuristic,
         help="A* heuristic: octile (default, fewer expansions) or euclidean (the paper's); both optimal",
+    )
+    p.add_argument(
+        "--max-expanded",
+        type=int,
+        default=d.max_expanded,
+        metavar="N",
+        help="A* expansions before it turns to weighted A* (path at most 1.2x the grid optimum; 0: stay optimal)",
     )
     p.add_argument("--seed", type=int, help="random seed for RRT* and PSO (runs with a seed repeat exactly)")
     r = p.add_argument_group("RRT* (--algo rrtstar)")
@@ -174,6 +194,13 @@ def plan_parser() -> argparse.ArgumentParser:
     )
     m.add_argument("--speed", type=_positive, metavar="M/S", help="cruise speed (DO_CHANGE_SPEED)")
     m.add_argument(
+        "--alt-frame",
+        choices=ALT_FRAMES,
+        default="relative",
+        help="waypoint altitudes: relative to home (default, GLOBAL_RELATIVE_ALT_INT), amsl (GLOBAL_INT), or "
+        "terrain (GLOBAL_TERRAIN_ALT_INT, ArduPilot with terrain data; needs --dem)",
+    )
+    m.add_argument(
         "--timeout",
         type=_positive,
         default=TransferSettings().timeout,
@@ -224,6 +251,13 @@ def city_parser() -> argparse.ArgumentParser:
     p.add_argument("--goal", type=float, nargs=2, metavar=("X", "Y"), help="goal near these city metres")
     p.add_argument("--alt", type=float, default=10.0, help="start and goal altitude above home")
     p.add_argument("--numeric-heights", action="store_true", help="only numeric 'height' tags")
+    p.add_argument(
+        "--relief",
+        type=_positive,
+        metavar="M",
+        help="also write city.tif beside the GeoJSON: a synthetic ground elevation model (GeoTIFF, EPSG:4326) "
+        "with M metres of hills and valley, for --dem",
+    )
     return p
 
 

@@ -37,6 +37,8 @@ import shapely
 
 from geo import Buildings
 from geo.clearance import building_index
+from geo.dem import terrain_clearance
+from geo.ground import GroundGrid
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -79,12 +81,12 @@ def corner_extent(autopilot: str | None, radius: float, interior_deg: float) -> 
     return max(ardupilot, px4[0]), max(ardupilot, px4[1])
 
 
-def corner_hulls(
+def corner_pieces(
     path: npt.ArrayLike, radius: float, stops: Sequence[int] = (), autopilot: str | None = None
-) -> list[tuple[int, shapely.Geometry, float, float]]:
-    """For each waypoint the vehicle may cut: (index, horizontal hull, lowest z, highest z).
+) -> list[tuple[int, FloatArray]]:
+    """For each waypoint the vehicle may cut: (index, the stretch of the route it may cut across).
 
-    The hull spans the route from where the vehicle may leave it before the waypoint to where it
+    The stretch runs from where the vehicle may leave the route before the waypoint to where it
     is back after it (``corner_extent``): for ArduCopter within the waypoint's two legs, for PX4
     on to the first waypoint more than 2R on (it skips those nearer); never past a waypoint where
     the vehicle stops (the ends, ``stops``).
@@ -111,9 +113,29 @@ def corner_hulls(
         lo = max(lo, at[max(s for s in rest if s < k)])
         hi = min(hi, at[min(s for s in rest if s > k)])
         inside = pts[(at > lo) & (at < hi)]
-        piece = np.vstack([_along(pts, at, lo), inside, _along(pts, at, hi)])
-        hull = shapely.convex_hull(shapely.multipoints(piece[:, :2]))
-        out.append((k, hull, float(piece[:, 2].min()), float(piece[:, 2].max())))
+        out.append((k, np.vstack([_along(pts, at, lo), inside, _along(pts, at, hi)])))
+    return out
+
+
+def corner_hulls(
+    path: npt.ArrayLike, radius: float, stops: Sequence[int] = (), autopilot: str | None = None
+) -> list[tuple[int, shapely.Geometry, float, float]]:
+    """For each corner piece (``corner_pieces``): (index, horizontal hull, lowest z, highest z)."""
+    return [(k, shapely.convex_hull(shapely.multipoints(p[:, :2])), float(p[:, 2].min()), float(p[:, 2].max()))
+            for k, p in corner_pieces(path, radius, stops, autopilot)]  # fmt: skip
+
+
+def _ground_clearance(pieces: list[tuple[int, FloatArray]], ground: GroundGrid, reach: float) -> dict[int, float]:
+    """Each piece's distance to the ground, from the chords the vehicle may fly across it: from
+    either end of the piece to each of its points, sampled every half metre (less a quarter)."""
+    out = {}
+    for k, piece in pieces:
+        ends = np.vstack([np.repeat(piece[:1], len(piece), 0), np.repeat(piece[-1:], len(piece), 0)])
+        other = np.vstack([piece, piece])
+        n = max(2, int(np.ceil(float(np.linalg.norm(other - ends, axis=1).max()) / 0.5)) + 1)
+        t = np.linspace(0.0, 1.0, n)[None, :, None]
+        samples = (ends[:, None, :] + t * (other - ends)[:, None, :]).reshape(-1, 3)
+        out[k] = float(terrain_clearance(samples, ground, reach).min()) - 0.25
     return out
 
 
@@ -124,14 +146,20 @@ def corner_clearance(
     reach: float,
     stops: Sequence[int] = (),
     autopilot: str | None = None,
+    ground: GroundGrid | None = None,
 ) -> FloatArray:
-    """Distance from each waypoint's corner hull (times its height range) to the buildings.
+    """Distance from each waypoint's corner hull (times its height range) to the buildings, and
+    to the ``ground`` when there is a DEM.
 
     Exact for the hull as a horizontal polygon over [lowest, highest] z, which contains the
     flown turn; distances of ``reach`` or more are reported as ``inf``.
     """
     pts = np.asarray(path, float)
     out = np.full(len(pts), np.inf)
+    pieces = corner_pieces(pts, radius, stops, autopilot)
+    if ground is not None:
+        for k, d in _ground_clearance(pieces, ground, reach).items():
+            out[k] = d if d < reach - 0.25 else np.inf
     hulls = corner_hulls(pts, radius, stops, autopilot)
     if not hulls or len(buildings) == 0:
         return out
@@ -157,6 +185,7 @@ def corners_to_stop(
     needed: float,
     stops: Sequence[int] = (),
     autopilot: str | None = None,
+    ground: GroundGrid | None = None,
 ) -> CornerCheck:
     """The waypoints the vehicle must stop at so that no corner it cuts comes within ``needed``.
 
@@ -168,7 +197,7 @@ def corners_to_stop(
     added: list[int] = []
     reach = needed + 2.0 * radius + PX4_L1_MIN_M  # nearer hulls are reported; farther ones keep the distance anyway
     while True:
-        clearance = corner_clearance(pts, radius, buildings, reach, chosen, autopilot)
+        clearance = corner_clearance(pts, radius, buildings, reach, chosen, autopilot, ground)
         worst = int(np.argmin(clearance)) if len(clearance) else 0
         if not len(clearance) or clearance[worst] >= needed:
             return CornerCheck(radius, source, clearance, needed, tuple(sorted(added)))

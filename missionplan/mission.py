@@ -48,7 +48,14 @@ class Autopilot(IntEnum):
 
 
 END_ACTIONS = ("land", "home", "rtl", "rtl-direct", "none")
-GLOBAL_FRAMES = {Frame.GLOBAL, Frame.GLOBAL_RELATIVE_ALT, Frame.GLOBAL_INT, Frame.GLOBAL_RELATIVE_ALT_INT}
+# --alt-frame: the frame of the waypoints' altitudes (relative to home, above mean sea level, above the terrain)
+ALT_FRAMES = {
+    "relative": Frame.GLOBAL_RELATIVE_ALT_INT,
+    "amsl": Frame.GLOBAL_INT,
+    "terrain": Frame.GLOBAL_TERRAIN_ALT_INT,
+}
+GLOBAL_FRAMES = {Frame.GLOBAL, Frame.GLOBAL_RELATIVE_ALT, Frame.GLOBAL_INT, Frame.GLOBAL_RELATIVE_ALT_INT,
+                 Frame.GLOBAL_TERRAIN_ALT, Frame.GLOBAL_TERRAIN_ALT_INT}  # fmt: skip
 NAV_WITH_POSITION = {Cmd.NAV_WAYPOINT, Cmd.NAV_LAND, Cmd.NAV_TAKEOFF}
 MAX_ALTITUDE_M = 10_000.0
 
@@ -121,8 +128,13 @@ def build_mission(
     acceptance_radius: float | None = None,
     speed: float | None = None,
     holds: dict[int, float] | None = None,
+    alt_frame: str = "relative",
+    altitudes: npt.ArrayLike | None = None,
 ) -> Mission:
     """Items for the planned waypoints; the first waypoint is home at the start altitude.
+
+    ``alt_frame`` (``ALT_FRAMES``) is the waypoints' frame and ``altitudes`` their altitudes in it
+    (default: the waypoints' own, above home); the takeoff and landing stay relative to home.
 
     ``end``: ``land`` at the last waypoint, ``rtl-direct`` (the autopilot's own RTL: it climbs to
     its return altitude and flies straight home, blind to buildings), or ``none``. A planned way
@@ -134,6 +146,11 @@ def build_mission(
         raise MissionError("a mission needs at least a start and a goal waypoint (lat, lon, alt)")
     if end not in ("land", "rtl-direct", "rtl", "none"):
         raise MissionError(f"unknown end action {end!r}; choose from land, rtl-direct, none")
+    if alt_frame not in ALT_FRAMES:
+        raise MissionError(f"altitude frame must be one of {', '.join(ALT_FRAMES)}, not {alt_frame!r}")
+    alts = wps[:, 2] if altitudes is None else np.asarray(altitudes, float)
+    if alts.shape != (len(wps),):
+        raise MissionError(f"{len(alts)} altitudes for {len(wps)} waypoints")
     home_lat, home_lon, start_alt = (float(v) for v in wps[0])
     nan = float("nan")
     raw: list[tuple[int, int, float, float, float, float, float, float, float]] = []
@@ -141,9 +158,10 @@ def build_mission(
     if speed is not None:
         raw.append((Frame.MISSION, Cmd.DO_CHANGE_SPEED, 1.0, float(speed), -1.0, 0.0, 0.0, 0.0, 0.0))
     radius = float(acceptance_radius) if acceptance_radius is not None else 0.0
-    for index, (lat, lon, alt) in enumerate(wps[1:], start=1):
+    frame = ALT_FRAMES[alt_frame]
+    for index, (lat, lon, _) in enumerate(wps[1:], start=1):
         hold = float((holds or {}).get(index, 0.0))
-        raw.append((Frame.GLOBAL_RELATIVE_ALT_INT, Cmd.NAV_WAYPOINT, hold, radius, 0.0, nan, lat, lon, alt))
+        raw.append((frame, Cmd.NAV_WAYPOINT, hold, radius, 0.0, nan, lat, lon, float(alts[index])))
     goal_lat, goal_lon = float(wps[-1, 0]), float(wps[-1, 1])
     if end == "land":
         raw.append((Frame.GLOBAL_RELATIVE_ALT_INT, Cmd.NAV_LAND, 0.0, 0.0, 0.0, nan, goal_lat, goal_lon, 0.0))

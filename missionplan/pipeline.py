@@ -8,26 +8,46 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-import shapely
 
-from geo.clearance import Clearance, path_clearance, point_clearance
+from geo.clearance import Clearance, path_clearance
+from geo.dem import Terrain
 from geo.frame import LocalFrame
 from geo.geojson import Buildings, City, GeoJSONError, load_city
 from geo.heights import HeightRules
-from geo.voxels import DEFAULT_COLUMN_BUDGET, Region, VoxelMap, build_voxel_map, choose_resolution
+from geo.voxels import DEFAULT_COLUMN_BUDGET, Region, build_voxel_map, choose_resolution
 from missionplan.constraints import Limits, shorten, violations
+from missionplan.endpoints import (
+    LatLonAlt,
+    check_cell_free,
+    check_end_point,
+    covered_region,
+    describe_region,
+    end_point,
+    ground_column_violations,
+    mission_region,
+    outside_data,
+)
 from missionplan.errors import BadInput, Infeasible, NoPath
 from missionplan.metrics import Metrics, compute_metrics
 from missionplan.planners import PSO, AStar, NoPathFound, Progress, RRTStar, foreign_options, make_planner
+from missionplan.terrain import (
+    GroundClearance,
+    agl_violations,
+    altitudes,
+    ground_at,
+    ground_clearance,
+    load_terrain,
+    on_the_ground,
+)
+from missionplan.terrain import describe as describe_ground
 
 FloatArray = npt.NDArray[np.float64]
-LatLonAlt = Sequence[float]
 
 
 @dataclass(frozen=True)
@@ -48,8 +68,11 @@ class PlanParams:
     margin: float = 60.0  # map extends this far around start and goal (within range and data)
     seed: int | None = None
     column_budget: int = DEFAULT_COLUMN_BUDGET  # the map's (nx * ny): 4 bytes a column
+    dem: str | None = None  # a ground elevation raster (GeoTIFF, VRT...); None: the ground is flat at home's
+    geoid_offset: float = 0.0  # metres added to the DEM's heights (an ellipsoidal DEM: minus the geoid height)
     # The planners' own options: their defaults (the paper's values) live with the planners.
     heuristic: str = AStar.heuristic
+    max_expanded: int = AStar.max_expanded  # A* expansions before it turns to weighted A* (0: never)
     goal_bias: float = RRTStar.goal_bias  # the paper's "random choosing rate"
     step: float | None = RRTStar.step  # steering step, metres; None: RRT*'s default for the map
     max_iter: int = RRTStar.max_iter
@@ -78,6 +101,8 @@ class PlanParams:
             raise BadInput("min turn angle must be between 0 and 180 degrees")
         if not 0 <= self.goal_bias <= 1:
             raise BadInput("goal bias must be between 0 and 1")
+        if self.max_expanded < 0:
+            raise BadInput("max expanded must be 0 (no limit) or more")
         if self.particles < 1 or self.iterations < 0 or self.waypoints < 1 or self.max_iter < 1:
             raise BadInput("particles, iterations, waypoints and max iterations must be positive")
         if not 0 <= self.min_alt < self.max_alt:
@@ -124,10 +149,17 @@ class PlanResult:
     stops: list[int] = field(default_factory=list)  # waypoint indices where the vehicle holds (round trip: the goal)
     timings: dict[str, float] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)  # things the operator should know, e.g. the data's edge
+    terrain: Terrain | None = None  # the DEM's ground in this plan's frame; None: flat at home's level
+    ground_clearance: GroundClearance = field(default_factory=lambda: GroundClearance(math.inf, -1))
 
     @property
     def ok(self) -> bool:
         return not self.violations
+
+    @property
+    def min_clearance(self) -> float:
+        """The route's smallest distance to a building or (with a DEM) the ground."""
+        return min(self.clearance.distance, self.ground_clearance.distance)
 
     @property
     def waypoints_lla(self) -> FloatArray:
@@ -138,6 +170,8 @@ class PlanResult:
         lla = self.waypoints_lla
         start_lla, goal_lla = self.frame.to_lla(np.vstack([self.start, self.goal]))
         building = self.clearance.building
+        amsl, agl = altitudes(self.waypoints, self.terrain)
+        ground_nearer = self.ground_clearance.distance < self.clearance.distance
         return {
             "algorithm": self.algorithm,
             "params": asdict(self.params),
@@ -146,20 +180,27 @@ class PlanResult:
                 "horizontal": self.frame.proj_string,
                 "vertical": "metres above home's ground (MAVLink relative altitude)",
                 "axes": "e = east, n = north, u = up, metres",
+                "ground": describe_ground(self.terrain),
             },
             "start": _point_dict(start_lla, self.start),
             "goal": _point_dict(goal_lla, self.goal),
             "metrics": self.metrics.to_dict(),
             "raw_path_metrics": self.raw_metrics.to_dict(),
             "constraints": {"ok": self.ok, "violations": list(self.violations)},
-            "waypoints": [_point_dict(g, e) for g, e in zip(lla, self.waypoints, strict=False)],
+            "waypoints": [
+                {**_point_dict(g, e), "amsl": None if math.isnan(h) else round(float(h), 3), "agl": round(float(a), 3)}
+                for g, e, h, a in zip(lla, self.waypoints, amsl, agl, strict=False)
+            ],
             "clearance": {
-                "min_m": round(self.clearance.distance, 6),
+                "min_m": round(self.min_clearance, 6),
+                "nearest": "ground" if ground_nearer else "building",
                 "nearest_building": self.city.buildings.describe(building) if building >= 0 else None,
-                "segment": self.clearance.segment,
+                "building_m": round(self.clearance.distance, 6),
+                "ground_m": None if self.terrain is None else round(self.ground_clearance.distance, 6),
+                "segment": self.ground_clearance.segment if ground_nearer else self.clearance.segment,
                 "safety_distance_m": self.params.safety_distance,
                 "tracking_margin_m": self.params.tracking_margin,
-                "left_for_tracking_m": round(self.clearance.distance - self.params.safety_distance, 6),
+                "left_for_tracking_m": round(self.min_clearance - self.params.safety_distance, 6),
             },
             "stops": list(self.stops),
             "warnings": list(self.warnings),
@@ -222,17 +263,27 @@ def plan(
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     city = geojson if isinstance(geojson, City) else load(geojson, params.meters_per_level, params.default_height)
-    start_lla = _end_point("start", start, city, params)
-    goal_lla = _end_point("goal", goal, city, params)
+    start_lla = end_point("start", start, city, params)
+    goal_lla = end_point("goal", goal, city, params)
     frame = LocalFrame(start_lla[0], start_lla[1])
     buildings = city.buildings.projected(frame)
     s, g = frame.to_enu(np.vstack([start_lla, goal_lla]))
+    covered = covered_region(city, frame)
+    # the map's region, with the range's reach; beyond the data the ground is unknown and taken as
+    # free, up to --margin from it (with a warning)
+    m = params.margin
+    reach = Region(covered.xmin - m, covered.ymin - m, covered.xmax + m, covered.ymax + m)
+    region = mission_region(s, g, params).intersection(reach).including(np.vstack([s, g])[:, :2], pad=1.0)
+    terrain = load_terrain(params.dem, frame, region, params.geoid_offset)
+    grounds = ground_at(terrain, np.vstack([s, g]))
+    if terrain is not None:  # altitudes of the start and goal are above their own ground
+        s[2], g[2] = s[2] + grounds[0], g[2] + grounds[1]
+        buildings = on_the_ground(buildings, terrain.ground)
     timings["load_s"] = time.perf_counter() - t0
 
-    covered = _covered_region(city, frame)
     warnings: list[str] = []
-    for name, p in (("start", s), ("goal", g)):
-        _check_end_point(name, p, covered, buildings, params, warnings)
+    for name, p, under in (("start", s, grounds[0]), ("goal", g, grounds[1])):
+        check_end_point(name, p, covered, buildings, params, warnings, float(under))
     straight = float(np.linalg.norm(g - s))
     if straight > params.max_range:
         raise Infeasible(
@@ -241,19 +292,17 @@ def plan(
         )
 
     t0 = time.perf_counter()
-    # Beyond the data the ground is unknown and taken as free, up to --margin from it (with a warning)
-    m = params.margin
-    reach = Region(covered.xmin - m, covered.ymin - m, covered.xmax + m, covered.ymax + m)
-    region = _mission_region(s, g, params).intersection(reach).including(np.vstack([s, g])[:, :2], pad=1.0)
-    resolution = params.resolution or choose_resolution(region, params.max_alt, params.column_budget)
+    ground = terrain.ground if terrain is not None else None
     try:
-        space = build_voxel_map(buildings, region, resolution, params.clearance_needed, params.min_alt, params.max_alt)
+        resolution = params.resolution or choose_resolution(region, params.max_alt, params.column_budget, ground=ground)
+        space = build_voxel_map(buildings, region, resolution, params.clearance_needed, params.min_alt, params.max_alt,
+                                ground=ground)  # fmt: skip
     except ValueError as exc:
         raise BadInput(str(exc)) from None
     map_info = MapInfo(resolution, params.resolution is None, space.shape, region, time.perf_counter() - t0)
     timings["map_s"] = map_info.build_time_s
     for name, p in (("start", s), ("goal", g)):
-        _check_cell_free(name, p, space)
+        check_cell_free(name, p, space)
 
     try:
         planner = make_planner(algo, **asdict(params))
@@ -272,7 +321,7 @@ def plan(
             output = planner.solve(space, a, b, progress)
         except NoPathFound as exc:
             leg = "the way back: " if a is g else ""
-            raise NoPath(f"no path: {leg}{exc} (map {_describe_region(region)}; a larger --margin may help)") from None
+            raise NoPath(f"no path: {leg}{exc} (map {describe_region(region)}; a larger --margin may help)") from None
         planning_time += time.perf_counter() - t0
         t0 = time.perf_counter()
         paths.append(shorten(output.path, space, params.min_turn_angle))
@@ -286,12 +335,20 @@ def plan(
 
     t0 = time.perf_counter()
     clearance = path_clearance(waypoints, buildings)
-    found = violations(waypoints, params.limits, clearance.distance, stops)
+    on_ground = ground_clearance(waypoints, terrain, reach=params.clearance_needed + 10.0)
+    nearest = min(clearance.distance, on_ground.distance)
+    # with a DEM the altitude limits hold above the ground all along the route (agl_violations)
+    limits = params.limits if terrain is None else replace(params.limits, min_alt_m=-math.inf, max_alt_m=math.inf)
+    found = violations(waypoints, limits, clearance.distance, stops)
+    found += agl_violations(waypoints, terrain, params.min_alt, params.max_alt)
+    if on_ground.distance < params.clearance_needed - 1e-9:
+        found.append(f"clearance: the path passes {on_ground.distance:.2f} m from the ground (the DEM), closer than "
+                     f"the {params.clearance_needed:g} m it must keep")  # fmt: skip
     if not space.path_free(waypoints):
         found.append("map: a waypoint leg crosses an occupied voxel")
-    found += _ground_column_violations(s, g, buildings, params.safety_distance)
+    found += ground_column_violations(s, g, buildings, params.safety_distance, (grounds[0], grounds[1]))
     timings["verify_s"] = time.perf_counter() - t0
-    beyond = max(_outside(covered, p) for p in waypoints)
+    beyond = max(outside_data(covered, p) for p in waypoints)
     if beyond > 0.5:
         warnings.append(
             f"the path runs up to {beyond:.0f} m beyond the edge of the data ({city.source} ends there); "
@@ -307,7 +364,7 @@ def plan(
         goal=g,
         waypoints=waypoints,
         raw_path=raw,
-        metrics=compute_metrics(waypoints, planning_time, clearance.distance, stops),
+        metrics=compute_metrics(waypoints, planning_time, nearest, stops),
         raw_metrics=compute_metrics(raw, planning_time, math.nan, [len(raw_paths[0]) - 1] if stops else []),
         clearance=clearance,
         violations=found,
@@ -318,6 +375,8 @@ def plan(
         stops=stops,
         timings=timings,
         warnings=warnings,
+        terrain=terrain,
+        ground_clearance=on_ground,
     )
 
 
@@ -333,112 +392,3 @@ def _params(params: PlanParams | None, overrides: Mapping[str, Any]) -> PlanPara
     params = replace(params, **{k: v for k, v in overrides.items() if v is not None})
     params.check()
     return params
-
-
-def _end_point(role: str, given: LatLonAlt | Any | None, city: City, params: PlanParams) -> FloatArray:
-    if given is not None and hasattr(given, "alt_amsl"):  # a vehicle's Home: its lat/lon at default_alt
-        given = (getattr(given, "lat"), getattr(given, "lon"))  # noqa: B009 (a Home, not a sequence)
-    if given is not None:
-        values = [float(v) for v in given]
-        if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
-            raise BadInput(f"{role} must be LAT,LON or LAT,LON,ALT (finite numbers), got {given!r}")
-        lat, lon = values[0], values[1]
-        alt = values[2] if len(values) == 3 else params.default_alt
-    else:
-        end = city.start if role == "start" else city.goal
-        if end is None:
-            raise BadInput(
-                f'no {role}: give --{role} LAT,LON[,ALT] or add a Point feature with "role": "{role}" to the GeoJSON'
-            )
-        lat, lon = end.lat, end.lon
-        alt = end.alt if end.alt is not None else params.default_alt
-    if not (abs(lat) <= 90 and abs(lon) <= 180):
-        raise BadInput(f"{role} {lat:g},{lon:g} is not a latitude,longitude in degrees")
-    return np.array([lat, lon, alt])
-
-
-def _covered_region(city: City, frame: LocalFrame) -> Region:
-    lon0, lat0, lon1, lat1 = city.bbox
-    outline = shapely.segmentize(shapely.box(lon0, lat0, lon1, lat1), 0.0005)
-    x0, y0, x1, y1 = shapely.bounds(shapely.transform(outline, frame.transform_coords))
-    return Region(float(x0), float(y0), float(x1), float(y1))
-
-
-def _outside(covered: Region, p: FloatArray) -> float:
-    """How far the point lies outside the area the data covers (0 inside)."""
-    dx = max(covered.xmin - p[0], 0.0, p[0] - covered.xmax)
-    dy = max(covered.ymin - p[1], 0.0, p[1] - covered.ymax)
-    return math.hypot(dx, dy)
-
-
-def _check_end_point(
-    name: str, p: FloatArray, covered: Region, buildings: Buildings, params: PlanParams, warnings: list[str]
-) -> None:
-    outside = _outside(covered, p)
-    if outside > params.margin:
-        raise BadInput(
-            f"{name} is off the map: {outside:.0f} m outside the area the GeoJSON covers, beyond the "
-            f"{params.margin:g} m --margin within which unknown ground is taken as free"
-        )
-    if outside > 0:
-        warnings.append(
-            f"{name} is {outside:.0f} m beyond the edge of the data; buildings there are unknown "
-            "and the map takes that ground as free"
-        )
-    if p[2] > params.max_alt:
-        raise BadInput(f"{name} altitude {p[2]:g} m is above the {params.max_alt:g} m ceiling (--max-alt)")
-    if p[2] < params.min_alt:
-        raise BadInput(f"{name} altitude {p[2]:g} m is below the {params.min_alt:g} m minimum (--min-alt)")
-    dist, nearest = point_clearance(p, buildings)
-    if dist[0] <= 0.0:
-        raise BadInput(f"{name} is inside {buildings.describe(int(nearest[0]))}")
-    if dist[0] < params.clearance_needed:
-        raise BadInput(
-            f"{name} is {dist[0]:.2f} m from {buildings.describe(int(nearest[0]))}, closer than the "
-            f"{params.safety_distance:g} m safety distance plus the {params.tracking_margin:g} m tracking margin"
-        )
-
-
-def _ground_column_violations(s: FloatArray, g: FloatArray, buildings: Buildings, safety: float) -> list[str]:
-    """The mission climbs straight up from home to the start and lands straight down at the goal."""
-    found = []
-    for what, top in (("takeoff: the climb from the ground at home", s), ("landing: the descent at the goal", g)):
-        column = np.array([[top[0], top[1], 0.0], top])
-        near = path_clearance(column, buildings)
-        if near.distance < safety:
-            found.append(
-                f"{what} passes {near.distance:.2f} m from {buildings.describe(near.building)}, "
-                f"closer than the {safety:g} m safety distance"
-            )
-    return found
-
-
-def _check_cell_free(name: str, p: FloatArray, space: VoxelMap) -> None:
-    if not space.is_free(p)[0]:
-        raise BadInput(
-            f"{name} keeps the safety distance, but its {space.resolution:g} m voxel does not "
-            "(the map inflates whole voxels); use a finer --resolution or move the point a little"
-        )
-
-
-def _mission_region(s: FloatArray, g: FloatArray, params: PlanParams) -> Region:
-    """Start and goal plus the margin, cut to where a path within the flight range can reach.
-
-    A path no longer than R stays inside the ellipsoid with foci s and g and major axis R.
-    """
-    lo = np.minimum(s, g)[:2] - params.margin
-    hi = np.maximum(s, g)[:2] + params.margin
-    a = params.max_range / 2
-    c = float(np.linalg.norm(g - s)) / 2
-    if a > c:
-        b = math.sqrt(a * a - c * c)
-        u = (g - s) / (2 * c) if c > 0 else np.zeros(3)
-        centre = (s + g) / 2
-        half = np.sqrt(a * a * u[:2] ** 2 + b * b * (1 - u[:2] ** 2))
-        lo = np.maximum(lo, centre[:2] - half)
-        hi = np.minimum(hi, centre[:2] + half)
-    return Region(float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
-
-
-def _describe_region(region: Region) -> str:
-    return f"{region.width:.0f} m x {region.height:.0f} m"

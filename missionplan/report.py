@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 from missionplan.pipeline import PlanResult
+from missionplan.terrain import altitudes
+from missionplan.terrain import describe as describe_ground
 from missionplan.vehicle.upload import UploadReport
 
 
@@ -14,6 +16,8 @@ def format_report(result: PlanResult) -> str:
     nx, ny, nz = info.shape
     how = "chosen automatically" if info.resolution_chosen else "as given"
     stats = result.planner_stats
+    nearest = "ground" if result.ground_clearance.distance < result.clearance.distance else "buildings"
+    limits = "AGL" if result.terrain is not None else "above home"
     lines = [
         f"missionplan: {result.algorithm} over {result.city.source}",
         f"  buildings   {load.buildings} used of {load.features} features"
@@ -21,6 +25,7 @@ def format_report(result: PlanResult) -> str:
         + (f", {len(load.rejected)} rejected" if load.rejected else "")
         + (f", {len(load.repaired)} repaired" if load.repaired else ""),
         f"  frame       aeqd centred on home {result.frame.lat0:.7f}, {result.frame.lon0:.7f}; altitudes above home",
+        f"  ground      {describe_ground(result.terrain).removeprefix('ground ')}",
         f"  map         {nx} x {ny} x {nz} voxels at {info.resolution:g} m ({how}), "
         f"{info.region.width:.0f} m x {info.region.height:.0f} m x {p.max_alt:g} m, built in {info.build_time_s:.2f} s",
         f"  planner     {_stats(stats)}",
@@ -30,11 +35,11 @@ def format_report(result: PlanResult) -> str:
         f"  turning-angle sum    {m.turn_sum_rad:10.3f} rad over {m.turn_count} turn(s)",
         f"  smallest interior    {m.min_interior_angle_deg:10.1f} deg (limit {p.min_turn_angle:g})",
         f"  planning time        {m.planning_time_s:10.3f} s",
-        f"  min clearance        {m.min_clearance_m:10.2f} m to the buildings (exact geometry): "
+        f"  min clearance        {m.min_clearance_m:10.2f} m to the {nearest} (exact geometry): "
         f"safety {p.safety_distance:g} m + tracking margin {p.tracking_margin:g} m; "
         f"{m.min_clearance_m - p.safety_distance:.2f} m left for the vehicle's tracking error",
         f"  waypoints            {m.waypoint_count:10d}",
-        f"  max altitude         {m.max_altitude_m:10.1f} m (limits {p.min_alt:g}-{p.max_alt:g} m)",
+        f"  max altitude         {m.max_altitude_m:10.1f} m above home (limits {p.min_alt:g}-{p.max_alt:g} m {limits})",
         "",
     ]
     if result.ok:
@@ -46,9 +51,20 @@ def format_report(result: PlanResult) -> str:
         lines += [f"  - {v}" for v in result.violations]
     if result.warnings:
         lines += ["", "warnings"] + [f"  - {w}" for w in result.warnings]
-    lines += ["", "waypoints (lat, lon, alt above home; e, n, u in metres)"]
-    for i, (g, e) in enumerate(zip(result.waypoints_lla, result.waypoints, strict=False)):
-        lines.append(f"  {i:3d}  {g[0]:12.7f} {g[1]:12.7f} {g[2]:7.1f}   {e[0]:9.1f} {e[1]:9.1f} {e[2]:7.1f}")
+    if result.terrain is None:
+        lines += ["", "waypoints (lat, lon, alt above home; e, n, u in metres)"]
+        for i, (g, e) in enumerate(zip(result.waypoints_lla, result.waypoints, strict=False)):
+            lines.append(f"  {i:3d}  {g[0]:12.7f} {g[1]:12.7f} {g[2]:7.1f}   {e[0]:9.1f} {e[1]:9.1f} {e[2]:7.1f}")
+    else:
+        amsl, agl = altitudes(result.waypoints, result.terrain)
+        lines += [
+            "",
+            "waypoints (lat, lon; altitude above home, above mean sea level, above the ground; e, n in metres)",
+        ]
+        for i, (g, e, h, a) in enumerate(zip(result.waypoints_lla, result.waypoints, amsl, agl, strict=False)):
+            lines.append(
+                f"  {i:3d}  {g[0]:12.7f} {g[1]:12.7f}  {g[2]:7.1f} {h:8.1f} {a:7.1f}   {e[0]:9.1f} {e[1]:9.1f}"
+            )
     if load.rejected:
         lines += ["", "rejected features"] + [f"  feature {i}: {why}" for i, why in load.rejected[:20]]
         if len(load.rejected) > 20:

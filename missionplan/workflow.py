@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any
 
 from missionplan.errors import EXIT_INFEASIBLE, EXIT_OK, BadInput, Infeasible, MissionPlanError
 from missionplan.jsonio import dumps
-from missionplan.mission import END_ACTIONS, Autopilot, Mission, MissionError, build_mission
+from missionplan.mission import ALT_FRAMES, END_ACTIONS, Autopilot, Mission, MissionError, build_mission
 from missionplan.missionfiles import plan_document, write_plan, write_waypoints
 from missionplan.report import format_report, format_upload
 from missionplan.vehicle.autopilots import OPTIONS as AUTOPILOTS
@@ -44,6 +44,7 @@ from missionplan.workflow_steps import (
     CORNER_HOLD_S,
     Run,
     VehicleAccess,
+    altitude_frame_step,
     corner_stops_step,
     failsafe_rtl_step,
     fence_step,
@@ -70,6 +71,7 @@ class MissionOptions:
     end: str = "land"  # land | home | rtl | rtl-direct | none
     acceptance_radius: float | None = None
     speed: float | None = None
+    alt_frame: str = "relative"  # relative | amsl | terrain: the waypoints' altitude frame
     rtl_alt: float | None = None  # the failsafe RTL's altitude; None: the vehicle's parameter, else the default
     set_rtl_alt: bool = False
     set_wp_radius: bool = False
@@ -89,6 +91,8 @@ class MissionOptions:
             raise BadInput(f"end must be one of {', '.join(END_ACTIONS)}, not {self.end!r}")
         if self.fence is not None and self.fence not in FENCES:
             raise BadInput(f"fence must be none or {', '.join(FENCES)}, not {self.fence!r}")
+        if self.alt_frame not in ALT_FRAMES:
+            raise BadInput(f"alt frame must be one of {', '.join(ALT_FRAMES)}, not {self.alt_frame!r}")
         if self.autopilot not in AUTOPILOTS:
             raise BadInput(f"autopilot must be one of {', '.join(AUTOPILOTS)}, not {self.autopilot!r}")
         if not self.timeout > 0 or self.retries < 0:
@@ -189,12 +193,26 @@ def check_failsafe(
 
 
 def mission_for(result: PlanResult, end: str, acceptance_radius: float | None = None,
-                speed: float | None = None, corner_stops: Sequence[int] = ()) -> Mission:  # fmt: skip
+                speed: float | None = None, corner_stops: Sequence[int] = (), alt_frame: str = "relative",
+                home_amsl: float | None = None) -> Mission:  # fmt: skip
     """The items for a plan, as the CLI builds them: a planned way home ends with a landing there;
-    the vehicle stops (a short hold) at ``corner_stops``, corners it must not cut."""
+    the vehicle stops (a short hold) at ``corner_stops``, corners it must not cut. ``alt_frame``:
+    altitudes relative to home, above mean sea level (home's ground at ``home_amsl``), or above
+    the terrain under each waypoint (the plan's DEM)."""
     holds = {i: CORNER_HOLD_S for i in corner_stops} | {i: GOAL_HOLD_S for i in result.stops}
+    altitudes = None
+    if alt_frame == "amsl":
+        if home_amsl is None:
+            raise BadInput("--alt-frame amsl needs home's altitude above sea level: --upload (the vehicle's home) "
+                           "or --dem")  # fmt: skip
+        altitudes = result.waypoints[:, 2] + home_amsl
+    elif alt_frame == "terrain":
+        if result.terrain is None:
+            raise BadInput("--alt-frame terrain needs --dem: the altitudes above the terrain come from it")
+        altitudes = result.waypoints[:, 2] - result.terrain.ground.at(result.waypoints[:, 0], result.waypoints[:, 1])
     return build_mission(result.waypoints_lla, end="land" if end in ("home", "rtl") else end,
-                         acceptance_radius=acceptance_radius, speed=speed, holds=holds)  # fmt: skip
+                         acceptance_radius=acceptance_radius, speed=speed, holds=holds, alt_frame=alt_frame,
+                         altitudes=altitudes)  # fmt: skip
 
 
 def write_mission_file(path: str | Path, mission: Mission, layout: int, home_alt: float = 0.0,
@@ -232,8 +250,10 @@ def _mission_step(run: Run, progress: ProgressFn | None) -> int:
     """Build the mission, write its files, and upload it if there is a vehicle; returns the exit code."""
     options, result = run.options, run.result
     stops = corner_stops_step(run)
+    home_amsl = altitude_frame_step(run)
     try:
-        mission = mission_for(result, options.end, options.acceptance_radius, options.speed, stops)
+        mission = mission_for(result, options.end, options.acceptance_radius, options.speed, stops,
+                              options.alt_frame, home_amsl)  # fmt: skip
     except MissionError as exc:
         return run.fail(BadInput(f"mission: {exc}"))
     run.mission = mission

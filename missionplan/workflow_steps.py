@@ -133,11 +133,13 @@ class Run:
 def failsafe_rtl_step(run: Run) -> int:
     """Would the autopilot's own RTL, started anywhere on the route, hit a building? Say so; fix it if asked."""
     from missionplan.rtl import buildings_in_the_way, check_failsafe_rtl, return_altitude, rtl_path
+    from missionplan.terrain import rtl_over_ground
 
     result, options, vehicle = run.result, run.options, run.vehicle
     buildings, safety = result.buildings, result.params.safety_distance
     alt = return_altitude(vehicle.dialect(), options.rtl_alt, vehicle.read_param if vehicle.has_vehicle else None)
     check = check_failsafe_rtl(result.waypoints, buildings, alt.metres, safety, alt.source)
+    check = rtl_over_ground(check, result.waypoints, result.terrain, safety)
     run.rtl = check
     run.doc["failsafe_rtl"] = check.to_dict()
     verdict = (
@@ -318,8 +320,9 @@ def corner_stops_step(run: Run) -> list[int]:
     radius, source = flown_radius(run)
     # the hull holds the turn; the controller's error on top of it comes out of the tracking margin
     needed = result.params.safety_distance + min(result.params.tracking_margin, CORNER_TRACKING_M)
+    ground = result.terrain.ground if result.terrain is not None else None
     check = corners_to_stop(result.waypoints, radius, source, result.buildings, needed, result.stops,
-                            run.vehicle.dialect())  # fmt: skip
+                            run.vehicle.dialect(), ground)  # fmt: skip
     run.doc["corners"] = check.to_dict()
     if check.stops:
         listed = ", ".join(str(i) for i in check.stops)
@@ -327,3 +330,31 @@ def corner_stops_step(run: Run) -> list[int]:
                 f"{listed} within {check.needed_m:g} m (the safety distance and a tracking allowance); it stops there "
                 f"({CORNER_HOLD_S:g} s hold)")  # fmt: skip
     return list(check.stops)
+
+
+def altitude_frame_step(run: Run) -> float | None:
+    """Home's ground above mean sea level, for the amsl frame and the report: the vehicle's home
+    when there is a vehicle (what it flies relative altitudes from), else the DEM's; refuses the
+    terrain frame on PX4, which does not fly it."""
+    options, terrain = run.options, run.result.terrain
+    if options.alt_frame == "terrain":
+        autopilot = run.vehicle.autopilot()
+        if autopilot == Autopilot.PX4:
+            raise BadInput("--alt-frame terrain: PX4 does not fly GLOBAL_TERRAIN_ALT items; use relative or amsl")
+        if autopilot is None:
+            run.warn("--alt-frame terrain: only ArduPilot flies GLOBAL_TERRAIN_ALT items (PX4 does not), and only "
+                     "with its own terrain data loaded")  # fmt: skip
+    if run.vehicle.has_vehicle and options.alt_frame == "amsl":
+        run.vehicle.learn_home_alt()
+        if run.vehicle.home is None:  # never guess a sea-level altitude
+            if terrain is None:
+                raise BadInput("--alt-frame amsl: the vehicle did not say where its home is (HOME_POSITION); "
+                               "give --dem or use the relative frame")  # fmt: skip
+            run.warn("--alt-frame amsl: the vehicle did not send its home; altitudes follow the DEM's ground")
+            return terrain.home_amsl
+        home = run.vehicle.home_alt
+        if terrain is not None and abs(home - terrain.home_amsl) > 10.0:
+            run.warn(f"the vehicle's home is {home:.1f} m above sea level, the DEM says {terrain.home_amsl:.1f} m: "
+                     "amsl altitudes follow the vehicle's (check the DEM's datum and --geoid-offset)")  # fmt: skip
+        return home
+    return terrain.home_amsl if terrain is not None else None

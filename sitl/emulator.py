@@ -24,6 +24,7 @@ import contextlib
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from typing import Any
 
 from sitl.ardupilot import ArduPilotMissions
@@ -60,6 +61,7 @@ class VehicleEmulator:
         sends_home: bool = True,
         vehicle: str = "copter",
         storage_busy_s: float | None = None,
+        ground: Callable[[float, float], float] | None = None,
     ) -> None:
         if dialect not in DIALECTS:
             raise ValueError(f"dialect must be one of {DIALECTS}")
@@ -88,7 +90,7 @@ class VehicleEmulator:
         self.flight_model = FlightModel(
             self.radio, self.parameters, home, lambda: self.missions.mission,
             first_item=1 if dialect == "ardupilot" else 0, cruise_speed=cruise_speed, climb_rate=climb_rate,
-            max_accel=accel,
+            max_accel=accel, ground=ground,
         )  # fmt: skip
         self.missions.mission_running = lambda: self.flight_model.state.active
         self.handlers = handler_table(self.missions, self.parameters, self._on_command)

@@ -64,7 +64,8 @@ class FlightModel:
 
     def __init__(self, radio: Radio, params: Parameters, home: tuple[float, float, float],
                  mission: Callable[[], list[Item]], *, first_item: int, cruise_speed: float,
-                 climb_rate: float, max_accel: float) -> None:  # fmt: skip
+                 climb_rate: float, max_accel: float,
+                 ground: Callable[[float, float], float] | None = None) -> None:  # fmt: skip
         self.radio = radio
         self.params = params
         self.home = home
@@ -74,6 +75,7 @@ class FlightModel:
         self.cruise_speed = cruise_speed
         self.climb_rate = climb_rate
         self.max_accel = max_accel
+        self.ground = ground  # the world's ground, metres above home at (e, n); None: flat at home's level
         self.state = FlightState(speed=cruise_speed)
         self.track: list[tuple[float, float, float, float]] = []  # (sim time, e, n, u)
         self.reached: list[int] = []
@@ -146,7 +148,7 @@ class FlightModel:
             return [self._waypoint_leg(index, item)]
         if item.command == mav.MAV_CMD_NAV_LAND:
             e, n, _ = self._target(item) if (item.x or item.y) else (f.e, f.n, 0.0)
-            return [Leg((e, n, f.u), 0.05, stop=True), Leg((e, n, 0.0), 0.02, stop=True, vertical=True)]
+            return [Leg((e, n, f.u), 0.05, stop=True), Leg((e, n, self._floor(e, n)), 0.02, stop=True, vertical=True)]
         if item.command == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             return self._rtl_legs()
         return []
@@ -224,6 +226,10 @@ class FlightModel:
             return
         self._legs.pop(0)
 
+    def _floor(self, e: float, n: float) -> float:
+        """Where the vehicle stands on the ground (a landing stops there, as the land detector does)."""
+        return 0.0 if self.ground is None else float(self.ground(e, n))
+
     def _accelerate(self, want: Vec, accel: float, dt: float) -> None:
         """Steer the point mass toward the velocity ``want``, at most ``accel``."""
         f = self.state
@@ -235,7 +241,7 @@ class FlightModel:
         f.vel = (f.vel[0] + dv[0], f.vel[1] + dv[1], f.vel[2] + dv[2])
         f.e += f.vel[0] * dt
         f.n += f.vel[1] * dt
-        f.u = max(0.0, f.u + f.vel[2] * dt)
+        f.u = max(self._floor(f.e, f.n), f.u + f.vel[2] * dt)
 
     def _px4_velocity(self, leg: Leg, dist: float) -> Vec:
         """PositionSmoothing's velocity setpoint for the triplet (origin, target, following)."""
@@ -256,7 +262,7 @@ class FlightModel:
         """The vehicle on AC_WPNav's target; True once this waypoint is passed (half way round the corner)."""
         f = self.state
         pos, vel, finished = self._track.advance(dt)
-        f.e, f.n, f.u = pos[0], pos[1], max(0.0, pos[2])
+        f.e, f.n, f.u = pos[0], pos[1], max(self._floor(pos[0], pos[1]), pos[2])
         f.vel = vel
         return finished
 

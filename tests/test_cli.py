@@ -33,7 +33,8 @@ def test_report_and_json_file(example_city: Path, tmp_path: Path) -> None:
     assert doc["constraints"] == {"ok": True, "violations": []}
     assert set(doc["frame"]["origin"]) == {"lat", "lon"}
     assert len(doc["waypoints"]) == doc["metrics"]["waypoint_count"]
-    assert set(doc["waypoints"][0]) == {"lat", "lon", "alt", "e", "n", "u"}
+    assert set(doc["waypoints"][0]) == {"lat", "lon", "alt", "e", "n", "u", "amsl", "agl"}
+    assert doc["waypoints"][0]["amsl"] is None and doc["waypoints"][0]["agl"] == doc["waypoints"][0]["alt"]
     assert doc["waypoints"][0]["e"] == 0 and doc["waypoints"][0]["lat"] == doc["frame"]["origin"]["lat"]
 
 

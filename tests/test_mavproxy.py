@@ -184,9 +184,15 @@ def test_settings_have_the_clis_names_and_defaults_and_refuse_bad_values() -> No
     with pytest.raises(BadInput, match="no setting"):
         settings.set("warp", "9")
     settings.set("end", "home")
+    assert settings["dem"] is None, "flat ground unless a DEM is set"
+    assert settings.set("dem", "hills.tif") == "hills.tif" and settings.set("alt_frame", "amsl") == "amsl"
+    with pytest.raises(BadInput, match="alt_frame must be one of relative, amsl, terrain"):
+        settings.set("alt_frame", "sea")
     assert settings.plan_params()["return_home"] is True and settings.plan_params()["max_range"] == 400.0
+    assert settings.plan_params()["dem"] == "hills.tif"
     options = settings.mission_options()
     assert options.set_rtl_alt and options.fence == "corridor" and options.end == "home"
+    assert options.alt_frame == "amsl"
     table = settings.table()
     assert all(name in table for name in SETTINGS) and "max_range" in table.split("*")[0]
 

@@ -14,7 +14,7 @@ from dataclasses import MISSING, dataclass, fields
 from typing import Any
 
 from missionplan.errors import BadInput
-from missionplan.mission import END_ACTIONS
+from missionplan.mission import ALT_FRAMES, END_ACTIONS
 from missionplan.pipeline import PlanParams
 from missionplan.planners import ALGORITHMS
 from missionplan.vehicle.autopilots import OPTIONS as AUTOPILOTS
@@ -28,6 +28,7 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "end": END_ACTIONS,
     "fence": ("none", *FENCES),
     "autopilot": tuple(AUTOPILOTS),
+    "alt_frame": tuple(ALT_FRAMES),
 }
 TRUE, FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
 
