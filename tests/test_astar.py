@@ -13,6 +13,7 @@ from scipy.sparse.csgraph import dijkstra
 from geo import Region, build_voxel_map
 from geo.geojson import Buildings
 from missionplan.planners import (
+    AStar,
     NoPathFound,
     _astar,  # type: ignore[attr-defined]
     make_planner,
@@ -319,3 +320,42 @@ def test_the_planned_grid_path_is_free_on_the_map_leg_by_leg() -> None:
     out = make_planner("astar").solve(space, start, goal, None)
     legs_free = space.segments_free(out.path[:-1], out.path[1:])
     assert legs_free.all(), np.flatnonzero(~legs_free)
+
+
+@pytest.mark.parametrize("dense_limit", [DENSE, PAGED], ids=["dense", "paged"])
+@pytest.mark.parametrize("seed", range(8))
+def test_weighted_search_stays_within_its_weight_of_the_optimum(seed: int, dense_limit: int) -> None:
+    rng = np.random.default_rng(100 + seed)
+    lo, hi, ground = random_columns(rng, (20, 16, 8), 0.6)
+    s, g = (0, 0, 1), (19, 15, 3)
+    free_ends(lo, hi, s, g)
+    occ = dense_of(lo, hi, 8, ground)
+    expected = grid_dijkstra(occ, s, g)
+    args = (lo, hi, (*lo.shape, 8), ground, s, g, 1, None, 0, dense_limit)
+    cells, cost, expanded = _astar.search(*args, weight=1.5)
+    plain = _astar.search(*args)
+    if not np.isfinite(expected):
+        assert cells is None and np.isinf(cost)
+        return
+    assert expected - 1e-9 <= cost <= 1.5 * expected + 1e-9
+    assert_valid_path(cells, cost, occ, s, g)
+    assert expanded <= plain[2], "weighting the heuristic expands no more here"
+    stopped = _astar.search(*args, max_expanded=3)
+    assert stopped[0] is None and np.isnan(stopped[1]) and stopped[2] == 3, "the budget stops it, cost nan"
+
+
+def test_the_planner_turns_to_weighted_a_star_past_its_budget() -> None:
+    rng = np.random.default_rng(7)
+    lo, hi, _ = random_columns(rng, (30, 30, 6), 0.5)
+    lo[0, 0], hi[0, 0], lo[-1, -1], hi[-1, -1] = NONE, 0, NONE, 0
+    from geo.voxels import VoxelMap
+
+    space = VoxelMap(lo, hi, 6, 0, np.zeros(3), 1.0, 0.0, 0.0, 6.0)
+    ends = np.array([0.5, 0.5, 0.5]), np.array([29.5, 29.5, 0.5])
+    optimal = AStar(max_expanded=0).solve(space, *ends, None)
+    fallback = AStar(max_expanded=20).solve(space, *ends, None)
+    assert optimal.stats["weight"] == 1.0 and fallback.stats["weight"] == 1.2
+    assert fallback.stats["nodes_expanded"] > 20
+    assert optimal.stats["grid_path_cost_m"] <= fallback.stats["grid_path_cost_m"] <= 1.2 * optimal.stats[
+        "grid_path_cost_m"] + 1e-9  # fmt: skip
+    assert space.path_free(fallback.path[1:-1])

@@ -1,6 +1,7 @@
 /* A* on a 26-connected voxel grid given as a 2.5-D column map, optimal on the grid.
  *
- * search(lo, hi, shape, ground, start, goal, heuristic, progress, progress_every[, dense_limit], *, top=None)
+ * search(lo, hi, shape, ground, start, goal, heuristic, progress, progress_every[, dense_limit], *, top=None,
+ *        weight=1.0, max_expanded=0)
  *   lo, hi      : C-contiguous uint16 buffers of nx*ny, index ix*ny + iy. Column (ix, iy) is blocked
  *                 from lo to hi inclusive; lo > hi (lo = 65535, hi = 0) means no blocked interval.
  *   shape       : (nx, ny, nz). Cells with iz < ground are blocked too, and so is outside the grid.
@@ -15,8 +16,14 @@
  *                 state in dense arrays, 10 bytes a cell; larger grids keep it in pages of
  *                 8 x 8 x 8 cells made as the search reaches them, found through a hash table
  *                 (below), so memory follows the search, not the box.
+ *   weight      : the heuristic times this (weighted A*): 1 is optimal; above 1 the path costs at
+ *                 most weight times the optimum (no node is reopened) and far fewer nodes are expanded
+ *                 where obstacles make the heuristic weak. Popped f may then decrease: the open list
+ *                 files such entries in its current bucket, so none is lost.
+ *   max_expanded: stop after this many expansions (0: no limit)
  * Returns (cells, cost, expanded): cells a flat list [x0, y0, z0, x1, ...] from start to
- * goal (None when the goal is unreachable), cost in cell units.
+ * goal (None when the goal is unreachable: cost inf; or max_expanded was reached: cost nan),
+ * cost in cell units.
  *
  * Why it is fast: in dense mode a one-cell blocked border removes bounds checks from the
  * inner loop and the blocked bit lives beside the state bits; neighbour offsets and step
@@ -322,6 +329,8 @@ typedef struct {
     int kind;
     PyObject *progress;
     Py_ssize_t progress_every;
+    double weight;             /* the heuristic's weight: 1 is plain (optimal) A* */
+    long long max_expanded;    /* stop after this many expansions (0: no limit) */
     int64_t offset[26]; /* node offset of neighbour k: in the padded grid, or inside a brick */
     double step[26];
     int dxs[26], dys[26], dzs[26];
@@ -423,6 +432,7 @@ static inline __attribute__((always_inline)) int run(Search *s, const int paged,
     memcpy(dys, s->dys, sizeof dys);
     memcpy(dzs, s->dzs, sizeof dzs);
     long long next_report = s->progress_every; /* a compare per expansion, not a division */
+    const double weight = s->weight;
     st->g[start] = 0.0;
     st->flags[start] |= SEEN;
     st->parent[start] = NO_PARENT;
@@ -433,6 +443,7 @@ static inline __attribute__((always_inline)) int run(Search *s, const int paged,
         if (st->flags[node] & CLOSED) continue;
         st->flags[node] |= CLOSED;
         if (node == goal) return 1;
+        if (s->expanded == s->max_expanded && s->max_expanded) return 2; /* 0: no limit */
         if (++s->expanded == next_report) {
             next_report += s->progress_every;
             if (PyErr_CheckSignals() < 0) return -1;
@@ -470,7 +481,7 @@ static inline __attribute__((always_inline)) int run(Search *s, const int paged,
                 flags[nb] = f | SEEN;
                 g[nb] = ng;
                 parent[nb] = (uint8_t)k;
-                const double h = heuristic(kind, gx - (cx + dxs[k]), gy - (cy + dys[k]), gz - (cz + dzs[k]));
+                const double h = weight * heuristic(kind, gx - (cx + dxs[k]), gy - (cy + dys[k]), gz - (cz + dzs[k]));
                 if (open_push(&s->open, (Entry){ng + h, (float)h, nb}) < 0) goto nomem;
             }
         }
@@ -525,14 +536,17 @@ static int get_u16(PyObject *obj, Py_buffer *view, Py_ssize_t n, const char *nam
 }
 
 static PyObject *py_search(PyObject *self, PyObject *args, PyObject *kwargs) {
-    static char *keywords[] = {"lo",       "hi",       "shape",          "ground",      "start", "goal",
-                               "heuristic", "progress", "progress_every", "dense_limit", "top",   NULL};
+    static char *keywords[] = {"lo",        "hi",       "shape",          "ground",      "start", "goal",
+                               "heuristic", "progress", "progress_every", "dense_limit", "top",   "weight",
+                               "max_expanded", NULL};
     PyObject *lo_obj, *hi_obj, *progress, *top_obj = Py_None;
     Py_ssize_t nx, ny, nz, ground, sx, sy, sz, gx, gy, gz, progress_every, dense_limit = DEFAULT_DENSE_LIMIT;
     int kind;
-    if (!PyArg_ParseTupleAndKeywords(args, kwargs, "OO(nnn)n(nnn)(nnn)iOn|n$O", keywords, &lo_obj, &hi_obj, &nx, &ny,
-                                     &nz, &ground, &sx, &sy, &sz, &gx, &gy, &gz, &kind, &progress, &progress_every,
-                                     &dense_limit, &top_obj))
+    double weight = 1.0;
+    long long max_expanded = 0;
+    if (!PyArg_ParseTupleAndKeywords(args, kwargs, "OO(nnn)n(nnn)(nnn)iOn|n$OdL", keywords, &lo_obj, &hi_obj, &nx,
+                                     &ny, &nz, &ground, &sx, &sy, &sz, &gx, &gy, &gz, &kind, &progress,
+                                     &progress_every, &dense_limit, &top_obj, &weight, &max_expanded))
         return NULL;
 
     PyObject *result = NULL;
@@ -560,6 +574,10 @@ static PyObject *py_search(PyObject *self, PyObject *args, PyObject *kwargs) {
         goto done;
     }
     if (progress_every <= 0) progress_every = 1 << 18;
+    if (!(weight >= 1.0) || max_expanded < 0) {
+        PyErr_SetString(PyExc_ValueError, "weight must be at least 1 and max_expanded at least 0");
+        goto done;
+    }
 
     s.lo = lo_view.buf, s.hi = hi_view.buf, s.top = top_obj != Py_None ? top_view.buf : NULL;
     s.nx = nx, s.ny = ny, s.nz = nz, s.ground = ground;
@@ -567,6 +585,7 @@ static PyObject *py_search(PyObject *self, PyObject *args, PyObject *kwargs) {
     s.bnx = (nx + BRICK - 1) / BRICK, s.bny = (ny + BRICK - 1) / BRICK, s.bnz = (nz + BRICK - 1) / BRICK;
     s.goal_x = gx, s.goal_y = gy, s.goal_z = gz;
     s.kind = kind, s.progress = progress, s.progress_every = progress_every;
+    s.weight = weight, s.max_expanded = max_expanded;
     /* dense node numbers must fit the open list's 4-byte entries too */
     const int paged = nx * ny * nz > dense_limit || (nx + 2) * s.PY * s.PZ >= (int64_t)UINT32_MAX;
 
@@ -585,7 +604,7 @@ static PyObject *py_search(PyObject *self, PyObject *args, PyObject *kwargs) {
     int found = 0;
     uint32_t goal = 0;
     if (!cell_blocked(&s, sx, sy, sz) && !cell_blocked(&s, gx, gy, gz)) {
-        s.open.f0 = heuristic(kind, gx - sx, gy - sy, gz - sz);
+        s.open.f0 = weight * heuristic(kind, gx - sx, gy - sy, gz - sz);
         if (paged) {
             if (reserve(&s.st, 3) < 0) {
                 PyErr_NoMemory();
@@ -611,8 +630,8 @@ static PyObject *py_search(PyObject *self, PyObject *args, PyObject *kwargs) {
 
     PyObject *cells = Py_None;
     Py_INCREF(Py_None);
-    double cost = INFINITY;
-    if (found) {
+    double cost = found == 2 ? NAN : INFINITY; /* NAN: stopped at max_expanded; INFINITY: no path */
+    if (found == 1) {
         Py_ssize_t length = 1;
         for (uint32_t c = goal; s.st.parent[c] != NO_PARENT; c = parent_node(&s, c, paged)) length++;
         Py_DECREF(cells);

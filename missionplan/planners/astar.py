@@ -4,6 +4,14 @@ Optimal on the grid with either heuristic. ``euclidean`` is the paper's; ``octil
 default) is the exact obstacle-free distance on the 26-grid, so it is still admissible
 and consistent but tighter, and expands far fewer nodes for the same path cost.
 
+Except past ``max_expanded`` nodes: where towers stand across the way the heuristic is weak and
+an optimal search floods plateaus of equal cost (a 6 km route over tiled Boston expanded 33 M
+nodes in over a minute, where the routes around it take under 1 M). Then the search starts
+again as weighted A* (the heuristic times ``fallback_weight``): its path costs at most that
+factor more on the grid (measured +1.6 % there, +0.15 % after the shared post-processing), in
+15 k expansions. The stats say so (``weight``); ``max_expanded=0`` keeps A* optimal whatever it
+costs.
+
 The core reads the map's column bounds (``lo``/``hi``/``ground``, and on terrain maps the
 per-column ceiling ``top``) directly. Grids of up to
 about 33 M cells keep the search state dense (10 bytes a cell); larger ones, city maps of
@@ -13,6 +21,7 @@ follows the cells searched rather than the map.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,28 +36,38 @@ HEURISTICS = {"euclidean": 0, "octile": 1}
 @dataclass
 class AStar:
     heuristic: str = "octile"
+    max_expanded: int = 2_000_000  # then weighted A* (0: optimal whatever it costs)
+    fallback_weight: float = 1.2
     progress_every: int = 1 << 18
     name: str = "astar"
 
     def __post_init__(self) -> None:
         if self.heuristic not in HEURISTICS:
             raise ValueError(f"unknown A* heuristic {self.heuristic!r}; choose from {', '.join(HEURISTICS)}")
+        if self.max_expanded < 0 or not self.fallback_weight >= 1.0:
+            raise ValueError("A* max_expanded must be at least 0 and fallback_weight at least 1")
 
     def solve(self, space: VoxelMap, start: FloatArray, goal: FloatArray, progress: Progress | None) -> PlannerOutput:
         s_cell, g_cell = space.cell_of(np.vstack([start, goal]))
-        report = None if progress is None else (lambda n: progress(f"A*: {n:,} nodes expanded"))
-        cells, cost, expanded = _astar.search(
-            space.lo,
-            space.hi,
-            space.shape,
-            int(space.ground),
-            tuple(int(v) for v in s_cell),
-            tuple(int(v) for v in g_cell),
-            HEURISTICS[self.heuristic],
-            report,
-            self.progress_every,
-            top=space.top,
-        )
+        weight, spent = 1.0, 0
+
+        def report(n: int) -> None:
+            if progress is not None:
+                progress(f"A*: {spent + n:,} nodes expanded" + (f" (weighted {weight:g})" if weight > 1 else ""))
+
+        def search(limit: int) -> tuple[list[int] | None, float, int]:
+            found: tuple[list[int] | None, float, int] = _astar.search(
+                space.lo, space.hi, space.shape, int(space.ground), tuple(int(v) for v in s_cell),
+                tuple(int(v) for v in g_cell), HEURISTICS[self.heuristic], report, self.progress_every,
+                top=space.top, weight=weight, max_expanded=limit,
+            )  # fmt: skip
+            return found
+
+        cells, cost, expanded = search(self.max_expanded)
+        if cells is None and math.isnan(cost):  # the budget ran out: weighted A* from the start again
+            weight, spent = self.fallback_weight, expanded
+            cells, cost, expanded = search(0)
+            expanded += spent
         if cells is None:
             free_ends = space.is_free(np.vstack([start, goal]))
             where = [name for name, free in zip(("start", "goal"), free_ends, strict=True) if not free]
@@ -68,6 +87,7 @@ class AStar:
             path=path,
             stats={
                 "heuristic": self.heuristic,
+                "weight": weight,
                 "nodes_expanded": int(expanded),
                 "grid_path_cost_m": grid_cost + ends,
                 "grid_path_cells": len(centres),
