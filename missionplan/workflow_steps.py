@@ -280,8 +280,9 @@ __all__ = ["ParamNotSet", "Run", "VehicleAccess", "failsafe_rtl_step", "fence_st
 
 
 # What each autopilot flies when nothing else says: ArduCopter's WPNAV_RADIUS default (200 cm,
-# AC_WPNav.cpp) and PX4's NAV_ACC_RAD default (navigator_params.c).
-DEFAULT_WP_RADIUS = {int(Autopilot.ARDUPILOTMEGA): 2.0, int(Autopilot.PX4): 10.0}
+# AC_WPNav.cpp) and PX4's NAV_ACC_RAD for multicopters (navigator_params.c says 10 m, but
+# ROMFS/px4fmu_common/init.d/rc.mc_defaults sets 2 m on every multicopter airframe)
+DEFAULT_WP_RADIUS = {int(Autopilot.ARDUPILOTMEGA): 2.0, int(Autopilot.PX4): 2.0}
 CORNER_HOLD_S = 1.0  # the shortest hold ArduPilot stores (whole seconds): a stop, no hover
 CORNER_TRACKING_M = 0.3  # a position controller's error about its turn (the emulator's PX4 model: 0.13 m)
 
