@@ -97,6 +97,34 @@ def test_corridor_fence_round_trip_on_a_real_sitl(
     assert doc["fence_upload"]["items_sent"] == len(doc["fence"]["polygon"])
 
 
+def test_a_hilly_plan_uploads_in_both_altitude_frames_on_a_real_sitl(
+    real_sitl: RunningSitl, example_city: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The terrain issue: a plan over a DEM (a 10 % slope through the SITL's 400 m home) uploads
+    and reads back in the relative and the amsl frame; amsl altitudes follow the vehicle's home."""
+    import numpy as np
+    import rasterio
+    from pyproj import Transformer
+    from rasterio.transform import from_origin
+
+    frame = missionplan.plan(example_city).frame
+    x0, y0 = Transformer.from_crs("EPSG:4326", "EPSG:32632", always_xy=True).transform(frame.lon0, frame.lat0)
+    cols, _ = np.meshgrid(np.arange(100), np.arange(100))
+    z = (400.0 + 0.1 * ((x0 - 500 + (cols + 0.5) * 10) - x0)).astype(np.float32)
+    dem = tmp_path / "slope.tif"
+    with rasterio.open(dem, "w", driver="GTiff", width=100, height=100, count=1, dtype="float32", crs="EPSG:32632",
+                       transform=from_origin(x0 - 500, y0 + 500, 10, 10)) as out:  # fmt: skip
+        out.write(z, 1)
+    for frame_option in ("relative", "amsl"):
+        argv = ["--geojson", str(example_city), "--dem", str(dem), "--alt-frame", frame_option, "--upload",
+                real_sitl.url, "--connect-timeout", "30", "--json", "-"]  # fmt: skip
+        code = missionplan.cli.main(argv)
+        out, err = capsys.readouterr()
+        doc = json.loads(out)
+        assert code == 0 and doc["upload"]["verified"], err[-400:]
+        assert doc["clearance"]["ground_m"] is not None
+
+
 # ---- the launcher, with a stand-in binary ------------------------------------------------
 
 FAKE_PX4 = """#!/bin/sh
