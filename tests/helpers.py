@@ -153,3 +153,37 @@ def fly_and_record(session, timeout: float = 30.0) -> list[tuple[float, float, f
                     track.append((msg.lat / 1e7, msg.lon / 1e7, msg.relative_alt / 1000.0))
             return track
     raise AssertionError(f"the flight did not complete in {timeout} s (reached {reached})")
+
+
+def grid_dijkstra(occ: np.ndarray, s: tuple, g: tuple) -> float:  # type: ignore[type-arg]
+    """Independent reference for A*: scipy's Dijkstra over the explicit 26-neighbour graph of the free cells."""
+    import itertools
+
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    shape = occ.shape
+    index = np.arange(occ.size).reshape(shape)
+    rows, cols, weights = [], [], []
+    for d in itertools.product((-1, 0, 1), repeat=3):
+        if d == (0, 0, 0):
+            continue
+        src = tuple(slice(max(0, -k), shape[i] - max(0, k)) for i, k in enumerate(d))
+        dst = tuple(slice(max(0, k), shape[i] - max(0, -k)) for i, k in enumerate(d))
+        ok = (occ[src] == 0) & (occ[dst] == 0)
+        rows.append(index[src][ok])
+        cols.append(index[dst][ok])
+        weights.append(np.full(ok.sum(), np.sqrt(sum(abs(k) for k in d))))
+    graph = coo_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(occ.size,) * 2)
+    return float(dijkstra(graph.tocsr(), indices=index[s])[index[g]])
+
+
+def clamped_bilinear(z: np.ndarray, x0: float, y0: float, step: float, x: np.ndarray, y: np.ndarray) -> np.ndarray:  # type: ignore[type-arg]
+    """The test's own bilinear surface over posts z[i, j] at (x0 + i step, y0 + j step), clamped at the edges."""
+    fx = np.clip((x - x0) / step, 0, z.shape[0] - 1)
+    fy = np.clip((y - y0) / step, 0, z.shape[1] - 1)
+    i = np.minimum(fx.astype(int), z.shape[0] - 2)
+    j = np.minimum(fy.astype(int), z.shape[1] - 2)
+    tx, ty = fx - i, fy - j
+    return (z[i, j] * (1 - tx) * (1 - ty) + z[i + 1, j] * tx * (1 - ty) + z[i, j + 1] * (1 - tx) * ty
+            + z[i + 1, j + 1] * tx * ty)  # fmt: skip

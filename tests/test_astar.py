@@ -1,4 +1,3 @@
-import itertools
 import json
 import subprocess
 import sys
@@ -7,8 +6,6 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 import shapely
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import dijkstra
 
 from geo import Region, build_voxel_map
 from geo.geojson import Buildings
@@ -18,6 +15,7 @@ from missionplan.planners import (
     _astar,  # type: ignore[attr-defined]
     make_planner,
 )
+from tests.helpers import grid_dijkstra
 
 NONE = 65535  # lo of a column without a blocked interval
 DENSE, PAGED = 1 << 40, 0  # dense_limit values that force either kind of per-cell state
@@ -75,25 +73,6 @@ def assert_valid_path(cells: list, cost: float, occ: np.ndarray, s: tuple, g: tu
     assert steps.max() <= 1 and steps.sum(axis=1).min() >= 1, "26-connected unit steps"
     assert not occ[tuple(path.T)].any(), "only free cells"
     assert np.linalg.norm(np.diff(path, axis=0), axis=1).sum() == pytest.approx(cost, rel=1e-12)
-
-
-def grid_dijkstra(occ: np.ndarray, s: tuple, g: tuple) -> float:
-    """Independent reference: scipy's Dijkstra over the explicit 26-neighbour graph."""
-    shape = occ.shape
-    index = np.arange(occ.size).reshape(shape)
-    rows, cols, weights = [], [], []
-    for d in itertools.product((-1, 0, 1), repeat=3):
-        if d == (0, 0, 0):
-            continue
-        src = tuple(slice(max(0, -k), shape[i] - max(0, k)) for i, k in enumerate(d))
-        dst = tuple(slice(max(0, k), shape[i] - max(0, -k)) for i, k in enumerate(d))
-        ok = (occ[src] == 0) & (occ[dst] == 0)
-        rows.append(index[src][ok])
-        cols.append(index[dst][ok])
-        weights.append(np.full(ok.sum(), np.sqrt(sum(abs(k) for k in d))))
-    graph = coo_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(occ.size,) * 2)
-    dist = dijkstra(graph.tocsr(), indices=index[s])
-    return float(dist[index[g]])
 
 
 @pytest.mark.parametrize("dense_limit", [DENSE, PAGED], ids=["dense", "paged"])

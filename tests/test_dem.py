@@ -20,6 +20,7 @@ from geo.dem import DemError, ground_under, read_dem
 from geo.frame import LocalFrame
 from geo.ground import GroundGrid
 from missionplan.citygen import CitySpec, relief_grid, write_relief_tif
+from tests.helpers import clamped_bilinear
 
 LAT0, LON0 = 47.3769, 8.5417
 FRAME = LocalFrame(LAT0, LON0)
@@ -222,16 +223,6 @@ def test_bad_arguments(tmp_path: Path) -> None:
         read_dem(tmp_path / "dem.tif", FRAME, REGION, step=0.0)
 
 
-def own_bilinear(z: np.ndarray, x0: float, y0: float, step: float, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    fx = np.clip((x - x0) / step, 0, z.shape[0] - 1)
-    fy = np.clip((y - y0) / step, 0, z.shape[1] - 1)
-    i = np.minimum(fx.astype(int), z.shape[0] - 2)
-    j = np.minimum(fy.astype(int), z.shape[1] - 2)
-    tx, ty = fx - i, fy - j
-    return (z[i, j] * (1 - tx) * (1 - ty) + z[i + 1, j] * tx * (1 - ty) + z[i, j + 1] * (1 - tx) * ty
-            + z[i + 1, j + 1] * tx * ty)  # fmt: skip
-
-
 def test_ground_under_footprints_bounds_the_ground_under_them() -> None:
     rng = np.random.default_rng(5)
     z = np.cumsum(np.cumsum(rng.normal(0, 1, (40, 40)), 0), 1)  # rough, hilly
@@ -248,9 +239,9 @@ def test_ground_under_footprints_bounds_the_ground_under_them() -> None:
         xmin, ymin, xmax, ymax = poly.bounds
         gx, gy = np.meshgrid(np.linspace(xmin, xmax, 120), np.linspace(ymin, ymax, 120))
         keep = shapely.contains_xy(poly, gx, gy)
-        h = own_bilinear(z, -200.0, -200.0, 10.0, gx[keep], gy[keep])
+        h = clamped_bilinear(z, -200.0, -200.0, 10.0, gx[keep], gy[keep])
         assert lo <= h.min() + 1e-9 and hi >= h.max() - 1e-9
-        box = own_bilinear(z, -200.0, -200.0, 10.0, gx.ravel(), gy.ravel())
+        box = clamped_bilinear(z, -200.0, -200.0, 10.0, gx.ravel(), gy.ravel())
         # no looser than the posts of the cells the bounding box touches
         i0, i1 = int(np.floor((xmin + 200) / 10)), int(np.ceil((xmax + 200) / 10))
         j0, j1 = int(np.floor((ymin + 200) / 10)), int(np.ceil((ymax + 200) / 10))

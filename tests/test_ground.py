@@ -15,18 +15,9 @@ from scipy.optimize import minimize
 from geo.dem import terrain_clearance
 from geo.ground import GroundGrid
 from geo.terrain_clearance import CLEARANCE_TOL
+from tests.helpers import clamped_bilinear
 
 TOL = CLEARANCE_TOL
-
-
-def clamped_bilinear(z: np.ndarray, x0: float, y0: float, step: float, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    fx = np.clip((x - x0) / step, 0, z.shape[0] - 1)
-    fy = np.clip((y - y0) / step, 0, z.shape[1] - 1)
-    i = np.minimum(fx.astype(int), z.shape[0] - 2)
-    j = np.minimum(fy.astype(int), z.shape[1] - 2)
-    tx, ty = fx - i, fy - j
-    return (z[i, j] * (1 - tx) * (1 - ty) + z[i + 1, j] * tx * (1 - ty) + z[i, j + 1] * (1 - tx) * ty
-            + z[i + 1, j + 1] * tx * ty)  # fmt: skip
 
 
 def test_range_bounds_match_brute_force_over_the_posts() -> None:

@@ -7,17 +7,15 @@ per-cell state alike).
 
 from __future__ import annotations
 
-import itertools
 import math
 
 import numpy as np
 import pytest
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import dijkstra
 
 from geo.voxels import EMPTY, VoxelMap
 from missionplan.planners import _astar  # type: ignore[attr-defined]
 from missionplan.planners.astar import AStar
+from tests.helpers import grid_dijkstra
 
 DENSE, PAGED = 1 << 40, 0  # dense_limit values that force either kind of A* state
 
@@ -56,24 +54,6 @@ def test_a_segment_that_rises_over_the_ceiling_is_not_free() -> None:
     assert not space.segment_free([0.5, 1.5, 4.5], [9.5, 1.5, 2.5])  # goes through the ceiling's step
     assert space.segment_free([0.5, 1.5, 2.5], [9.5, 1.5, 2.5])
     assert space.segments_blocked([0.5, 1.5, 4.5], [9.5, 1.5, 4.5])[0] == pytest.approx(3.5)
-
-
-def grid_dijkstra(occ: np.ndarray, s: tuple, g: tuple) -> float:
-    """scipy's Dijkstra over the explicit 26-neighbour graph of the free cells."""
-    shape = occ.shape
-    index = np.arange(occ.size).reshape(shape)
-    rows, cols, weights = [], [], []
-    for step in itertools.product((-1, 0, 1), repeat=3):
-        if step == (0, 0, 0):
-            continue
-        src = tuple(slice(max(0, -k), shape[i] - max(0, k)) for i, k in enumerate(step))
-        dst = tuple(slice(max(0, k), shape[i] - max(0, -k)) for i, k in enumerate(step))
-        ok = (occ[src] == 0) & (occ[dst] == 0)
-        rows.append(index[src][ok])
-        cols.append(index[dst][ok])
-        weights.append(np.full(ok.sum(), math.sqrt(sum(abs(k) for k in step))))
-    graph = coo_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(occ.size,) * 2)
-    return float(dijkstra(graph.tocsr(), indices=index[s])[index[g]])
 
 
 @pytest.mark.parametrize("dense_limit", [DENSE, PAGED], ids=["dense", "paged"])
