@@ -6,6 +6,11 @@ setup(
     ext_modules=[
         Extension("geo._raycast", ["geo/_raycast.c"], extra_compile_args=["-O3"]),
         Extension("geo._raster", ["geo/_raster.c"], extra_compile_args=["-O3"]),
+        # no fused multiply-adds: the lattice must round as numpy does (tests compare bit for bit);
+        # no trapping math (changes no value, lets the clamps and selects vectorise)
+        Extension(
+            "geo._terrain", ["geo/_terrain.c"], extra_compile_args=["-O3", "-ffp-contract=off", "-fno-trapping-math"]
+        ),
         Extension("missionplan.planners._astar", ["missionplan/planners/_astar.c"], extra_compile_args=["-O3"]),
     ]
 )

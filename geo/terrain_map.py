@@ -20,8 +20,14 @@ T_max and T_min over a square are exact for the bilinear surface, not post bound
 consecutive grid lines (cell edges and post lines) the surface is bilinear in one post cell
 (or, outside the posts, clamped), so its extremes over each such piece lie at the piece's
 corners, and the extremes over a square are those over the lattice of cell edges and post
-lines inside it. The lattice is evaluated a band of columns at a time. The grown square is
-taken in whole cells, ceil(d / r) on each side (a superset, so an upper bound again).
+lines inside it. The grown square is taken in whole cells, ceil(d / r) on each side (a superset,
+so an upper bound again).
+
+``geo._terrain`` (C) does the work: it sweeps the lattice one line at a time and takes the grown
+maximum as a separable sliding maximum, O(columns log(d / r) + posts) in all. The numpy versions below
+(``_column_extremes_reference``, ``_terrain_columns_reference``: the lattice a band of columns at
+a time) are kept as the tests' reference; both compute every lattice value with the same
+operations, so the two agree to the last bit. Column i's edges are ``ox + r * i`` in both.
 """
 
 from __future__ import annotations
@@ -31,6 +37,7 @@ import math
 import numpy as np
 import numpy.typing as npt
 
+from geo import _terrain  # type: ignore[attr-defined]
 from geo.ground import GroundGrid
 
 FloatArray = npt.NDArray[np.float64]
@@ -53,13 +60,14 @@ def vertical_origin(lowest: float, resolution: float) -> float:
 
 
 def _axis(
-    origin: float, r: float, n: int, post0: float, step: float, m: int
+    origin: float, r: float, first: int, n: int, post0: float, step: float, m: int
 ) -> tuple[FloatArray, IntArray, IntArray, FloatArray]:
-    """Lattice coordinates along one axis: the n + 1 cell edges and the post lines between them.
+    """Lattice coordinates along one axis: the n + 1 cell edges origin + r * (first + k) and the
+    post lines between them.
 
     Returns the sorted coordinates, the index of each cell edge among them, and each coordinate's
     post cell and weight (clamped outside the posts, as ``GroundGrid`` does)."""
-    edges = origin + r * np.arange(n + 1, dtype=np.float64)
+    edges = origin + r * np.arange(first, first + n + 1, dtype=np.float64)
     posts = post0 + step * np.arange(m, dtype=np.float64)
     inner = posts[(posts > edges[0]) & (posts < edges[-1])]
     coords = np.union1d(edges, inner)
@@ -92,10 +100,23 @@ def column_extremes(
 ) -> tuple[FloatArray, FloatArray]:
     """(T_max, T_min), each (nx, ny): the exact highest and lowest bilinear ground over each
     closed column square [ox + i r, ox + (i + 1) r] x [oy + j r, oy + (j + 1) r]."""
+    tmax = np.empty((nx, ny))
+    tmin = np.empty((nx, ny))
+    if nx > 0 and ny > 0:
+        g = ground
+        _terrain.extremes(tmax, tmin, g.z, g.shape, (g.x0, g.y0, g.step), (float(ox), float(oy), float(r)), (nx, ny))
+    return tmax, tmin
+
+
+def _column_extremes_reference(
+    ground: GroundGrid, ox: float, oy: float, r: float, nx: int, ny: int, first: tuple[int, int] = (0, 0)
+) -> tuple[FloatArray, FloatArray]:
+    """``column_extremes`` in numpy, for the columns first[0] .. first[0] + nx - 1 by
+    first[1] .. first[1] + ny - 1 (column i's square starting at ox + r * i)."""
     mx, my = ground.shape
     z = ground.z
-    _, at_x, ia, tx = _axis(ox, r, nx, ground.x0, ground.step, mx)
-    _, at_y, jb, ty = _axis(oy, r, ny, ground.y0, ground.step, my)
+    _, at_x, ia, tx = _axis(ox, r, first[0], nx, ground.x0, ground.step, mx)
+    _, at_y, jb, ty = _axis(oy, r, first[1], ny, ground.y0, ground.step, my)
     # the surface along each lattice y, for every post column: (mx, len(ys))
     along_y = z[:, jb] * (1.0 - ty) + z[:, jb + 1] * ty
     tmax = np.empty((nx, ny))
@@ -123,6 +144,11 @@ def _window_max(a: FloatArray, q: int, nx: int, ny: int) -> FloatArray:
     return out
 
 
+def _window_q(safety_distance: float, r: float) -> tuple[int, float]:
+    """The grown square's cells on each side, ceil(d / r), and the vertical clearance."""
+    return max(0, math.ceil(safety_distance / r - 1e-9)), float(safety_distance) + CLEARANCE_MARGIN
+
+
 def terrain_columns(
     ground: GroundGrid,
     ox: float,
@@ -138,16 +164,54 @@ def terrain_columns(
     k = 0 up are blocked by the ground (0 to nz), and ``top``, the highest cell that ``max_alt``
     allows (0 to nz - 1; a column with no cell under its ceiling gets below >= 1).
 
-    Done a band of columns at a time, so the scratch stays a few times a band's size."""
+    In C (``geo._terrain.columns``), the same to the bit as ``_terrain_columns_reference``."""
     nx, ny, nz = shape
-    q = max(0, math.ceil(safety_distance / r - 1e-9))
-    clearance = float(safety_distance) + CLEARANCE_MARGIN
+    q, clearance = _window_q(safety_distance, r)
+    below = np.empty((nx, ny), np.uint16)
+    top = np.empty((nx, ny), np.uint16)
+    if nx > 0 and ny > 0:
+        g = ground
+        _terrain.columns(
+            below,
+            top,
+            g.z,
+            g.shape,
+            (g.x0, g.y0, g.step),
+            (float(ox), float(oy), float(oz), float(r)),
+            (nx, ny, nz),
+            q,
+            clearance,
+            float(min_alt),
+            float(max_alt),
+        )
+    return below, top
+
+
+def _terrain_columns_reference(
+    ground: GroundGrid,
+    ox: float,
+    oy: float,
+    oz: float,
+    r: float,
+    shape: tuple[int, int, int],
+    safety_distance: float,
+    min_alt: float,
+    max_alt: float,
+) -> tuple[npt.NDArray[np.uint16], npt.NDArray[np.uint16]]:
+    """Each column's floor and ceiling, as uint16 (nx, ny) arrays: ``below``, how many cells from
+    k = 0 up are blocked by the ground (0 to nz), and ``top``, the highest cell that ``max_alt``
+    allows (0 to nz - 1; a column with no cell under its ceiling gets below >= 1).
+
+    ``terrain_columns`` in numpy, for the tests: a band of columns at a time, so the scratch
+    stays a few times a band's size."""
+    nx, ny, nz = shape
+    q, clearance = _window_q(safety_distance, r)
     below = np.empty((nx, ny), np.uint16)
     top = np.empty((nx, ny), np.uint16)
     for i0 in range(0, nx, BAND_CELLS):
         i1 = min(i0 + BAND_CELLS, nx)
         n = i1 - i0
-        tmax_p, tmin_p = column_extremes(ground, ox + (i0 - q) * r, oy - q * r, r, n + 2 * q, ny + 2 * q)
+        tmax_p, tmin_p = _column_extremes_reference(ground, ox, oy, r, n + 2 * q, ny + 2 * q, (i0 - q, -q))
         tmax = tmax_p[q : q + n, q : q + ny]
         grown = _window_max(tmax_p, q, n, ny)
         # blocked while a cell's bottom oz + k r is under the bound: the k < (bound - oz) / r
