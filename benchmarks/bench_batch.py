@@ -1,6 +1,6 @@
 """Many missions at once: throughput of the batch engines side by side (issue "missionplan batch").
 
-    python benchmarks/bench_batch.py [--city PATH] [--missions 500] [--workers 2] [--repeats 3]
+    python benchmarks/bench_batch.py [--city PATH] [--missions 500] [--workers 2] [--repeats 3] [--unchunked]
 
 Plans the same MISSIONS requests (between street points of the city, 60-150 m apart) with
   serial   one process, one mission after another, the city loaded once (plan_many "serial"), in a
@@ -8,11 +8,14 @@ Plans the same MISSIONS requests (between street points of the city, 60-150 m ap
   local    --engine local: a process pool of --workers, started for the batch (its start counted)
   dask     a Dask LocalCluster of --workers one-thread processes, started once beforehand, as a
            standing cluster is (its start-up is printed separately: what --engine dask without
-           --scheduler pays once per batch)
+           --scheduler pays once per batch), requests sent in adaptive chunks (batch/chunks.py)
+  dask 1/task  (--unchunked) the same cluster, one request a task: the engine before chunking
 interleaved in each of --repeats rounds so that all see the same machine load, and prints
-medians: missions/s, and each engine's speed-up over serial. Dask's per-mission overhead is
-measured twice: trivial tasks (same window, same shipping of a request and the options, no
-planning) and (dask time - local time) / missions. Then where one mission's time goes (the
+medians: missions/s, each engine's speed-up over serial and dask's over local (medians of the
+per-round ratios), the chunk sizes used, and the CPU this process (the Dask client and the
+LocalCluster's scheduler) spent a mission. Dask's per-mission overhead is measured twice:
+trivial tasks (same chunking, same shipping of requests and the options, no planning) and
+(dask time - local time) / missions. Then where one mission's time goes (the
 pipeline's own timings), which is what a map shared between requests could save. The load
 average is printed before and after: the target (both engines at least 1.7x serial on 2 cores)
 needs the cores to be free.
@@ -23,9 +26,11 @@ from __future__ import annotations
 import argparse
 import multiprocessing
 import os
+import pickle
 import statistics
 import sys
 import time
+from collections import Counter
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -39,8 +44,9 @@ sys.path.insert(0, str(ROOT))
 import missionplan  # noqa: E402
 from geo.frame import LocalFrame  # noqa: E402
 from missionplan.batch import plan_many  # noqa: E402
+from missionplan.batch.chunks import ChunkSizer, plan_chunk  # noqa: E402
 from missionplan.batch.dask_engine import dask_client, run_tasks  # noqa: E402
-from missionplan.batch.engines import CitySource, Options  # noqa: E402
+from missionplan.batch.engines import CitySource, Options, plan_request  # noqa: E402
 from missionplan.batch.requests import Request, parse_row  # noqa: E402
 
 
@@ -68,10 +74,32 @@ def trivial(city: Any, request: Request, options: Options) -> dict[str, Any]:
     return {"id": request.id, "error": "trivial", "exit_code": 0, "kind": "none"}
 
 
+CPU: dict[str, list[float]] = {}  # engine -> this process's CPU seconds in each run
+
+
 def timed(outcomes: Any) -> tuple[float, dict[str, dict[str, Any]]]:
     t0 = time.perf_counter()
     docs = {o.id: o.doc for o in outcomes}
     return time.perf_counter() - t0, docs
+
+
+def on_dask(client: Any, source: CitySource, rows: list[Request], sizer: ChunkSizer, task: Any = plan_request) -> Any:
+    return run_tasks(client, source, iter(rows), Options(), None, task=task, sizer=sizer)
+
+
+def one_run(
+    name: str, client: Any, source: CitySource, rows: list[Request], workers: int, sizer: ChunkSizer | None
+) -> tuple[float, dict[str, dict[str, Any]]]:
+    if name == "serial":
+        return serial_elsewhere(source, rows)
+    if name == "local":
+        return timed(plan_many(source, rows, "local", workers=workers))
+    assert sizer is not None
+    return timed(on_dask(client, source, rows, sizer, trivial if name == "dask trivial" else plan_request))
+
+
+def sizes_text(used: Counter[int]) -> str:
+    return ", ".join(f"{n}x{size}" for size, n in sorted(used.items(), reverse=True))
 
 
 def _spin(n: int) -> float:
@@ -108,6 +136,7 @@ def main() -> None:
     ap.add_argument("--missions", type=int, default=500)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--unchunked", action="store_true", help="also run Dask with one request a task")
     args = ap.parse_args()
 
     rows = street_requests(args.city, args.missions)
@@ -115,7 +144,9 @@ def main() -> None:
     n, w = len(rows), args.workers
     print(f"{n} missions over {args.city}, {w} workers, {args.repeats} rounds; {os.cpu_count()} CPUs")
     print("load average before: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
-    times: dict[str, list[float]] = {"serial": [], "local": [], "dask": [], "dask trivial": [], "capacity": []}
+    engines = ["serial", "local", "dask"] + (["dask 1/task"] if args.unchunked else [])
+    times: dict[str, list[float]] = {k: [] for k in [*engines, "dask trivial", "capacity"]}
+    used: dict[str, Counter[int]] = {"dask": Counter(), "dask trivial": Counter()}
     reference: dict[str, dict[str, Any]] | None = None
     probe = ProcessPoolExecutor(w, mp_context=multiprocessing.get_context("spawn"))
     t0 = time.perf_counter()
@@ -124,15 +155,14 @@ def main() -> None:
         startup = time.perf_counter() - t0
         for _ in range(args.repeats):
             times["capacity"].append(capacity(probe, w))
-            runs = {
-                "serial": lambda: serial_elsewhere(source, rows),
-                "local": lambda: timed(plan_many(source, rows, "local", workers=w)),
-                "dask": lambda: timed(plan_many(source, rows, client)),
-                "dask trivial": lambda: timed(run_tasks(client, source, iter(rows), Options(), None, task=trivial)),
-            }
-            for name, run in runs.items():
-                seconds, docs = run()
+            sizers = {"dask": ChunkSizer(), "dask trivial": ChunkSizer(), "dask 1/task": ChunkSizer(first=1, most=1)}
+            for name in [*engines, "dask trivial"]:
+                cpu0 = time.process_time()
+                seconds, docs = one_run(name, client, source, rows, w, sizers.get(name))
+                CPU.setdefault(name, []).append(time.process_time() - cpu0)
                 times[name].append(seconds)
+                if name in used:
+                    used[name] += sizers[name].used
                 if name == "dask trivial":
                     continue
                 assert len(docs) == n, (name, len(docs))
@@ -145,28 +175,42 @@ def main() -> None:
     print("load average after:  {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
 
     med = {k: statistics.median(v) for k, v in times.items()}
-    print(f"\n{'engine':14s} {'median s':>9s} {'missions/s':>11s} {'vs serial':>10s}   runs (s)")
-    for name in ("serial", "local", "dask"):
+    print(f"\n{'engine':14s} {'median s':>9s} {'missions/s':>11s} {'vs serial':>10s} {'driver CPU':>11s}   runs (s)")
+    for name in engines:
         rate = n / med[name]
         runs_text = " ".join(f"{t:.2f}" for t in times[name])
-        print(f"{name:14s} {med[name]:9.2f} {rate:11.2f} {med['serial'] / med[name]:9.2f}x   {runs_text}")
-    ratios = {
-        k: statistics.median(s / t for s, t in zip(times["serial"], times[k], strict=True)) for k in ("local", "dask")
-    }
+        cpu = 1000 * statistics.median(CPU[name]) / n
+        print(f"{name:14s} {med[name]:9.2f} {rate:11.2f} {med['serial'] / med[name]:9.2f}x {cpu:8.2f} ms   {runs_text}")
+    print("  driver CPU: this process's CPU a mission (the Dask client and the LocalCluster's scheduler run here)")
+
+    def ratio(a: str, b: str) -> float:
+        return statistics.median(x / y for x, y in zip(times[a], times[b], strict=True))
+
+    ratios = {k: ratio("serial", k) for k in engines[1:]}
     print(
-        f"speed-up over serial, median of the per-round ratios: local {ratios['local']:.2f}x, "
-        f"dask {ratios['dask']:.2f}x (target 1.7x)"
+        "speed-up over serial, median of the per-round ratios: "
+        + ", ".join(f"{k} {v:.2f}x" for k, v in ratios.items())
+        + f" (target 1.7x); dask / local {ratio('local', 'dask'):.2f}"
+        + (f"; chunked / one a task {ratio('dask 1/task', 'dask'):.2f}" if args.unchunked else "")
     )
     cap = med["capacity"]
     print(
         f"CPU that {w} processes got (a spin loop before each round and at the end): median {cap:.2f} cores ("
         + " ".join(f"{c:.2f}" for c in times["capacity"])
-        + f"); local reached {ratios['local'] / cap:.0%} and dask {ratios['dask'] / cap:.0%} of that ceiling"
+        + "); "
+        + ", ".join(f"{k} reached {v / cap:.0%}" for k, v in ratios.items())
+        + " of that ceiling"
     )
+    rounds = args.repeats
+    print(f"dask chunk sizes, all {rounds} rounds (chunks x requests): {sizes_text(used['dask'])}")
+    print(f"  trivial tasks: {sizes_text(used['dask trivial'])}")
+    for k in sorted({1, max(used["dask"])}):
+        shipped = len(pickle.dumps((plan_chunk, plan_request, source, rows[:k], Options(), False)))
+        print(f"  shipped a task of {k} (functions, city source, requests, options): {shipped} bytes")
     print(f"Dask LocalCluster start-up ({w} workers): {startup:.2f} s, once per batch without --scheduler")
     print(
         f"Dask per-mission overhead: trivial tasks {1000 * med['dask trivial'] / n:.2f} ms of batch time each "
-        f"({n / med['dask trivial']:.0f} tasks/s); (dask - local) / missions "
+        f"({n / med['dask trivial']:.0f} missions/s); (dask - local) / missions "
         f"{1000 * (med['dask'] - med['local']) / n:+.2f} ms (target < 20 ms)"
     )
 

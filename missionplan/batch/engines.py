@@ -160,7 +160,8 @@ def plan_many(
     (``{"id": .., "start": "LAT,LON,ALT", "goal": ..}``). ``engine`` is ``"serial"`` (this
     process, one after another), ``"local"`` (``workers`` processes), ``"dask"`` (a LocalCluster
     of ``workers`` processes) or a ``distributed.Client``. ``params`` are PlanParams fields.
-    At most ``in_flight`` requests are submitted at a time (default: four per worker).
+    At most ``in_flight`` requests are submitted at a time (default: four per worker locally; on
+    Dask, a chunk per worker thread, a chunk being about 0.75 s of work: ``batch/chunks.py``).
     """
     options = Options.make(algo, params)
     if isinstance(city, (str, os.PathLike)):
