@@ -333,8 +333,8 @@ def test_the_planner_turns_to_weighted_a_star_past_its_budget() -> None:
     ends = np.array([0.5, 0.5, 0.5]), np.array([29.5, 29.5, 0.5])
     optimal = AStar(max_expanded=0).solve(space, *ends, None)
     fallback = AStar(max_expanded=20).solve(space, *ends, None)
-    assert optimal.stats["weight"] == 1.0 and fallback.stats["weight"] == 1.2
+    assert optimal.stats["weight"] == 1.0 and fallback.stats["weight"] in (1.05, 1.2)
     assert fallback.stats["nodes_expanded"] > 20
-    assert optimal.stats["grid_path_cost_m"] <= fallback.stats["grid_path_cost_m"] <= 1.2 * optimal.stats[
-        "grid_path_cost_m"] + 1e-9  # fmt: skip
+    bound = fallback.stats["weight"] * optimal.stats["grid_path_cost_m"] + 1e-9
+    assert optimal.stats["grid_path_cost_m"] <= fallback.stats["grid_path_cost_m"] <= bound
     assert space.path_free(fallback.path[1:-1])

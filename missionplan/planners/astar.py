@@ -6,11 +6,11 @@ and consistent but tighter, and expands far fewer nodes for the same path cost.
 
 Except past ``max_expanded`` nodes: where towers stand across the way the heuristic is weak and
 an optimal search floods plateaus of equal cost (a 6 km route over tiled Boston expanded 33 M
-nodes in over a minute, where the routes around it take under 1 M). Then the search starts
-again as weighted A* (the heuristic times ``fallback_weight``): its path costs at most that
-factor more on the grid (measured +1.6 % there, +0.15 % after the shared post-processing), in
-15 k expansions. The stats say so (``weight``); ``max_expanded=0`` keeps A* optimal whatever it
-costs.
+nodes in half a minute, where the other routes measured take under 2.3 M). Then the search
+starts again as weighted A* (the heuristic times the first of ``fallback_weights``, then the
+next if that too runs out): its path costs at most that factor more on the grid (1.05: +1.6 %
+there, in 0.3 M expansions). The stats say so (``weight``); ``max_expanded=0`` keeps A* optimal
+whatever it costs.
 
 The core reads the map's column bounds (``lo``/``hi``/``ground``, and on terrain maps the
 per-column ceiling ``top``) directly. Grids of up to
@@ -37,15 +37,15 @@ HEURISTICS = {"euclidean": 0, "octile": 1}
 class AStar:
     heuristic: str = "octile"
     max_expanded: int = 2_000_000  # then weighted A* (0: optimal whatever it costs)
-    fallback_weight: float = 1.2
+    fallback_weights: tuple[float, ...] = (1.05, 1.2)  # each but the last also stops at max_expanded
     progress_every: int = 1 << 18
     name: str = "astar"
 
     def __post_init__(self) -> None:
         if self.heuristic not in HEURISTICS:
             raise ValueError(f"unknown A* heuristic {self.heuristic!r}; choose from {', '.join(HEURISTICS)}")
-        if self.max_expanded < 0 or not self.fallback_weight >= 1.0:
-            raise ValueError("A* max_expanded must be at least 0 and fallback_weight at least 1")
+        if self.max_expanded < 0 or not self.fallback_weights or min(self.fallback_weights) < 1.0:
+            raise ValueError("A* max_expanded must be at least 0 and every fallback weight at least 1")
 
     def solve(self, space: VoxelMap, start: FloatArray, goal: FloatArray, progress: Progress | None) -> PlannerOutput:
         s_cell, g_cell = space.cell_of(np.vstack([start, goal]))
@@ -64,10 +64,13 @@ class AStar:
             return found
 
         cells, cost, expanded = search(self.max_expanded)
-        if cells is None and math.isnan(cost):  # the budget ran out: weighted A* from the start again
-            weight, spent = self.fallback_weight, expanded
-            cells, cost, expanded = search(0)
-            expanded += spent
+        for n, fallback in enumerate(self.fallback_weights, start=1):
+            if not (cells is None and math.isnan(cost)):
+                break
+            # the budget ran out: weighted A* from the start again, the last weight without a budget
+            weight, spent = fallback, spent + expanded
+            cells, cost, expanded = search(self.max_expanded if n < len(self.fallback_weights) else 0)
+        expanded += spent
         if cells is None:
             free_ends = space.is_free(np.vstack([start, goal]))
             where = [name for name, free in zip(("start", "goal"), free_ends, strict=True) if not free]
