@@ -168,7 +168,7 @@ def brute_force_failsafe(city: Path, doc: dict[str, Any]) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--routes", default="2,5,10", help="route lengths in km")
+    ap.add_argument("--routes", default="2,5,6,10", help="route lengths in km")
     ap.add_argument("--skip-planners", action="store_true", help="only A* (no RRT*/PSO comparison)")
     ap.add_argument("--repeat", type=int, default=1, help="runs of the default A* command per route (median)")
     args = ap.parse_args()

@@ -31,6 +31,9 @@ FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 
 REROUTE_NODES = 4000  # lattice nodes per level, at most: the cell grows with the route
+# below this start-goal distance string-pulling already finds the side (40 paper-scale missions of
+# 60-150 m: 0.02 % shorter in all with the lattice, for 15 % more time a mission), so it is skipped
+REROUTE_MIN_M = 500.0
 REROUTE_MIN_CELLS = 4  # the lattice cell is at least this many map cells
 REROUTE_RADIUS = 3  # edges join nodes up to this many lattice cells apart (primitive offsets)
 REROUTE_END_M = 100.0  # the route's own points this close to its ends (along it) are nodes too
@@ -44,7 +47,7 @@ LEVEL_SAMPLES = 20_000  # points sampled over the ellipse to measure how blocked
 def rerouted_copies(path: npt.ArrayLike, space: VoxelMap) -> Iterator[FloatArray]:
     """Free routes from the path's start to its goal, one per chosen cruise level (see the module)."""
     pts = np.asarray(path, float)
-    if len(pts) < 3 or space.segment_free(pts[0], pts[-1]):
+    if len(pts) < 3 or np.linalg.norm(pts[-1] - pts[0]) < REROUTE_MIN_M or space.segment_free(pts[0], pts[-1]):
         return
     lattice = _Lattice(pts, space)
     if lattice.cell <= 0:

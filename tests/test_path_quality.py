@@ -80,24 +80,27 @@ def test_a_low_weave_becomes_a_few_metre_climb_and_a_straight_route() -> None:
 
 
 def test_a_route_round_the_long_side_of_a_tower_is_rerouted_round_the_short_side() -> None:
-    # a 60 m tower (above the 30 m ceiling) across the line, reaching 4 m south of it and 30 m north
-    tower = ((95.0, -4.0, 105.0, 30.0), 60.0)
+    # a 60 m tower (above the 30 m ceiling) across a 600 m line (the lattice is for routes of
+    # 500 m and more), reaching 4 m south of it and 60 m north
+    tower = ((295.0, -4.0, 305.0, 60.0), 60.0)
     buildings = _prisms([tower])
-    space = build_voxel_map(buildings, Region(-10.0, -25.0, 210.0, 50.0), 1.0, CLEARANCE, MIN_ALT, MAX_ALT)
-    s, g = np.array([0.5, 0.5, 10.5]), np.array([200.5, 0.5, 10.5])
-    north = np.array([s, [100.5, 40.5, 10.5], g])  # free, but round the long side
+    space = build_voxel_map(buildings, Region(-10.0, -25.0, 610.0, 80.0), 1.0, CLEARANCE, MIN_ALT, MAX_ALT)
+    s, g = np.array([0.5, 0.5, 10.5]), np.array([600.5, 0.5, 10.5])
+    north = np.array([s, [300.5, 70.5, 10.5], g])  # free, but round the long side
     assert space.path_free(north)
     # pruning, tightening and altitude moves keep to the north: over the tower is above the ceiling
-    assert path_length(tighten(prune(north, space), space)) > 209.0
+    assert path_length(tighten(prune(north, space), space)) > 610.0
 
     rerouted = list(rerouted_copies(north, space))
     assert rerouted and all(space.path_free(r) for r in rerouted)
     out = shorten(north, space, 30.0)
     _assert_flyable(out, space, buildings)
-    # the short way: past the tower's southern corners at the clearance, 200.6 m
-    south = np.array([s, [95.0, -4.0 - CLEARANCE, 10.5], [105.0, -4.0 - CLEARANCE, 10.5], g])
+    # the short way: past the tower's southern corners at the clearance
+    south = np.array([s, [295.0, -4.0 - CLEARANCE, 10.5], [305.0, -4.0 - CLEARANCE, 10.5], g])
     assert path_length(out) <= 1.005 * path_length(south)
     assert (out[:, 1] < 0).any() and (out[:, 1] < 5.0).all()
+    short = north * np.array([1 / 3, 1.0, 1.0])  # the same case at 200 m: string-pulling's part
+    assert list(rerouted_copies(short, space)) == []
 
 
 def test_nothing_to_reroute_when_the_straight_line_is_free() -> None:
