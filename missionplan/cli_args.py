@@ -112,7 +112,7 @@ def plan_parser() -> argparse.ArgumentParser:
         type=int,
         default=d.max_expanded,
         metavar="N",
-        help="A* expansions before it turns to weighted A* (path at most 1.2x the grid optimum; 0: stay optimal)",
+        help="A* expansions before it turns to weighted A* (at most 1.05x, then 1.2x the grid optimum; 0: optimal)",
     )
     p.add_argument("--seed", type=int, help="random seed for RRT* and PSO (runs with a seed repeat exactly)")
     r = p.add_argument_group("RRT* (--algo rrtstar)")

@@ -6,7 +6,7 @@ and consistent but tighter, and expands far fewer nodes for the same path cost.
 
 Except past ``max_expanded`` nodes: where towers stand across the way the heuristic is weak and
 an optimal search floods plateaus of equal cost (a 6 km route over tiled Boston expanded 33 M
-nodes in half a minute, where the other routes measured take under 2.3 M). Then the search
+nodes in half a minute, where the other routes measured take 0.2-2.2 M). Then the search
 starts again as weighted A* (the heuristic times the first of ``fallback_weights``, then the
 next if that too runs out): its path costs at most that factor more on the grid (1.05: +1.6 %
 there, in 0.3 M expansions). The stats say so (``weight``); ``max_expanded=0`` keeps A* optimal
@@ -36,7 +36,7 @@ HEURISTICS = {"euclidean": 0, "octile": 1}
 @dataclass
 class AStar:
     heuristic: str = "octile"
-    max_expanded: int = 2_000_000  # then weighted A* (0: optimal whatever it costs)
+    max_expanded: int = 4_000_000  # then weighted A* (0: optimal whatever it costs)
     fallback_weights: tuple[float, ...] = (1.05, 1.2)  # each but the last also stops at max_expanded
     progress_every: int = 1 << 18
     name: str = "astar"
