@@ -196,7 +196,10 @@ class PlanResult:
                 "nearest": "ground" if ground_nearer else "building",
                 "nearest_building": self.city.buildings.describe(building) if building >= 0 else None,
                 "building_m": round(self.clearance.distance, 6),
-                "ground_m": None if self.terrain is None else round(self.ground_clearance.distance, 6),
+                # with a DEM: None when the route stays farther than the clearance + 10 m everywhere
+                "ground_m": None
+                if not math.isfinite(self.ground_clearance.distance)
+                else round(self.ground_clearance.distance, 6),
                 "segment": self.ground_clearance.segment if ground_nearer else self.clearance.segment,
                 "safety_distance_m": self.params.safety_distance,
                 "tracking_margin_m": self.params.tracking_margin,

@@ -82,14 +82,17 @@ def route_samples(path: FloatArray, step: float = SAMPLE_M) -> tuple[FloatArray,
 
 
 def ground_clearance(path: npt.ArrayLike, terrain: Terrain | None, reach: float = 100.0) -> GroundClearance:
-    """A lower bound of the route's distance to the ground: each sample's, less half the spacing."""
+    """A lower bound of the route's distance to the ground: each sample's, less half the spacing;
+    ``inf`` when every sample is ``reach`` or more from it (the distance is measured only that far)."""
     pts = np.atleast_2d(np.asarray(path, float))
     if terrain is None or len(pts) < 2:
         return GroundClearance(math.inf, -1)
     samples, legs = route_samples(pts)
-    d = terrain_clearance(samples, terrain.ground, reach) - SAMPLE_M / 2
-    worst = int(np.argmin(d))
-    return GroundClearance(max(0.0, float(d[worst])), int(legs[worst]))
+    raw = terrain_clearance(samples, terrain.ground, reach)
+    worst = int(np.argmin(raw))
+    if raw[worst] >= reach:
+        return GroundClearance(math.inf, -1)
+    return GroundClearance(max(0.0, float(raw[worst]) - SAMPLE_M / 2), int(legs[worst]))
 
 
 def agl_violations(path: npt.ArrayLike, terrain: Terrain | None, min_alt: float, max_alt: float) -> list[str]:

@@ -122,7 +122,7 @@ def test_a_hilly_plan_uploads_in_both_altitude_frames_on_a_real_sitl(
         out, err = capsys.readouterr()
         doc = json.loads(out)
         assert code == 0 and doc["upload"]["verified"], err[-400:]
-        assert doc["clearance"]["ground_m"] is not None
+        assert doc["frame"]["ground"].startswith("ground from")
 
 
 # ---- the launcher, with a stand-in binary ------------------------------------------------
