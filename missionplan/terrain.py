@@ -26,6 +26,7 @@ from missionplan.metrics import resampled
 from missionplan.rtl import RTLCheck
 
 FloatArray = npt.NDArray[np.float64]
+RTL_LINES = 400  # at most this many ways home, and samples along each, in the failsafe check over the DEM
 SAMPLE_M = 0.5  # route samples this far apart: a sample's clearance less half of it bounds its leg's
 
 
@@ -128,13 +129,17 @@ def rtl_over_ground(check: RTLCheck, route: npt.ArrayLike, terrain: Terrain | No
     if terrain is None:
         return check
     ground = terrain.ground
-    points = resampled(route, max(5.0, ground.step))
+    pts = np.asarray(route, float)
+    length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+    points = resampled(pts, max(5.0, ground.step, length / RTL_LINES))
     alt = np.maximum(points[:, 2], check.return_alt_m)
-    # samples along each straight way home, at most half a post apart, each box covering its stretch
-    n = int(np.ceil(float(np.hypot(points[:, 0], points[:, 1]).max()) / (ground.step / 2))) + 1
+    # samples along each straight way home, at most half a post apart (or 1/RTL_LINES of the
+    # longest way home, so a lidar DEM under a long route stays cheap), each box covering its stretch
+    longest = float(np.hypot(points[:, 0], points[:, 1]).max())
+    n = int(np.ceil(longest / max(ground.step / 2, longest / RTL_LINES))) + 1
     t = np.linspace(0.0, 1.0, n)
     x, y = np.outer(points[:, 0], 1 - t), np.outer(points[:, 1], 1 - t)
-    half = float(np.hypot(points[:, 0], points[:, 1]).max()) / (2 * max(n - 1, 1)) + safety
+    half = longest / (2 * max(n - 1, 1)) + safety
     highest = ground.highest(x.ravel() - half, y.ravel() - half, x.ravel() + half, y.ravel() + half).reshape(x.shape)
     top = highest.max(axis=1)
     gap = alt - top  # a lower bound of each way home's distance to the ground
