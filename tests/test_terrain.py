@@ -237,3 +237,29 @@ def test_bad_dems_get_a_clear_error(tmp_path: Path) -> None:
     assert proc.returncode == 2 and "does not cover the region" in proc.stderr and "Traceback" not in proc.stderr
     missing = run("--geojson", city_file(tmp_path, OPEN), "--dem", str(tmp_path / "none.tif"))
     assert missing.returncode == 2 and "no such file" in missing.stderr
+
+
+def test_the_views_draw_the_ground_and_the_buildings_standing_on_it(tmp_path: Path) -> None:
+    from geo import load_city
+    from missionplan.views import altitude_profile, build_scene
+    from missionplan.views.sheet import render_sheet
+
+    dem = write_dem(tmp_path / "hill.tif", HILL)
+    result = missionplan.plan(OVER, dem=str(dem), max_range=1000)
+    doc = result.to_dict()
+    scene = build_scene(doc, load_city(OVER))
+    assert scene.ground is not None
+    prof = altitude_profile(scene.route, scene.near_enu, scene.band_m, ground=scene.ground)
+    e = np.interp(prof.s, np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(scene.route[:, :2], axis=0).T))]),
+                  scene.route[:, 0])  # fmt: skip
+    truth = ground_above_home(HILL, np.column_stack([e, np.zeros_like(e), np.zeros_like(e)]))
+    assert np.abs(prof.ground - truth).max() < 0.05, "the profile's ground is the DEM's"
+    over = (e > 140.0) & (e < 160.0)
+    assert prof.tallest[over].min() >= 20.0 + truth[over].min() - 1e-6, "the block stands on the hill"
+    svg = render_sheet(doc, load_city(OVER), tmp_path / "sheet.svg").read_text()
+    assert "the ground (the plan&#x27;s DEM)" in svg or "the ground (the plan's DEM)" in svg
+    flat = build_scene(missionplan.plan(OVER, max_range=1000).to_dict(), load_city(OVER))
+    assert flat.ground is None
+    gone = {**doc, "params": {**doc["params"], "dem": str(tmp_path / "moved.tif")}}
+    with pytest.raises(BadInput, match="DEM that cannot be read now"):
+        build_scene(gone, load_city(OVER))

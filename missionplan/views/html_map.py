@@ -59,7 +59,7 @@ def render_html(
 def html_page(scene: Scene, tiles_url: str | None = None, tiles_attribution: str | None = None) -> str:
     data = payload(scene, tiles_url, tiles_attribution)
     title = data["title"]
-    prof = altitude_profile(scene.route, scene.near_enu, scene.band_m)
+    prof = altitude_profile(scene.route, scene.near_enu, scene.band_m, ground=scene.ground)
     params = scene.doc.get("params") or {}
     strip = profile_svg(prof, scene.stops, float(params.get("min_alt", 0)), float(params.get("max_alt", 120)))
     # "<" never occurs in JSON outside strings; escaped inside them, no "</script>" can end the block

@@ -38,6 +38,12 @@ def profile_svg(profile: Profile, stops: list[int], min_alt: float, max_alt: flo
         f'<svg id="mp-profile" viewBox="0 0 {WIDTH:g} {HEIGHT:g}" preserveAspectRatio="none" role="img" '
         'aria-label="altitude profile along the route" xmlns="http://www.w3.org/2000/svg">',
         f'<polygon id="mp-profile-obstacles" points="{obstacles}"/>',
+    ]
+    if np.any(profile.ground != 0):  # the plan's DEM: the ground line under the buildings
+        gs, gz = _binned(profile.s, profile.ground)
+        line = " ".join(f"{a:.1f},{b:.1f}" for a, b in zip(x(gs), y(np.maximum(gz, 0.0)), strict=True))
+        parts.append(f'<polyline id="mp-profile-ground" points="{line}" fill="none" stroke="#8a6a3a"/>')
+    parts += [
         _hline("mp-profile-min-alt", y(min_alt), f"min {min_alt:g} m"),
     ]
     if show_ceiling:

@@ -20,8 +20,11 @@ import shapely
 
 from geo.frame import LocalFrame
 from geo.geojson import Buildings, City
+from geo.ground import GroundGrid
 from geo.heights import HeightRules
+from geo.voxels import Region
 from missionplan.errors import BadInput
+from missionplan.terrain import load_terrain, on_the_ground
 from missionplan.views.source import Rejected, height_source, rejected_near, source_features
 
 FloatArray = npt.NDArray[np.float64]
@@ -63,6 +66,7 @@ class Scene:
     rtl_building: int | None  # index into city.buildings of what a failsafe RTL would hit, when unsafe
     rejected: list[Rejected] = field(default_factory=list)
     near_m: float = NEAR_M
+    ground: GroundGrid | None = None  # the plan's DEM (``params.dem``) in this frame; None: flat
 
     @property
     def turn_back(self) -> int | None:
@@ -103,6 +107,9 @@ def build_scene(
     features = source_features(geojson, city)
     near = buildings_near(city.buildings, frame, route, near_m)
     near_enu = subset(city.buildings, near).projected(frame)
+    ground = _ground(params, frame, route, band + 10.0)
+    if ground is not None and len(near_enu):  # as the plan saw them: standing on the DEM
+        near_enu = on_the_ground(near_enu, ground)
     rules = HeightRules(float(params.get("meters_per_level", 3.0)), float(params.get("default_height", 10.0)))
     how = [height_source(features, int(city.buildings.feature_index[b]), rules) for b in near]
     scene = Scene(
@@ -120,6 +127,7 @@ def build_scene(
         rtl_building=_rtl_building(doc, city),
         rejected=rejected_near(doc, features, _corridor_lonlat(frame, route, near_m)),
         near_m=near_m,
+        ground=ground,
     )
     scene.closest = _closest(doc, city, frame, route)
     return scene
@@ -200,13 +208,32 @@ def ground_distance(route: FloatArray) -> FloatArray:
 class Profile:
     s: FloatArray  # metres along the route over the ground, one sample a metre (and the end)
     route_alt: FloatArray  # the route's altitude there
-    tallest: FloatArray  # the tallest building top within the clearance band there; 0 over open ground
+    tallest: FloatArray  # the tallest building top within the clearance band there; the ground over open ground
     waypoint_s: FloatArray  # where each waypoint is along the route
     waypoint_alt: FloatArray  # and its altitude (a pure climb has two waypoints at one s)
+    ground: FloatArray  # the ground's height there, above home's (0 when flat)
 
 
-def altitude_profile(route: FloatArray, buildings: Buildings, band: float, step: float = 1.0) -> Profile:
-    """Under each ``step`` metres of the route: the tallest building top within ``band`` of it (ENU buildings)."""
+def _ground(params: Mapping[str, Any], frame: LocalFrame, route: FloatArray, near_m: float) -> GroundGrid | None:
+    """The DEM the plan was made over, read again within ``near_m`` of the route (the map's region
+    held it; buildings drawn farther off stand on its edge); a DEM that is gone is a clear error."""
+    dem = params.get("dem")
+    if not dem:
+        return None
+    lo, hi = route[:, :2].min(axis=0) - near_m, route[:, :2].max(axis=0) + near_m
+    try:
+        terrain = load_terrain(str(dem), frame, Region(float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])),
+                               float(params.get("geoid_offset", 0.0)))  # fmt: skip
+    except BadInput as exc:
+        raise ViewError(f"the plan was made over a DEM that cannot be read now ({exc})") from None
+    return terrain.ground if terrain is not None else None
+
+
+def altitude_profile(
+    route: FloatArray, buildings: Buildings, band: float, step: float = 1.0, ground: GroundGrid | None = None
+) -> Profile:
+    """Under each ``step`` metres of the route: the tallest building top within ``band`` of it (ENU
+    buildings, standing on ``ground`` when there is one) and the ground's height."""
     ws = ground_distance(route)
     total = float(ws[-1])
     s = np.append(np.arange(0.0, total, step), total) if total > 0 else np.zeros(1)
@@ -214,14 +241,15 @@ def altitude_profile(route: FloatArray, buildings: Buildings, band: float, step:
     e = np.interp(s, ws, route[:, 0])
     n = np.interp(s, ws, route[:, 1])
     alt = np.interp(s, ws, route[:, 2])
-    tallest = np.zeros(len(s))
+    under = ground.at(e, n) if ground is not None else np.zeros(len(s))
+    tallest = under.copy()
     if len(buildings):
         points = shapely.points(e, n)
         hit_building, hit_point = shapely.STRtree(points).query(
             buildings.footprints, predicate="dwithin", distance=band
         )
         np.maximum.at(tallest, hit_point, buildings.tops[hit_building])
-    return Profile(s=s, route_alt=alt, tallest=tallest, waypoint_s=ws, waypoint_alt=route[:, 2].copy())
+    return Profile(s=s, route_alt=alt, tallest=tallest, waypoint_s=ws, waypoint_alt=route[:, 2].copy(), ground=under)
 
 
 def place_labels(route: FloatArray, near: float = 1.0) -> list[str | None]:

@@ -92,7 +92,7 @@ def sheet_figure(scene: Scene) -> Figure:
     )
     _top_view(top, scene)
     _table(table, scene)
-    _profile(prof, scene, altitude_profile(scene.route, scene.near_enu, scene.band_m))
+    _profile(prof, scene, altitude_profile(scene.route, scene.near_enu, scene.band_m, ground=scene.ground))
     origin = doc["frame"]["origin"]
     fig.text(
         0.005,
@@ -230,7 +230,11 @@ def _profile(ax: Axes, scene: Scene, prof: Profile) -> None:
     doc = scene.doc
     params = doc.get("params") or {}
     min_alt, max_alt = float(params.get("min_alt", 0.0)), float(params.get("max_alt", 120.0))
-    ax.fill_between(prof.s, 0, prof.tallest, color="#9a9a9a", alpha=0.8, lw=0, zorder=1)
+    floor = min(0.0, float(prof.ground.min())) - 2.0 if scene.ground is not None else 0.0
+    if scene.ground is not None:  # the DEM's ground along the route, buildings standing on it
+        ax.fill_between(prof.s, floor, prof.ground, color="#b08d57", alpha=0.6, lw=0, zorder=1,
+                        label="the ground (the plan's DEM)")  # fmt: skip
+    ax.fill_between(prof.s, prof.ground, prof.tallest, color="#9a9a9a", alpha=0.8, lw=0, zorder=1)
     (obstacles,) = ax.plot(
         prof.s,
         prof.tallest,
@@ -258,20 +262,26 @@ def _profile(ax: Axes, scene: Scene, prof: Profile) -> None:
     if (doc.get("mission") or {}).get("end", "land") not in ("none", "rtl-direct"):
         ends.append((prof.waypoint_s[-1], prof.waypoint_alt[-1]))
     for k, (s, z) in enumerate(ends):
-        ax.plot([s, s], [0, z], color=ROUTE, lw=1.2, ls="--", zorder=4, label="takeoff, landing" if k == 0 else None)
+        base = float(np.interp(s, prof.s, prof.ground))  # from and to the ground under it
+        ax.plot([s, s], [base, z], color=ROUTE, lw=1.2, ls="--", zorder=4, label="takeoff, landing" if k == 0 else None)
     if len(prof.waypoint_s) <= MAX_LABELS:
         for s, z, label in zip(prof.waypoint_s, prof.waypoint_alt, place_labels(scene.route), strict=True):
             if label is not None:
                 ax.annotate(label, (s, z), xytext=(0, 5), textcoords="offset points", ha="center", fontsize=6.5)
     top = max(float(prof.route_alt.max()), float(prof.tallest.max(initial=0.0)), min_alt) * 1.25 + 3.0
-    ax.axhline(min_alt, color=FENCE, lw=1, ls="--", zorder=3, label=f"min altitude {min_alt:g} m").set_gid(
-        "mp-profile-min-alt"
-    )
+    if scene.ground is None:
+        ax.axhline(min_alt, color=FENCE, lw=1, ls="--", zorder=3, label=f"min altitude {min_alt:g} m").set_gid(
+            "mp-profile-min-alt"
+        )
+    else:  # the limits are above the ground under the route
+        ax.plot(prof.s, prof.ground + min_alt, color=FENCE, lw=1, ls="--", zorder=3,
+                label=f"min altitude {min_alt:g} m above the ground", gid="mp-profile-min-alt")  # fmt: skip
     if max_alt <= top * 1.5:
         top = max(top, max_alt * 1.05)
-        ax.axhline(max_alt, color=FENCE, lw=1, ls="-.", zorder=3, label=f"max altitude {max_alt:g} m").set_gid(
-            "mp-profile-max-alt"
-        )
+        ceiling = prof.ground + max_alt if scene.ground is not None else np.full(len(prof.s), max_alt)
+        above = " above the ground" if scene.ground is not None else ""
+        ax.plot(prof.s, ceiling, color=FENCE, lw=1, ls="-.", zorder=3, gid="mp-profile-max-alt",
+                label=f"max altitude {max_alt:g} m{above}")  # fmt: skip
     else:
         ax.text(
             0.995,
@@ -309,7 +319,7 @@ def _profile(ax: Axes, scene: Scene, prof: Profile) -> None:
             ax.axvline(prof.waypoint_s[k], color=BACK, lw=1, ls="--", zorder=3, label="goal: the way back starts")
     length = max(float(prof.s[-1]), 1.0)
     ax.set_xlim(-0.01 * length, 1.01 * length)  # the takeoff and landing lines stay inside
-    ax.set_ylim(0, top)
+    ax.set_ylim(floor, top)
     ax.set_xlabel("distance along the route over the ground (m)", fontsize=8)
     ax.set_ylabel("altitude above home (m)", fontsize=8)
     ax.tick_params(labelsize=7)
