@@ -149,8 +149,8 @@ def test_bad_files_and_goals_say_why_and_mavproxy_keeps_running(tmp_path: Path) 
         "missionplan set max_range: max_range must be a number, not 'far'",
         "missionplan save",  # the .txt
     ]
-    for message in expected:
-        assert any(line.startswith(message) for line in mavproxy.lines), (message, text)
+    for message in expected:  # within a line: MAVProxy's own prints (its thread) can still share one
+        assert any(message in line for line in mavproxy.lines), (message, text)
     assert "Traceback" not in text
     doc = json.loads(ok.read_text())
     assert doc["algorithm"] == "rrtstar" and doc["params"]["seed"] == 3, "the later commands still work"

@@ -40,7 +40,9 @@ class MissionPlanModule(mp_module.MPModule):  # type: ignore[misc]
                          [VERBS, "city (FILENAME)", "save (FILENAME)", f"set <{names.replace(' ', '|')}>"])  # fmt: skip
 
     def _say(self, text: str) -> None:
-        print(text)
+        # one write with its newline: said from the worker's thread while MAVProxy prints from its
+        # own, print()'s separate write of the newline let another line run into ours
+        sys.stdout.write(text + "\n")
         sys.stdout.flush()  # MAVProxy's stdout may be a pipe (--non-interactive under a supervisor)
 
     def mavlink_packet(self, m: Any) -> None:
