@@ -36,7 +36,7 @@ import numpy.typing as npt
 import shapely
 
 from geo import Buildings
-from geo.clearance import building_index
+from geo.clearance import building_index, height_gap
 from geo.dem import terrain_clearance
 from geo.ground import GroundGrid
 
@@ -121,8 +121,12 @@ def corner_hulls(
     path: npt.ArrayLike, radius: float, stops: Sequence[int] = (), autopilot: str | None = None
 ) -> list[tuple[int, shapely.Geometry, float, float]]:
     """For each corner piece (``corner_pieces``): (index, horizontal hull, lowest z, highest z)."""
+    return _hulls(corner_pieces(path, radius, stops, autopilot))
+
+
+def _hulls(pieces: list[tuple[int, FloatArray]]) -> list[tuple[int, shapely.Geometry, float, float]]:
     return [(k, shapely.convex_hull(shapely.multipoints(p[:, :2])), float(p[:, 2].min()), float(p[:, 2].max()))
-            for k, p in corner_pieces(path, radius, stops, autopilot)]  # fmt: skip
+            for k, p in pieces]  # fmt: skip
 
 
 def _ground_clearance(pieces: list[tuple[int, FloatArray]], ground: GroundGrid, reach: float) -> dict[int, float]:
@@ -160,7 +164,7 @@ def corner_clearance(
     if ground is not None:
         for k, d in _ground_clearance(pieces, ground, reach).items():
             out[k] = d if d < reach - 0.25 else np.inf
-    hulls = corner_hulls(pts, radius, stops, autopilot)
+    hulls = _hulls(pieces)
     if not hulls or len(buildings) == 0:
         return out
     index = building_index(buildings)
@@ -170,7 +174,7 @@ def corner_clearance(
         return out
     zlo = np.array([z for _, _, z, _ in hulls])[h]
     zhi = np.array([z for _, _, _, z in hulls])[h]
-    dz = np.maximum.reduce([buildings.bottoms[b] - zhi, zlo - buildings.tops[b], np.zeros(len(b))])
+    dz = height_gap(zlo, zhi, buildings.bottoms[b], buildings.tops[b])
     d = np.hypot(shapely.distance(geoms[h], buildings.footprints[b]), dz)
     k = np.array([i for i, _, _, _ in hulls])[h]
     np.minimum.at(out, k, np.where(d < reach, d, np.inf))

@@ -69,17 +69,13 @@ def ground_at(terrain: Terrain | None, points: npt.ArrayLike) -> FloatArray:
     return terrain.ground.at(pts[:, 0], pts[:, 1])
 
 
-def route_samples(path: FloatArray, step: float = SAMPLE_M) -> tuple[FloatArray, npt.NDArray[np.int64]]:
-    """Points along the route no more than ``step`` apart, and the leg each lies on."""
-    pts, legs = [], []
-    for i in range(len(path) - 1):
-        n = max(1, math.ceil(float(np.linalg.norm(path[i + 1] - path[i])) / step))
-        t = np.linspace(0.0, 1.0, n + 1)[:, None]
-        pts.append(path[i] + t * (path[i + 1] - path[i]))
-        legs.append(np.full(n + 1, i))
-    if not pts:
-        return path.copy(), np.zeros(len(path), np.int64)
-    return np.vstack(pts), np.concatenate(legs)
+def _route_samples(path: FloatArray, step: float = SAMPLE_M) -> tuple[FloatArray, npt.NDArray[np.int64]]:
+    """Points along the route no more than ``step`` apart (``metrics.resampled``), and the leg each lies on."""
+    samples = resampled(path, step)
+    at = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(samples, axis=0), axis=1))])
+    legs = np.clip(np.searchsorted(at, along, side="right") - 1, 0, max(len(path) - 2, 0))
+    return samples, legs.astype(np.int64)
 
 
 def ground_clearance(path: npt.ArrayLike, terrain: Terrain | None, reach: float = 100.0) -> GroundClearance:
@@ -88,7 +84,7 @@ def ground_clearance(path: npt.ArrayLike, terrain: Terrain | None, reach: float 
     pts = np.atleast_2d(np.asarray(path, float))
     if terrain is None or len(pts) < 2:
         return GroundClearance(math.inf, -1)
-    samples, legs = route_samples(pts)
+    samples, legs = _route_samples(pts)
     raw = terrain_clearance(samples, terrain.ground, reach)
     worst = int(np.argmin(raw))
     if raw[worst] >= reach:
@@ -101,7 +97,7 @@ def agl_violations(path: npt.ArrayLike, terrain: Terrain | None, min_alt: float,
     pts = np.atleast_2d(np.asarray(path, float))
     if terrain is None or len(pts) < 2:
         return []
-    samples, _ = route_samples(pts)
+    samples = resampled(pts, SAMPLE_M)
     agl = samples[:, 2] - terrain.ground.at(samples[:, 0], samples[:, 1])
     found = []  # the route runs from the start's altitude to the goal's: all of it is airborne
     if (low := float(agl.min())) < min_alt - 1e-6:
