@@ -1,6 +1,6 @@
 """MAVLink mission items from planned waypoints, and the checks every item passes before it is sent.
 
-One portable list serves PX4, ArduPilot and spec-following vehicles (research notes §8):
+One portable list serves PX4, ArduPilot and spec-following vehicles (docs/autopilots.md, the mission protocol):
 NAV_TAKEOFF at home's lat/lon (PX4 flies a takeoff with lat/lon 0 towards 0°N 0°E), one
 NAV_WAYPOINT per waypoint in GLOBAL_RELATIVE_ALT_INT, and the end action (NAV_LAND at the
 goal, or RTL in frame 2, the only frame PX4 accepts for it). ArduPilot's seq 0 is home:

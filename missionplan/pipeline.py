@@ -52,7 +52,7 @@ FloatArray = npt.NDArray[np.float64]
 
 @dataclass(frozen=True)
 class PlanParams:
-    """Every knob of a plan, with the paper's values as defaults (DESIGN.md)."""
+    """Every knob of a plan, with the paper's values as defaults (docs: how it works)."""
 
     resolution: float | None = None  # metres; None: finest of 1, 2, 4, ... m within the voxel budget
     safety_distance: float = 1.0

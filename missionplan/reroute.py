@@ -3,7 +3,7 @@
 A 26-grid prices directions unevenly (a step along a diagonal costs its length, a heading in
 between costs up to 8 % more on the grid than in the air) and prices climbs at 45°, so the grid's
 cheapest path can pass a tall building on the side that is longer in the air: string-pulling and
-altitude moves then shorten it only within that corridor (issue 11: A* at city scale, Boston).
+altitude moves then shorten it only within that corridor (A* at city scale over Boston).
 
 Here the route is searched again over a coarse lattice of the horizontal plane, each node at a
 cruise level under a gentle ramp out of the start and into the goal, with edges in many headings

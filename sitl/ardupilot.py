@@ -46,7 +46,7 @@ command, param1 and x/y. Rally points are kept as sent.
 Not modelled: mission storage capacity (NO_SPACE), the packing of commands this planner never sends
 (they keep their params as float, frame 0), guided-mode items (current 2 and 3), partial
 writes, and the ``current`` flag of read-back items (always 0 here). NAV_TAKEOFF keeps the
-lat/lon it was sent, as the source does (the research notes saw 0,0 come back on Copter 4.7,
+lat/lon it was sent, as the source does (docs/autopilots.md: 0,0 was seen to come back on Copter 4.7,
 likely because 0,0 was sent).
 """
 

@@ -37,7 +37,7 @@ from sitl.wire import Item, mav, mavutil
 
 DIALECTS = ("ardupilot", "px4")
 VEHICLES = ("copter", "plane")  # ArduPilot's NAV_WAYPOINT storage differs; both fly as a multicopter here
-PX4_STORAGE_BUSY_S = 0.1  # seen on PX4 SIH right after storing a new mission (px4-readback-stall.md)
+PX4_STORAGE_BUSY_S = 0.1  # seen on PX4 SIH right after storing a new mission (docs/autopilots.md)
 
 
 class VehicleEmulator:

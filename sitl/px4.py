@@ -37,7 +37,7 @@ is kept as a ``mission_fence_point_s`` and read back in an absolute frame with o
 Busy after an upload: ``send_mission_item`` reads each item with a blocking ``readSync`` from
 dataman in the MAVLink receiver, so while storage is busy nothing the ground station sends is
 handled; it queues and is handled in order afterwards. Real PX4 SIH was seen busy about 100 ms
-after storing a new mission (px4-readback-stall.md): requests repeated in that time queue behind
+after storing a new mission (docs/autopilots.md, "The read-back stall"): requests repeated in that time queue behind
 the first, and once it is answered they are "unexpected", so the download ends in ERROR. Why
 storage is busy (most likely navigator reading the new mission) is not in this file; the 100 ms
 is the observed figure, ``storage_busy_s``.

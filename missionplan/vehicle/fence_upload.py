@@ -189,8 +189,8 @@ _RISKS = {
     "nothing": "the vehicle only reports a breach and flies on",
     "terminate": "the vehicle cuts its motors and falls where it is",
     "rtl": "on a breach the vehicle climbs to its return altitude and flies straight home, blind to the "
-    "buildings the route avoids (research notes §9: at ArduPilot's default 15 m a straight return passed "
-    "0.41 m from a building)",
+    "buildings the route avoids (on a real ArduCopter at its default 15 m, a straight return passed "
+    "0.41 m from a building: docs/autopilots.md)",
 }
 
 

@@ -24,7 +24,7 @@ commands keep a position) and ``libraries/GCS_MAVLink/MissionItemProtocol_Waypoi
 - DO_CHANGE_SPEED: speed type as a uint8, speed and throttle as floats (``Change_Speed_Command``
   in ``AP_Mission.h``), param4 dropped; NAV_RETURN_TO_LAUNCH keeps nothing.
 
-Observed on Copter SITL 4.7 (research notes §8): NAV_TAKEOFF may read back with lat/lon 0, so
+Observed on Copter SITL 4.7 (docs/autopilots.md): NAV_TAKEOFF may read back with lat/lon 0, so
 both are accepted for it.
 
 PX4 (PX4/PX4-Autopilot), ``src/modules/mavlink/mavlink_mission.cpp`` (``MavlinkMissionManager::

@@ -16,7 +16,7 @@ MAV_MISSION_ERROR to a resent item means the ACCEPTED was lost (ArduPilot answer
 an upload with ERROR, PX4 with "IGN MISSION_ITEM: No transfer"): the read-back decides.
 
 Download (``downloader.py``): we pull. Why a read-back right after an upload stalled on PX4
-(``px4-readback-stall.md``), from PX4/PX4-Autopilot ``src/modules/mavlink/mavlink_mission.cpp``:
+(docs/autopilots.md, "The read-back stall"), from PX4/PX4-Autopilot ``src/modules/mavlink/mavlink_mission.cpp``:
 
 - PX4 serves a download as a strict sequence. ``MavlinkMissionManager::handle_mission_request_both``
   in state SENDLIST accepts only ``seq == _transfer_seq`` (the next item; it then advances) or
