@@ -62,7 +62,7 @@ PX4_STARTUP = Path("init.d-posix") / "rcS"  # what PX4 runs, relative to its ROM
 SHIM_SOURCE = Path(__file__).with_name("loopback_bind.c")
 # how much faster than the wall clock the simulations run: stable on 2 busy cores
 ARDUPILOT_SPEEDUP = 5
-PX4_SPEED_FACTOR = 2
+PX4_SPEED_FACTOR = 5
 TAIL_LINES = 15
 
 

@@ -9,6 +9,7 @@ answered with the new PARAM_VALUE.
 from __future__ import annotations
 
 import math
+import struct
 from typing import Any
 
 from sitl import ardupilot, px4
@@ -24,6 +25,18 @@ DEFAULTS = {  # with each autopilot's fence parameters (AC_Fence, geofence_param
     "ardupilot": {**ARDUPILOT, **ardupilot.FENCE_PARAMETERS},
     "px4": {**PX4, **px4.FENCE_PARAMETERS},
 }
+
+
+# MAV_PARAM_TYPE of each parameter, from its declaration: ArduCopter's Parameters.h (AP_Int32
+# rtl_altitude), AC_WPNav.h (AP_Float), AC_Fence.h (AP_Int8 _enabled, _configured_fences, _action;
+# AP_Float _alt_max, _circle_radius, _margin); PX4's PARAM_DEFINE_INT32 / _FLOAT (geofence_params.c:
+# GF_ACTION is an integer). Every other parameter here is a float.
+INT8, INT32, REAL32 = mav.MAV_PARAM_TYPE_INT8, mav.MAV_PARAM_TYPE_INT32, mav.MAV_PARAM_TYPE_REAL32
+TYPES = {
+    "ardupilot": {"RTL_ALT": INT32, "FENCE_ENABLE": INT8, "FENCE_TYPE": INT8, "FENCE_ACTION": INT8},
+    "px4": {"GF_ACTION": INT32},
+}
+INT_LIMITS = {INT8: (-128, 127), INT32: (-(2**31), 2**31 - 1)}
 
 
 def _name(raw: Any) -> str:
@@ -75,13 +88,43 @@ class Parameters:
         for name in self.values:
             self._send(name)
 
+    def kind(self, name: str) -> int:
+        return int(TYPES[self.dialect].get(name, REAL32))
+
     def on_set(self, msg: Any, src: tuple[int, int], now: float) -> None:
+        """ArduPilot (``AP_Param::set_float``): the float is the value whatever type was sent;
+        an integer is truncated after adding 0.01 away from zero, then clamped to its type.
+        PX4 (``mavlink_parameters.cpp``): a PARAM_SET of another type than the parameter's is
+        ignored with no answer ("param types mismatch"); an integer's bytes are the float's."""
         name = _name(msg.param_id)
-        if name in self.values and math.isfinite(msg.param_value):
-            self.values[name] = float(msg.param_value)
-            self._send(name)
+        if name not in self.values:
+            return
+        kind = self.kind(name)
+        if self.dialect == "px4":
+            if int(msg.param_type) != kind:
+                return
+            value = float(_float_bits_as_int(msg.param_value)) if kind != REAL32 else float(msg.param_value)
+        else:
+            value = float(msg.param_value)
+            if not math.isfinite(value):
+                return
+            if kind != REAL32:
+                low, high = INT_LIMITS[kind]
+                value = float(min(max(math.trunc(value + math.copysign(0.01, value)), low), high))
+        self.values[name] = value
+        self._send(name)
 
     def _send(self, name: str) -> None:
         names = list(self.values)
-        self.radio.send(self.radio.mav.param_value_encode(name.encode(), self.values[name], mav.MAV_PARAM_TYPE_REAL32,
-                                                          len(names), names.index(name)))  # fmt: skip
+        kind = self.kind(name)
+        value = self.values[name]
+        wire = _int_as_float_bits(round(value)) if self.dialect == "px4" and kind != REAL32 else value
+        self.radio.send(self.radio.mav.param_value_encode(name.encode(), wire, kind, len(names), names.index(name)))
+
+
+def _float_bits_as_int(value: float) -> int:
+    return int(struct.unpack("<i", struct.pack("<f", value))[0])
+
+
+def _int_as_float_bits(value: int) -> float:
+    return float(struct.unpack("<f", struct.pack("<i", value))[0])

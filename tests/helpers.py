@@ -3,12 +3,16 @@ clearance oracle for checking planned paths."""
 
 from __future__ import annotations
 
+import functools
 import itertools
 import json
 import math
+import os
 import subprocess
 import sys
+import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -20,7 +24,7 @@ from geo import LocalFrame, load_city
 from geo.heights import HeightRules
 
 # GeoJSON builders; they live in conftest for now and are re-exported here so tests import them from one place
-from tests.conftest import collection, feature, square
+from tests.conftest import ROOT, collection, feature, square
 
 if TYPE_CHECKING:
     import missionplan
@@ -187,3 +191,85 @@ def clamped_bilinear(z: np.ndarray, x0: float, y0: float, step: float, x: np.nda
     tx, ty = fx - i, fy - j
     return (z[i, j] * (1 - tx) * (1 - ty) + z[i + 1, j] * tx * (1 - ty) + z[i, j + 1] * (1 - tx) * ty
             + z[i + 1, j + 1] * tx * ty)  # fmt: skip
+
+
+@functools.lru_cache(maxsize=16)
+def _aeqd(lat0: float, lon0: float) -> Any:
+    """lon/lat to metres east/north of (lat0, lon0): pyproj's azimuthal equidistant projection, built once."""
+    from pyproj import Transformer
+
+    return Transformer.from_crs("EPSG:4326", f"+proj=aeqd +lat_0={lat0} +lon_0={lon0} +ellps=WGS84", always_xy=True)
+
+
+def track_enu(samples: Any, lat0: float, lon0: float, alt: str = "rel") -> np.ndarray:  # type: ignore[type-arg]
+    """A flown track (``sitl.pilot.Sample``s) in metres east/north/up of (lat0, lon0), projected
+    with pyproj's own azimuthal equidistant projection (not the product's frame); ``alt`` picks
+    the height above home (``rel``) or above mean sea level (``amsl``)."""
+    aeqd = _aeqd(lat0, lon0)
+    lon = np.array([s.lon for s in samples])
+    lat = np.array([s.lat for s in samples])
+    e, n = aeqd.transform(lon, lat)
+    return np.column_stack([e, n, [getattr(s, alt) for s in samples]])
+
+
+def flown_clearance(
+    city: Path | str, samples: Any, lat0: float, lon0: float, rules: HeightRules | None = None
+) -> float:
+    """The smallest distance from the flown track, segment by segment between its samples, to
+    the original building solids: the file's polygons projected with pyproj around (lat0, lon0)."""
+    buildings = load_city(city, rules or HeightRules()).buildings
+    aeqd = _aeqd(lat0, lon0)
+    footprints = shapely.transform(buildings.footprints, lambda xy: np.column_stack(aeqd.transform(xy[:, 0], xy[:, 1])))
+    return sampled_clearance(track_enu(samples, lat0, lon0), footprints, buildings.bottoms, buildings.tops, 0.1)
+
+
+def stray(track: np.ndarray, route: np.ndarray) -> float:  # type: ignore[type-arg]
+    """How far the flown track strays from the planned legs: the largest 3-D distance from a
+    track point to the nearest point of the route polyline."""
+    a, b = route[:-1][None], route[1:][None]
+    p = track[:, None, :]
+    ab = b - a
+    t = np.clip(np.einsum("ijk,ijk->ij", p - a, ab) / np.maximum(np.einsum("ijk,ijk->ij", ab, ab), 1e-12), 0, 1)
+    nearest = a + t[..., None] * ab
+    return float(np.linalg.norm(p - nearest, axis=2).min(axis=1).max())
+
+
+MAVPROXY = Path(sys.executable).with_name("mavproxy.py")
+DEADLINE_S = 90.0  # for a whole unattended MAVProxy session; it takes a few seconds
+
+
+class Mavproxy:
+    """``mavproxy.py`` in its own process, its output collected line by line."""
+
+    def __init__(self, url: str, commands: list[str], cwd: Path, outputs: tuple[str, ...] = ()) -> None:
+        env = {**os.environ, "PYTHONUNBUFFERED": "1", "PYTHONPATH": str(ROOT)}
+        self.proc = subprocess.Popen(
+            [sys.executable, str(MAVPROXY), f"--master={url}", *(f"--out={o}" for o in outputs), "--non-interactive",
+             "--nowait", f"--state-basedir={cwd}", "--cmd", "; ".join(commands)],
+            cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
+        )  # fmt: skip
+        self.lines: list[str] = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self.lines.append(line.rstrip("\n"))
+
+    @property
+    def output(self) -> str:
+        return "\n".join(self.lines)
+
+    def wait_for(self, done: Callable[[], bool], timeout: float = DEADLINE_S) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and self.proc.poll() is None:
+            if done():
+                return True
+            time.sleep(0.1)
+        return done()
+
+    def stop(self) -> None:
+        self.proc.kill()
+        self.proc.wait(10)
+        self._reader.join(5)

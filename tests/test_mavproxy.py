@@ -8,12 +8,10 @@ expects) up to a deadline, then kills MAVProxy.
 from __future__ import annotations
 
 import json
-import os
 import re
 import subprocess
 import sys
 import threading
-import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import asdict
@@ -36,49 +34,11 @@ from missionplan.vehicle.verify import compare
 from missionplan.workflow import mission_for
 from sitl import VehicleEmulator
 from tests.conftest import EXAMPLE, ROOT, free_udp_port
+from tests.helpers import Mavproxy
 
 pytest.importorskip("MAVProxy", reason="MAVProxy is in the test extras: pip install -e '.[test]'")
-MAVPROXY = Path(sys.executable).with_name("mavproxy.py")
-DEADLINE_S = 90.0  # for a whole unattended session; it takes a few seconds
 START, GOAL = (47.3754249, 8.5395284), (47.3761984, 8.5410379)  # the example city's end points
 WP_LINE = re.compile(r"^(\d+) (\d+) (-?\d+\.\d+) (-?\d+\.\d+) (-?\d+\.\d+) p1=")
-
-
-class Mavproxy:
-    """``mavproxy.py`` in its own process, its output collected line by line."""
-
-    def __init__(self, url: str, commands: list[str], cwd: Path) -> None:
-        env = {**os.environ, "PYTHONUNBUFFERED": "1", "PYTHONPATH": str(ROOT)}
-        self.proc = subprocess.Popen(
-            [sys.executable, str(MAVPROXY), f"--master={url}", "--non-interactive", "--nowait",
-             f"--state-basedir={cwd}", "--cmd", "; ".join(commands)],
-            cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
-        )  # fmt: skip
-        self.lines: list[str] = []
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-
-    def _read(self) -> None:
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:
-            self.lines.append(line.rstrip("\n"))
-
-    @property
-    def output(self) -> str:
-        return "\n".join(self.lines)
-
-    def wait_for(self, done: Callable[[], bool], timeout: float = DEADLINE_S) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and self.proc.poll() is None:
-            if done():
-                return True
-            time.sleep(0.1)
-        return done()
-
-    def stop(self) -> None:
-        self.proc.kill()
-        self.proc.wait(10)
-        self._reader.join(5)
 
 
 @contextmanager

@@ -1,4 +1,11 @@
-"""Against real ArduPilot / PX4 SITL binaries, when the environment names one (else skipped, saying why).
+"""Against real ArduPilot and PX4 SITL builds: upload, read back, and fly.
+
+The builds are found as ``sitl.launch`` says (the environment, else ``/opt/missionplan-sitl``);
+where there is none, these tests skip and say why. Each flying test starts a fresh SITL at the
+plan's home, uploads through the product (the CLI, the scripting API or the MAVProxy module),
+then flies the mission with ``sitl.pilot`` (arm, AUTO, land or return). The oracle judges the
+whole flown track: GLOBAL_POSITION_INT at 20 Hz of sim time, projected with pyproj on its own,
+segment by segment against the original building polygons (``tests.helpers.flown_clearance``).
 
 The launcher's own behaviour (how it starts PX4, what its errors say) is tested here too, with a
 stand-in ``px4`` script laid out as a PX4 build is: those tests always run.
@@ -7,122 +14,482 @@ stand-in ``px4`` script laid out as a PX4 build is: those tests always run.
 from __future__ import annotations
 
 import json
+import math
 import stat
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
 
 import missionplan
 import missionplan.cli
-from missionplan.mission import build_mission
-from missionplan.vehicle.upload import open_session, upload_mission
+from geo import LocalFrame
+from missionplan.mission import ITEM_FIELDS
+from sitl import VehicleEmulator
+from sitl.gcs import free_udp_port
 from sitl.launch import (
-    ARDUPILOT_ENV,
     PX4_ENV,
     PX4_ROOTFS_ENV,
+    ROOT_ENV,
     RunningSitl,
     SitlError,
     binary_from_env,
+    find_build,
+    missing_build,
     start_ardupilot,
     start_px4,
 )
+from sitl.params import DEFAULTS as PARAMETER_DEFAULTS
+from sitl.pilot import Flight, Pilot
+from tests.helpers import Mavproxy, city_file, flown_clearance, stray, track_enu
 
-KINDS = [("ardupilot", ARDUPILOT_ENV), ("px4", PX4_ENV)]
-# the issue's matrix: eight uploads in a row to one vehicle, with mixed options
+KINDS = ["ardupilot", "px4"]
+HOME_AMSL = 400.0
+SAFETY = 1.0  # the plans' safety distance, which the flown track must keep
+BOSTON = ((42.361666, -71.0640138, 10.0), (42.3612796, -71.0656314, 20.0))
+# the issue's matrix: eight uploads in a row to one vehicle, with mixed options; the round trip
+# (--end home) is twice the example's 146 m route, so it is given the range it needs
 MATRIX = [
     [],
     ["--acceptance-radius", "2.5"],
     ["--end", "rtl-direct", "--force"],
     [],
     ["--speed", "9"],
-    ["--end", "home"],
+    ["--end", "home", "--max-range", "400"],
     ["--acceptance-radius", "2.5"],
     ["--backend", "mavsdk", "--speed", "8"],
 ]
 
 
-@pytest.fixture(params=KINDS, ids=[k for k, _ in KINDS])
-def real_sitl(request: pytest.FixtureRequest, example_city: Path) -> Iterator[RunningSitl]:
-    kind, env = request.param
-    binary = binary_from_env(kind)
+def _build(kind: str) -> str:
+    binary = find_build(kind)
     if binary is None:
-        pytest.skip(f"no {kind} SITL binary: set {env} to its path to run this test")
-    result = missionplan.plan(example_city)
-    home = (result.frame.lat0, result.frame.lon0, 400.0)
+        pytest.skip(missing_build(kind))
+    return binary
+
+
+@contextmanager
+def sitl_at(kind: str, lat: float, lon: float, **options: Any) -> Iterator[RunningSitl]:
+    binary = _build(kind)
     start = start_ardupilot if kind == "ardupilot" else start_px4
-    with start(binary, home) as sitl:
+    with start(binary, (lat, lon, HOME_AMSL), **options) as sitl:
         yield sitl
 
 
-def test_upload_and_verify_on_a_real_sitl(real_sitl: RunningSitl, example_city: Path) -> None:
-    result = missionplan.plan(example_city)
-    session = open_session(real_sitl.url, connect_timeout=30)
-    try:
-        report = upload_mission(session, build_mission(result.waypoints_lla), home_alt_amsl=400.0)
-    finally:
-        session.close()
-    assert report.verified, report.mismatches
-
-
-def test_eight_consecutive_uploads_with_mixed_options_all_verify(
-    real_sitl: RunningSitl, example_city: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    """The issue: every upload option holds on a real autopilot, upload after upload."""
-    outcomes = []
-    for n, options in enumerate(MATRIX, start=1):
-        argv = ["--geojson", str(example_city), "--upload", real_sitl.url, "--connect-timeout", "30", "--json", "-",
-                *options]  # fmt: skip
-        code = missionplan.cli.main(argv)
-        out, err = capsys.readouterr()
-        doc = json.loads(out) if out.strip().startswith("{") else {}
-        verified = bool(doc.get("upload", {}).get("verified"))
-        outcomes.append((n, " ".join(options) or "plain", code, verified, err.strip()[-400:]))
-    failed = [o for o in outcomes if o[2] != 0 or not o[3]]
-    assert not failed, "\n".join(f"upload {n} ({opts}): exit {code}, verified {v}: {err}" for n, opts, code, v, err
-                                 in failed)  # fmt: skip
-
-
-def test_corridor_fence_round_trip_on_a_real_sitl(
-    real_sitl: RunningSitl, example_city: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    """The plugin issue: the corridor fence uploads and reads back equal on the real autopilot."""
-    argv = ["--geojson", str(example_city), "--upload", real_sitl.url, "--connect-timeout", "30", "--json", "-",
-            "--fence", "corridor"]  # fmt: skip
-    code = missionplan.cli.main(argv)
+def cli(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, dict[str, Any], str]:
+    """``missionplan ARGV --json -`` in this process: the exit code, the document and stderr."""
+    code = missionplan.cli.main([*argv, "--json", "-"])
     out, err = capsys.readouterr()
-    doc = json.loads(out)
-    assert code == 0, err[-400:]
-    assert doc["upload"]["verified"] and doc["fence_upload"]["verified"], doc.get("fence_upload")
-    assert doc["fence_upload"]["items_sent"] == len(doc["fence"]["polygon"])
+    return code, (json.loads(out) if out.strip().startswith("{") else {}), err
 
 
-def test_a_hilly_plan_uploads_in_both_altitude_frames_on_a_real_sitl(
-    real_sitl: RunningSitl, example_city: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+def upload(sitl: RunningSitl | _At, argv: list[str], capsys: pytest.CaptureFixture[str]) -> dict[str, Any]:
+    code, doc, err = cli([*argv, "--upload", sitl.url, "--connect-timeout", "30"], capsys)
+    assert code == 0 and doc["upload"]["verified"], err[-600:]
+    return doc
+
+
+def route_enu(doc: dict[str, Any]) -> np.ndarray:  # type: ignore[type-arg]
+    """The planned legs, with the vertical take-off from home's ground and the landing at the goal."""
+    legs = [[w["e"], w["n"], w["u"]] for w in doc["waypoints"]]
+    return np.array([[*legs[0][:2], 0.0], *legs, [*legs[-1][:2], 0.0]])
+
+
+def judge(city: Path | str, doc: dict[str, Any], flight: Flight, kind: str, what: str) -> dict[str, float]:
+    """The flown track's clearance and stray; asserts the safety distance, prints the figures."""
+    origin = doc["frame"]["origin"]
+    assert flight.rate_hz() >= 10.0, f"positions at {flight.rate_hz():.1f} Hz of sim time"
+    clearance = flown_clearance(city, flight.track, origin["lat"], origin["lon"])
+    airborne = [s for s in flight.track if s.rel > 1.0]
+    off = stray(track_enu(airborne, origin["lat"], origin["lon"]), route_enu(doc))
+    print(
+        f"[real-sitl] {kind} {what}: flown clearance {clearance:.2f} m, stray {off:.2f} m, "
+        f"{len(flight.track)} samples at {flight.rate_hz():.0f} Hz over {flight.duration:.0f} s"
+    )
+    assert clearance >= SAFETY, f"{kind} flew {clearance:.2f} m from a building"
+    return {"clearance": clearance, "stray": off}
+
+
+def landed_at(flight: Flight, doc: dict[str, Any], where: str = "goal", within: float = 3.0) -> None:
+    origin = doc["frame"]["origin"]
+    end = track_enu(flight.track[-1:], origin["lat"], origin["lon"])[0]
+    target = doc["waypoints"][-1] if where == "goal" else {"e": 0.0, "n": 0.0}
+    gap = math.hypot(end[0] - target["e"], end[1] - target["n"])
+    assert gap <= within and flight.track[-1].rel < 1.0, f"ended {gap:.1f} m from the {where}, {end[2]:.1f} m up"
+
+
+# ---- flying ----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_a_planned_mission_over_boston_flies_to_the_goal_clear_of_the_buildings(
+    kind: str, boston: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """The terrain issue: a plan over a DEM (a 10 % slope through the SITL's 400 m home) uploads
-    and reads back in the relative and the amsl frame; amsl altitudes follow the vehicle's home."""
-    import numpy as np
+    (s, g) = BOSTON
+    with sitl_at(kind, s[0], s[1]) as sitl:
+        doc = upload(
+            sitl, ["--geojson", str(boston), "--start", ",".join(map(str, s)), "--goal", ",".join(map(str, g))], capsys
+        )
+        with Pilot(sitl.url, kind) as pilot:
+            flight = pilot.fly_mission()
+    judge(boston, doc, flight, kind, "Boston mission")
+    landed_at(flight, doc)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_eight_consecutive_uploads_with_mixed_options_all_verify(
+    kind: str, example_city: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Every upload option holds on a real autopilot, upload after upload."""
+    frame = missionplan.plan(example_city).frame
+    outcomes = []
+    with sitl_at(kind, frame.lat0, frame.lon0) as sitl:
+        for n, options in enumerate(MATRIX, start=1):
+            code, doc, err = cli(
+                ["--geojson", str(example_city), "--upload", sitl.url, "--connect-timeout", "30", *options], capsys
+            )
+            verified = bool(doc.get("upload", {}).get("verified"))
+            outcomes.append((n, " ".join(options) or "plain", code, verified, err.strip()[-400:]))
+    failed = [o for o in outcomes if o[2] != 0 or not o[3]]
+    assert not failed, "\n".join(
+        f"upload {n} ({opts}): exit {code}, verified {v}: {err}" for n, opts, code, v, err in failed
+    )
+
+
+WALL_FRAME = LocalFrame(47.37, 8.54)
+
+
+def _wall_city() -> dict[str, Any]:
+    """A 150 m block north-west of home: the route turns 90° round its corner (tests/test_corner_stops.py's CORNER)."""
+    lon, lat = WALL_FRAME.en_to_lonlat([-50.0, 40.0, 40.0, -50.0, -50.0], [5.0, 5.0, 60.0, 60.0, 5.0])
+    block = {"type": "Polygon", "coordinates": [[[float(a), float(b)] for a, b in zip(lon, lat, strict=True)]]}
+    features = [{"type": "Feature", "geometry": block, "properties": {"height": 150.0}}]
+    for role, (x, y) in (("start", (0.0, 0.0)), ("goal", (44.0, 45.0))):
+        plon, plat = WALL_FRAME.en_to_lonlat(x, y)
+        features.append(
+            {
+                "type": "Feature",
+                "geometry": {"type": "Point", "coordinates": [float(plon), float(plat)]},
+                "properties": {"role": role, "alt": 10},
+            }
+        )
+    return {"type": "FeatureCollection", "features": features}
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_a_90_degree_corner_past_a_wall_at_radius_10_and_12_mps_is_flown_clear(
+    kind: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    city = city_file(tmp_path, _wall_city())
+    options = ["--acceptance-radius", "10", "--speed", "12"]
+    if kind == "ardupilot":
+        options.append("--set-wp-radius")  # ArduCopter flies WPNAV_RADIUS, never the item's radius
+    with sitl_at(kind, WALL_FRAME.lat0, WALL_FRAME.lon0) as sitl:
+        doc = upload(sitl, ["--geojson", city, "--resolution", "0.5", *options], capsys)
+        with Pilot(sitl.url, kind) as pilot:
+            flight = pilot.fly_mission()
+    figures = judge(city, doc, flight, kind, "90° corner, radius 10 m, 12 m/s")
+    print(f"[real-sitl] {kind} corner stops: {doc.get('corners')}; stray {figures['stray']:.2f} m")
+    landed_at(flight, doc)
+
+
+def _example_frame(example_city: Path) -> LocalFrame:
+    frame = missionplan.plan(example_city).frame
+    return LocalFrame(frame.lat0, frame.lon0)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_the_corridor_fence_is_flown_without_a_breach_and_a_push_outside_meets_the_breach_action(
+    kind: str, example_city: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    frame = _example_frame(example_city)
+    with sitl_at(kind, frame.lat0, frame.lon0) as sitl:
+        doc = upload(sitl, ["--geojson", str(example_city), "--fence", "corridor", "--fence-enable"], capsys)
+        assert doc["fence_upload"]["verified"], doc["fence_upload"]
+        with Pilot(sitl.url, kind) as pilot:
+            flight = pilot.fly_mission()
+            assert flight.fence_breaches == 0 and not breach_texts(flight), (flight.fence_breaches, flight.texts)
+            assert "BRAKE" not in flight.modes, flight.modes  # ArduCopter's breach action: none was taken
+            judge(example_city, doc, flight, kind, "mission inside the corridor fence")
+            landed_at(flight, doc)
+            # now a push outside: take off again at the goal and steer 60 m away from the corridor
+            t0 = flight.track[-1].t
+            pilot.take_off(10.0)
+            lat, lon = _away_from_route(doc, 60.0)
+            modes_before = len(flight.modes)
+            pushing = ("GUIDED", "OFFBOARD")
+            pilot.push_towards(
+                lat, lon, until=lambda: len(flight.modes) > modes_before + 1 and pilot.mode not in pushing, timeout=60.0
+            )
+            pilot.pump(3.0)
+    action = flight.modes[modes_before:]
+    print(
+        f"[real-sitl] {kind} fence push: modes after the push {action}, breaches {flight.fence_breaches}, "
+        f"texts {breach_texts(flight)}"
+    )
+    assert [s for s in flight.track if s.t > t0], "it flew after the push"
+    # the breach action each upload chose (fence_parameters): ArduCopter brakes, PX4 holds
+    expected = "BRAKE" if kind == "ardupilot" else "LOITER"
+    assert action[-1] == expected, action
+    if kind == "ardupilot":
+        assert flight.fence_breaches >= 1, "FENCE_STATUS counted the breach"
+    else:
+        assert breach_texts(flight), "PX4 said so (STATUSTEXT)"
+
+
+def breach_texts(flight: Flight) -> list[str]:
+    return [t for t in flight.texts if "fence" in t.lower() and "import" not in t.lower()]
+
+
+def _away_from_route(doc: dict[str, Any], distance: float) -> tuple[float, float]:
+    """A point ``distance`` metres to the side of the route's last leg, beyond its end."""
+    route = route_enu(doc)
+    d = route[-1, :2] - route[-2, :2]
+    d /= np.linalg.norm(d)
+    side = np.array([-d[1], d[0]])
+    e, n = route[-1, :2] + side * distance
+    origin = doc["frame"]["origin"]
+    lat, lon, _ = LocalFrame(origin["lat"], origin["lon"]).to_lla(np.array([[e, n, 10.0]]))[0]
+    return float(lat), float(lon)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_a_failsafe_rtl_at_the_plans_worst_point_flies_home_clear_after_set_rtl_alt(
+    kind: str, example_city: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    frame = _example_frame(example_city)
+    with sitl_at(kind, frame.lat0, frame.lon0) as sitl:
+        doc = upload(sitl, ["--geojson", str(example_city), "--set-rtl-alt"], capsys)
+        rtl = doc["failsafe_rtl"]
+        assert rtl["safe"], rtl
+        worst = np.array(rtl["worst_point_enu"])
+        with Pilot(sitl.url, kind) as pilot:
+            pilot.arm()
+            pilot.start_mission()
+            origin = doc["frame"]["origin"]
+
+            def near_worst() -> bool:
+                tail = pilot.flight.track[-1:]
+                return (
+                    bool(tail)
+                    and float(np.linalg.norm(track_enu(tail, origin["lat"], origin["lon"])[0, :2] - worst[:2])) < 4.0
+                )
+
+            pilot.wait_for(near_worst, 120.0, "near the plan's worst point for an RTL")
+            t0 = pilot.flight.track[-1].t
+            pilot.return_to_launch()
+            pilot.wait_until_disarmed(240.0)
+            flight = pilot.flight
+    home_leg = Flight(track=[s for s in flight.track if s.t >= t0])
+    clearance = flown_clearance(example_city, home_leg.track, origin["lat"], origin["lon"])
+    climb = max(s.rel for s in home_leg.track)
+    print(
+        f"[real-sitl] {kind} failsafe RTL from the worst point {worst.round(1).tolist()} at "
+        f"{rtl['return_alt_m']} m: flown clearance {clearance:.2f} m, highest {climb:.1f} m"
+    )
+    assert clearance >= SAFETY, f"{kind} RTL flew {clearance:.2f} m from a building"
+    landed_at(home_leg, doc, "home")
+
+
+def _slope_dem(frame: LocalFrame, path: Path) -> Path:
+    """A 10 % slope up to the east through the SITL's home at 400 m, in UTM 32N (1 km square, 10 m posts)."""
     import rasterio
     from pyproj import Transformer
     from rasterio.transform import from_origin
 
-    frame = missionplan.plan(example_city).frame
     x0, y0 = Transformer.from_crs("EPSG:4326", "EPSG:32632", always_xy=True).transform(frame.lon0, frame.lat0)
     cols, _ = np.meshgrid(np.arange(100), np.arange(100))
-    z = (400.0 + 0.1 * ((x0 - 500 + (cols + 0.5) * 10) - x0)).astype(np.float32)
-    dem = tmp_path / "slope.tif"
-    with rasterio.open(dem, "w", driver="GTiff", width=100, height=100, count=1, dtype="float32", crs="EPSG:32632",
-                       transform=from_origin(x0 - 500, y0 + 500, 10, 10)) as out:  # fmt: skip
+    z = (HOME_AMSL + 0.1 * ((x0 - 500 + (cols + 0.5) * 10) - x0)).astype(np.float32)
+    with rasterio.open(
+        path,
+        "w",
+        driver="GTiff",
+        width=100,
+        height=100,
+        count=1,
+        dtype="float32",
+        crs="EPSG:32632",
+        transform=from_origin(x0 - 500, y0 + 500, 10, 10),
+    ) as out:
         out.write(z, 1)
-    for frame_option in ("relative", "amsl"):
-        argv = ["--geojson", str(example_city), "--dem", str(dem), "--alt-frame", frame_option, "--upload",
-                real_sitl.url, "--connect-timeout", "30", "--json", "-"]  # fmt: skip
-        code = missionplan.cli.main(argv)
-        out, err = capsys.readouterr()
-        doc = json.loads(out)
-        assert code == 0 and doc["upload"]["verified"], err[-400:]
+    return path
+
+
+@pytest.mark.parametrize("alt_frame", ["relative", "amsl"])
+@pytest.mark.parametrize("kind", KINDS)
+def test_a_hilly_plan_flies_at_the_planned_altitudes_in_both_frames(
+    kind: str, alt_frame: str, example_city: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The terrain issue: over a DEM, the altitudes the vehicle reports as it passes each
+    waypoint are within 1 m of the plan's (above mean sea level), whichever frame carried them."""
+    frame = _example_frame(example_city)
+    dem = _slope_dem(frame, tmp_path / "slope.tif")
+    with sitl_at(kind, frame.lat0, frame.lon0) as sitl:
+        doc = upload(sitl, ["--geojson", str(example_city), "--dem", str(dem), "--alt-frame", alt_frame], capsys)
         assert doc["frame"]["ground"].startswith("ground from")
+        with Pilot(sitl.url, kind) as pilot:
+            flight = pilot.fly_mission()
+    origin = doc["frame"]["origin"]
+    track = track_enu(flight.track, origin["lat"], origin["lon"], alt="amsl")
+    gaps = []
+    for w in doc["waypoints"][1:-1]:  # the take-off point and the landing are flown by other rules
+        nearest = track[np.argmin(np.linalg.norm(track[:, :2] - [w["e"], w["n"]], axis=1))]
+        gaps.append(abs(nearest[2] - w["amsl"]))
+    print(f"[real-sitl] {kind} DEM plan, {alt_frame}: altitude gaps at the waypoints {[round(g, 2) for g in gaps]} m")
+    assert max(gaps) <= 1.0, gaps
+    judge(example_city, doc, flight, kind, f"DEM plan ({alt_frame})")
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_connect_reads_home_plans_from_it_uploads_and_downloads(kind: str, example_city: Path) -> None:
+    frame = _example_frame(example_city)
+    with sitl_at(kind, frame.lat0, frame.lon0) as sitl, missionplan.connect(sitl.url, connect_timeout=30) as vehicle:
+        home = vehicle.home
+        e, n, _ = frame.to_enu(np.array([[home.lat, home.lon, 0.0]]))[0]
+        assert math.hypot(e, n) < 2.0, f"home {e:.2f} m east, {n:.2f} m north of where the SITL started (GPS noise)"
+        assert vehicle.autopilot == kind
+        result = missionplan.plan(example_city, home)
+        report = vehicle.upload(result)
+        held = vehicle.download()
+    assert report.verified, report.mismatches
+    assert len(held) == report.items_sent, "the download gives back every item sent"
+    goal = result.waypoints_lla[-1]
+    assert held[-1].command == 21 and abs(held[-1].x / 1e7 - goal[0]) < 1e-6 and abs(held[-1].y / 1e7 - goal[1]) < 1e-6
+
+
+def test_the_mavproxy_module_plans_uploads_and_the_mission_flies_on_real_ardupilot(
+    example_city: Path, tmp_path: Path
+) -> None:
+    """``module load missionplan`` in a real MAVProxy on real ArduCopter; the pilot flies through MAVProxy's output."""
+    pytest.importorskip("MAVProxy", reason="MAVProxy is in the test extras: pip install -e '.[test]'")
+    frame = _example_frame(example_city)
+    goal = (47.3761984, 8.5410379)  # the example city's goal
+    out = tmp_path / "out.json"
+    port = free_udp_port()
+    commands = [
+        "module load missionplan",
+        f"missionplan city {example_city}",
+        f"missionplan goal {goal[0]} {goal[1]} 12",
+        "missionplan plan",
+        "missionplan upload",
+        f"missionplan save {out}",
+    ]
+    with sitl_at("ardupilot", frame.lat0, frame.lon0) as sitl:
+        mavproxy = Mavproxy(sitl.url, commands, tmp_path, outputs=(f"udp:127.0.0.1:{port}",))
+        try:
+            saved = mavproxy.wait_for(out.exists)
+            assert saved and "Traceback" not in mavproxy.output, mavproxy.output[-2000:]
+            doc = json.loads(out.read_text())
+            assert doc["upload"]["verified"] and doc["upload"]["backend"] == "mavproxy"
+            with Pilot(f"udpin:127.0.0.1:{port}", "ardupilot") as pilot:
+                flight = pilot.fly_mission()
+        finally:
+            mavproxy.stop()
+    judge(example_city, doc, flight, "ardupilot", "MAVProxy module's mission")
+    landed_at(flight, doc)
+
+
+# ---- the emulator against the real autopilot ---------------------------------------------
+
+# (plan overrides, upload options): the same plan goes to both vehicles, whatever home their GPS reports
+DIFFERENTIAL_CASES: list[tuple[dict[str, Any], dict[str, Any]]] = [
+    ({}, {}),
+    ({}, {"acceptance_radius": 2.5, "speed": 9.0}),
+    ({}, {"end": "rtl-direct", "force": True}),
+    ({"return_home": True, "max_range": 400.0}, {"alt_frame": "amsl", "end": "home"}),
+]
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_the_emulator_stores_and_reports_what_the_real_autopilot_does(kind: str, example_city: Path) -> None:
+    """The same uploads to the real autopilot and to the emulator read back item for item the
+    same, and every parameter the emulator models reads the same on both."""
+    frame = _example_frame(example_city)
+    port = free_udp_port()
+    disagreements = []
+    with (
+        sitl_at(kind, frame.lat0, frame.lon0) as sitl,
+        VehicleEmulator(f"udpout:127.0.0.1:{port}", kind, (frame.lat0, frame.lon0, HOME_AMSL)),
+    ):
+        emulator_url = f"udpin:127.0.0.1:{port}"
+        for overrides, options in DIFFERENTIAL_CASES:
+            result = missionplan.plan(example_city, **overrides)
+            case = f"{overrides or ''}{options or 'plain'}"
+            held, home_amsl = {}, {}
+            for name, url in (("real", sitl.url), ("emulator", emulator_url)):
+                with missionplan.connect(url, connect_timeout=30) as vehicle:
+                    assert vehicle.upload(result, **options).verified
+                    held[name] = vehicle.download()
+                    home_amsl[name] = vehicle.home.alt_amsl
+            real, emulated = held["real"], held["emulator"]
+            if len(real) != len(emulated):
+                disagreements.append(f"{case}: {len(real)} items held, the emulator {len(emulated)}")
+            for a, b in zip(real, emulated, strict=False):
+                if kind == "ardupilot" and a.seq == 0:
+                    continue  # each vehicle's own home, where its GPS put it
+                for f in ITEM_FIELDS:
+                    x, y = getattr(a, f), getattr(b, f)
+                    if f == "z" and a.frame == b.frame == 5:  # amsl altitudes follow each vehicle's home
+                        x, y = round(x - home_amsl["real"], 2), round(y - home_amsl["emulator"], 2)
+                    if not (x == y or (isinstance(x, float) and math.isnan(x) and math.isnan(y))):
+                        disagreements.append(f"{case}: item {a.seq} {f}: real {x!r}, emulator {y!r}")
+        with Pilot(sitl.url, kind) as real_pilot, Pilot(emulator_url, kind) as emulated_pilot:
+            for name in PARAMETER_DEFAULTS[kind]:
+                real_value, emulated_value = real_pilot.param(name), emulated_pilot.param(name)
+                if not math.isclose(real_value, emulated_value, rel_tol=1e-6, abs_tol=1e-6):
+                    disagreements.append(f"parameter {name}: real {real_value:g}, emulator {emulated_value:g}")
+                real_type, emulated_type = real_pilot.param_types[name], emulated_pilot.param_types[name]
+                if real_type != emulated_type:
+                    disagreements.append(f"parameter {name}: type {real_type} real, {emulated_type} emulator")
+    print(
+        f"[real-sitl] {kind} emulator vs real: {len(DIFFERENTIAL_CASES)} uploads, {len(PARAMETER_DEFAULTS[kind])} "
+        "parameters, "
+        f"{len(disagreements)} disagreements"
+    )
+    assert not disagreements, "\n".join(disagreements)
+
+
+CORNER_TOLERANCE_M = 1.5  # how far the emulator's stray from the legs may be from the real autopilot's
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_the_emulator_cuts_the_corner_as_the_real_autopilot_does(
+    kind: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The 90° corner at radius 10 m and 12 m/s, flown by both: the largest stray from the planned
+    legs agrees within ``CORNER_TOLERANCE_M``."""
+    city = city_file(tmp_path, _wall_city())
+    argv = ["--geojson", city, "--resolution", "0.5", "--acceptance-radius", "10", "--speed", "12"]
+    if kind == "ardupilot":
+        argv.append("--set-wp-radius")
+    home = (WALL_FRAME.lat0, WALL_FRAME.lon0, HOME_AMSL)
+    with sitl_at(kind, *home[:2]) as sitl:
+        doc = upload(sitl, argv, capsys)
+        with Pilot(sitl.url, kind) as pilot:
+            flight = pilot.fly_mission()
+    origin = doc["frame"]["origin"]
+    real = stray(track_enu([s for s in flight.track if s.rel > 1.0], origin["lat"], origin["lon"]), route_enu(doc))
+    port = free_udp_port()
+    with VehicleEmulator(f"udpout:127.0.0.1:{port}", kind, home, speedup=10.0) as emulator:
+        upload(_At(f"udpin:127.0.0.1:{port}"), argv, capsys)
+        with Pilot(f"udpin:127.0.0.1:{port}", kind) as pilot:
+            pilot.start_mission()
+            pilot.wait_for(lambda: emulator.flight.active, 10.0, "the emulator's flight")
+            pilot.wait_for(lambda: not emulator.flight.active, 120.0, "the emulator's landing")
+        track = np.array([(e, n, u) for _, e, n, u in emulator.track])
+    emulated = stray(track[track[:, 2] > 1.0], route_enu(doc))
+    print(f"[real-sitl] {kind} corner at radius 10 m, 12 m/s: stray {real:.2f} m real, {emulated:.2f} m emulated")
+    assert abs(real - emulated) <= CORNER_TOLERANCE_M, (real, emulated)
+
+
+class _At:
+    """Where ``upload`` sends: anything with a url."""
+
+    def __init__(self, url: str) -> None:
+        self.url = url
 
 
 # ---- the launcher, with a stand-in binary ------------------------------------------------
@@ -136,6 +503,7 @@ if [ ! -f "$last/init.d-posix/rcS" ]; then
     exit 255
 fi
 echo "INFO  [px4] args: $*"
+echo "INFO  [px4] preloaded: $LD_PRELOAD"
 echo "ERROR [px4] no simulator in this test"
 exit 3
 """
@@ -167,6 +535,7 @@ def test_px4_is_given_its_romfs_directory_and_errors_say_what_ran_and_what_it_pr
     assert f"-d {romfs}" in message and str(binary) in message, "the error says what was run"
     assert message.rstrip().endswith("no simulator in this test"), "and ends with what it printed"
     assert f"args: -i 0 -d {romfs}" in message
+    assert "missionplan-loopback-" in message, "it runs with the loopback shim preloaded"
 
 
 def test_px4_romfs_missing_is_said_before_starting(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -189,10 +558,16 @@ def test_the_old_argument_gets_px4s_complaint_into_the_error(tmp_path: Path, mon
     assert "Error opening startup file, does not exist: etc/init.d-posix/rcS" in str(failure.value)
 
 
-def test_binary_from_env_names_only_existing_files(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_builds_are_found_by_the_environment_else_at_the_conventional_root(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     monkeypatch.setenv(PX4_ENV, str(tmp_path / "missing"))
-    assert binary_from_env("px4") is None
+    monkeypatch.setenv(ROOT_ENV, str(tmp_path / "root"))
+    assert binary_from_env("px4") is None and find_build("px4") is None
+    assert str(tmp_path / "root" / "px4/build/px4_sitl_default/bin/px4") in missing_build("px4")
+    conventional = px4_build(tmp_path / "root" / "px4")
+    assert find_build("px4") == str(conventional), "the conventional root, when the environment names nothing real"
     real = tmp_path / "px4"
     real.write_text("")
     monkeypatch.setenv(PX4_ENV, str(real))
-    assert binary_from_env("px4") == str(real)
+    assert binary_from_env("px4") == str(real) and find_build("px4") == str(real), "the environment comes first"

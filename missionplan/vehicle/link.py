@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import struct
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -159,25 +160,65 @@ class Link:
 
     def read_param(self, name: str, timeout: float = 3.0) -> float | None:
         """A parameter's value (PARAM_REQUEST_READ), or None when the vehicle does not answer."""
+        held = self._read_param(name, timeout)
+        return None if held is None else held[0]
+
+    def _read_param(self, name: str, timeout: float) -> tuple[float, int] | None:
+        """The value and MAV_PARAM_TYPE of a parameter, decoded as the autopilot encodes it."""
         ts, tc = self.target
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             self.mav.param_request_read_send(ts, tc, name.encode(), -1)
             msg = self.recv(["PARAM_VALUE"], min(0.5, max(0.0, deadline - time.monotonic())))
             if msg is not None and _param_name(msg) == name:
-                return float(msg.param_value)
+                return self._decode(msg), int(msg.param_type)
         return None
 
     def set_param(self, name: str, value: float, timeout: float = 3.0) -> float:
-        """Set a parameter (PARAM_SET) and return the value the vehicle reads back."""
+        """Set a parameter (PARAM_SET) and return the value the vehicle reads back.
+
+        The parameter is read first for its type: PX4 ignores a PARAM_SET of another type than
+        the parameter's, and takes an integer's bytes, not its value (docs/autopilots.md)."""
         ts, tc = self.target
         deadline = time.monotonic() + timeout
+        held = self._read_param(name, min(timeout / 2, 1.5))
+        kind = held[1] if held is not None else mavlink.MAV_PARAM_TYPE_REAL32
+        wire = _encode_param(value, kind, self._bytewise)
         while time.monotonic() < deadline:
-            self.mav.param_set_send(ts, tc, name.encode(), float(value), mavlink.MAV_PARAM_TYPE_REAL32)
+            self.mav.param_set_send(ts, tc, name.encode(), wire, kind)
             msg = self.recv(["PARAM_VALUE"], min(0.5, max(0.0, deadline - time.monotonic())))
             if msg is not None and _param_name(msg) == name:
-                return float(msg.param_value)
+                return self._decode(msg)
         raise LinkError(f"the vehicle did not confirm {name} = {value:g} within {timeout:g} s")
+
+    @property
+    def _bytewise(self) -> bool:
+        return autopilots.param_bytewise(self.vehicle.autopilot if self.vehicle is not None else None)
+
+    def _decode(self, msg: Any) -> float:
+        return _decode_param(float(msg.param_value), int(msg.param_type), self._bytewise)
+
+
+# MAV_PARAM_TYPE of the integers, and their struct codes
+_INT_TYPES = {1: "B", 2: "b", 3: "H", 4: "h", 5: "I", 6: "i"}
+
+
+def _decode_param(value: float, kind: int, bytewise: bool) -> float:
+    """PARAM_VALUE's float as the parameter's value: an integer's bytes when ``bytewise``."""
+    code = _INT_TYPES.get(kind)
+    if not bytewise or code is None:
+        return value
+    raw = struct.pack("<f", value)
+    return float(struct.unpack_from("<" + code, raw)[0])
+
+
+def _encode_param(value: float, kind: int, bytewise: bool) -> float:
+    """PARAM_SET's float for a value: an integer's bytes, zero-padded, when ``bytewise``."""
+    code = _INT_TYPES.get(kind)
+    if not bytewise or code is None:
+        return float(value)
+    raw = struct.pack("<" + code, round(value)).ljust(4, b"\x00")
+    return float(struct.unpack("<f", raw)[0])
 
 
 def _param_name(msg: Any) -> str:

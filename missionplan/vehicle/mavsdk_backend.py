@@ -142,19 +142,34 @@ class MavsdkSession:
         from mavsdk.plugins.param import ParamError
 
         try:
-            return float(self._params().get_param_float(name))
+            return self._get_param(name)[0]
         except ParamError:
             return None
 
     def set_param(self, name: str, value: float) -> float:
-        """PARAM_SET through MAVSDK's param plugin, then read back."""
+        """PARAM_SET through MAVSDK's param plugin, then read back. The parameter is read first: an
+        integer must be set as one (PX4 ignores a PARAM_SET of another type: docs/autopilots.md)."""
         from mavsdk.plugins.param import ParamError
 
         try:
-            self._params().set_param_float(name, float(value))
-            return float(self._params().get_param_float(name))
+            if self._get_param(name)[1]:
+                self._params().set_param_int(name, round(value))
+            else:
+                self._params().set_param_float(name, float(value))
+            return self._get_param(name)[0]
         except ParamError as exc:
             raise LinkError(f"the vehicle did not confirm {name} = {value:g} (MAVSDK: {exc})") from None
+
+    def _get_param(self, name: str) -> tuple[float, bool]:
+        """A parameter's value, and whether it is an integer (MAVSDK answers WRONG_TYPE for the other type)."""
+        from mavsdk.plugins.param import ParamError
+
+        try:
+            return float(self._params().get_param_float(name)), False
+        except ParamError as exc:
+            if exc.result.name not in ("WRONG_TYPE", "TYPE_MISMATCH"):
+                raise
+            return float(self._params().get_param_int(name)), True
 
     def _params(self) -> Any:
         if self._param is None:
