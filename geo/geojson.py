@@ -1,9 +1,12 @@
 """Buildings (footprints with vertical extents) and mission end points from GeoJSON.
 
 Accepts RFC 7946 FeatureCollection, Feature or bare geometry roots; Polygon and
-MultiPolygon footprints (holes and either winding); heights as ``geo.heights`` reads
-them. Every feature that is not used is accounted for: non-polygon features are counted,
-rejected ones are listed with their index and reason, repaired ones with what was wrong.
+MultiPolygon footprints (holes and either winding);
+heights as ``geo.heights`` reads them. Every feature that is not used is accounted for:
+non-polygon features are counted, rejected ones are listed with their index and reason,
+repaired ones with what was wrong. Bad height data never removes an obstacle: a footprint
+whose height cannot be read is kept at a conservative height (``geo.heights.conservative_top``)
+and listed with its index, the reason and the height taken.
 A file that cannot be used at all raises ``GeoJSONError`` with one clear message.
 Reading the file is ``geo.geojson_read``'s job; making the footprints, all at once, ``geo.footprints``'.
 """
@@ -24,7 +27,7 @@ import shapely
 from geo.footprints import POLYGONAL, build_footprints
 from geo.frame import LocalFrame
 from geo.geojson_read import GeoJSONError, gc_paused, read_json, too_big
-from geo.heights import HeightError, HeightRules, VerticalExtent, vertical_extent
+from geo.heights import HeightRules, UnreadableExtent, VerticalExtent, read_extent, resolve_unreadable
 
 __all__ = ["Buildings", "City", "EndPoint", "GeoJSONError", "LoadReport", "load_city"]
 
@@ -49,6 +52,8 @@ class LoadReport:
     skipped_non_polygon: int = 0
     rejected: list[tuple[int, str]] = field(default_factory=list)
     repaired: list[tuple[int, str]] = field(default_factory=list)
+    # buildings kept although their height tags cannot be read: (feature, why and what was taken, top, bottom)
+    height_unreadable: list[tuple[int, str, float, float]] = field(default_factory=list)
     height_sources: dict[str, int] = field(default_factory=dict)
     # buildings with a tag holding several values ("2;4;11"), read as their tallest; the first few as examples
     multi_valued: int = 0
@@ -61,6 +66,10 @@ class LoadReport:
             "skipped_non_polygon": self.skipped_non_polygon,
             "rejected": [{"feature": i, "reason": r} for i, r in self.rejected],
             "repaired": [{"feature": i, "reason": r} for i, r in self.repaired],
+            "height_unreadable": [
+                {"feature": i, "reason": r, "height_m": top, "bottom_m": bottom}
+                for i, r, top, bottom in self.height_unreadable
+            ],
             "height_sources": dict(self.height_sources),
             "multi_valued": self.multi_valued,
             "multi_valued_examples": [{"feature": i, "tags": t} for i, t in self.multi_valued_examples],
@@ -131,7 +140,7 @@ def _parse(doc: Any, rules: HeightRules, source: str) -> City:
     candidates: list[int] = []
     geometries: list[Mapping[str, Any]] = []
     properties: list[Mapping[str, Any]] = []
-    extents: list[VerticalExtent | str] = []
+    extents: list[VerticalExtent | UnreadableExtent | str] = []
     for index, feature in enumerate(features):
         geometry, props = _geometry_and_properties(feature)
         gtype = geometry.get("type") if _is_mapping(geometry) else None
@@ -147,6 +156,7 @@ def _parse(doc: Any, rules: HeightRules, source: str) -> City:
         extents.append(_extent(props, rules))
 
     footprints = build_footprints(geometries)
+    tallest = _tallest(extents)
     kept: list[int] = []
     chosen: list[VerticalExtent] = []
     for k, index in enumerate(candidates):
@@ -156,6 +166,9 @@ def _parse(doc: Any, rules: HeightRules, source: str) -> City:
         if k in footprints.rejected or isinstance(extent, str):
             report.rejected.append((index, footprints.rejected.get(k) or str(extent)))
             continue
+        if isinstance(extent, UnreadableExtent):
+            extent, why = resolve_unreadable(extent, tallest, rules)
+            report.height_unreadable.append((index, why, extent.top, extent.bottom))
         kept.append(k)
         chosen.append(extent)
         report.height_sources[extent.source] = report.height_sources.get(extent.source, 0) + 1
@@ -188,14 +201,18 @@ def _parse(doc: Any, rules: HeightRules, source: str) -> City:
     )
 
 
-def _extent(props: Mapping[str, Any], rules: HeightRules) -> VerticalExtent | str:
-    """The building's vertical extent, or why it has none."""
+def _extent(props: Mapping[str, Any], rules: HeightRules) -> VerticalExtent | UnreadableExtent | str:
+    """The building's vertical extent, what is wrong with its height tags, or why it is no obstacle."""
     if _is_underground(props):
         return "underground, no obstacle to flight"
-    try:
-        return vertical_extent(props, rules)
-    except HeightError as exc:
-        return str(exc)
+    return read_extent(props, rules)
+
+
+def _tallest(extents: list[VerticalExtent | UnreadableExtent | str]) -> float | None:
+    """The tallest top read from a height or levels tag, over all polygonal features above ground (also those
+    whose geometry is rejected: their heights are still what the file says a building here can be)."""
+    tops = [e.top for e in extents if not isinstance(e, str) and e.top is not None and e.source in ("height", "levels")]
+    return max(tops, default=None)
 
 
 def _count_multi_valued(report: LoadReport, index: int, props: Mapping[str, Any], extent: VerticalExtent) -> None:

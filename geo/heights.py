@@ -10,6 +10,7 @@ and a bottom as the smallest, so that the obstacle is never smaller than the dat
 
 from __future__ import annotations
 
+import contextlib
 import math
 import re
 from collections.abc import Callable, Mapping
@@ -125,7 +126,7 @@ class HeightRules:
 class VerticalExtent:
     bottom: float  # metres above the building's ground
     top: float
-    source: str  # which tag the top came from: "height", "levels" or "default"
+    source: str  # which tag the top came from: "height", "levels", "default"; "unreadable" (see resolve_unreadable)
     multi_valued: tuple[str, ...] = ()  # the tags read that held several values ("2;4;11")
 
 
@@ -133,32 +134,131 @@ def vertical_extent(props: Mapping[str, Any], rules: HeightRules) -> VerticalExt
     """Bottom and top of a building (or building part) above its ground, from its properties.
 
     Raises HeightError, naming the tag and its value, for unreadable tags or an empty
-    extent (top not above bottom).
+    extent (top not above bottom). The loader does not reject on that: see ``read_extent``.
     """
+    extent = read_extent(props, rules)
+    if isinstance(extent, UnreadableExtent):
+        raise HeightError(extent.reason)
+    return extent
+
+
+@dataclass(frozen=True)
+class UnreadableExtent:
+    """A building whose vertical extent cannot be read from its tags: why, and what of it could be."""
+
+    reason: str  # the first thing wrong, naming the tag and its value
+    top: float | None  # the top when it could be read (only the bottom could not), else None
+    source: str  # where that top came from ("height", "levels", "default"); "unreadable" when it is None
+    least_top: float  # what its own readable tags say its top reaches at least (0 if nothing)
+    least_why: str = ""  # which tags say so, in words
+    multi_valued: tuple[str, ...] = ()
+
+
+def read_extent(props: Mapping[str, Any], rules: HeightRules) -> VerticalExtent | UnreadableExtent:
+    """The building's vertical extent, or what is wrong with its tags and what of them could be read.
+
+    The reasons are checked in this order, the first one found is given: an unreadable
+    ``height``, levels, ``min_height``, min level tag; a top not above the ground; a bottom
+    below it; a bottom not below the top.
+    """
+    errors: list[str] = []
     multi: list[str] = []
+    least: list[tuple[float, str]] = [(0.0, "")]  # what its readable tags say its top reaches at least, and why
+
+    def attempt(
+        tags: tuple[str, ...],
+        read: Callable[[Any], tuple[float, ...] | None],
+        choose: Callable[[tuple[float, ...]], float],
+        into: list[str],
+    ) -> tuple[str, float] | tuple[None, None]:
+        try:
+            return _first(props, tags, read, choose, into)
+        except HeightError as exc:
+            errors.append(str(exc))
+            return None, None
+
     source = "height"
-    _, top = _first(props, ("height",), _lengths, max, multi)
-    if top is None:
-        _, levels = _first(props, ("building:levels", "num_floors"), _counts, max, multi)
+    _, top = attempt(("height",), _lengths, max, multi)
+    if top is None and not errors:  # no height: the levels give the top, else the default
+        _, levels = attempt(("building:levels", "num_floors"), _counts, max, multi)
         if levels is not None and levels > 0:
             top, source = levels * rules.meters_per_level, "levels"
-        else:
-            top, source = rules.default_height, "default"
+        elif not errors:
+            top, source = rules.default_height, "default"  # no tag, or 0 levels
+    elif top is None or top <= 0:  # a bad height: what the levels say is only a least top
+        with contextlib.suppress(HeightError):
+            levels = _first(props, ("building:levels", "num_floors"), _counts, max, [])[1]
+            if levels:
+                least.append((levels * rules.meters_per_level, f"its {levels:g} levels x {rules.meters_per_level:g} m"))
 
-    bottom_tag, bottom = _first(props, ("min_height",), _lengths, min, multi)
-    if bottom is None:
-        bottom_tag, min_level = _first(props, ("building:min_level", "min_floor"), _counts, min, multi)
-        bottom = min_level * rules.meters_per_level if min_level else 0.0
+    read_so_far = len(errors)
+    bottom_tag, bottom = attempt(("min_height",), _lengths, min, multi)
+    if bottom is None and len(errors) == read_so_far:
+        bottom_tag, min_level = attempt(("building:min_level", "min_floor"), _counts, min, multi)
+        if len(errors) == read_so_far:
+            bottom = min_level * rules.meters_per_level if min_level else 0.0
 
-    if top <= 0:
-        raise HeightError(f"height {top:g} m is not above the ground")
-    if bottom < 0:
-        raise HeightError(f"min_height {bottom:g} m is below the ground")
-    if bottom >= top:
+    if top is not None and top <= 0:
+        errors.append(f"height {top:g} m is not above the ground")
+        top = None
+    if bottom is not None and bottom < 0:
+        errors.append(f"min_height {bottom:g} m is below the ground")
+        bottom = None
+    if top is not None and bottom is not None and bottom >= top:
         if bottom_tag is None or bottom_tag == "min_height":
-            raise HeightError(f"min_height {bottom:g} m is not below the top {top:g} m")
-        raise HeightError(f"{bottom_tag} {props[bottom_tag]!r} ({bottom:g} m) is not below the top {top:g} m")
-    return VerticalExtent(bottom=bottom, top=top, source=source, multi_valued=tuple(multi))
+            errors.append(f"min_height {bottom:g} m is not below the top {top:g} m")
+        else:
+            errors.append(f"{bottom_tag} {props[bottom_tag]!r} ({bottom:g} m) is not below the top {top:g} m")
+        least.append((top, f"its own top {top:g} m"))  # the tags contradict each other: which one is wrong?
+        top = None
+    if not errors and top is not None and bottom is not None:
+        return VerticalExtent(bottom=bottom, top=top, source=source, multi_valued=tuple(multi))
+    if bottom is not None and bottom > 0:  # a part lifted this high stands at least the default height above that
+        least.append((bottom + rules.default_height, f"its bottom {bottom:g} m plus the default height"))
+    return UnreadableExtent(
+        reason=errors[0],
+        top=top,
+        source=source if top is not None else "unreadable",
+        least_top=max(least)[0],
+        least_why=max(least)[1],
+        multi_valued=tuple(multi),
+    )
+
+
+def conservative_top(tallest: float | None, rules: HeightRules) -> float:
+    """The top taken for a building whose height cannot be read, given the tallest readable top in its file.
+
+    As tall as the tallest readable building in the file, never lower than the default height,
+    and the default height when no height in the file can be read. Why: flying over a building
+    whose height only a guess permits is a gamble; the tallest in the file is what the data
+    itself says a building here can be.
+    """
+    return rules.default_height if tallest is None else max(tallest, rules.default_height)
+
+
+def resolve_unreadable(
+    extent: UnreadableExtent, tallest: float | None, rules: HeightRules
+) -> tuple[VerticalExtent, str]:
+    """The extent a building with unreadable tags is kept at, and a sentence saying why and what was taken.
+
+    It stands on the ground (whatever lift its tags give: with its extent unknown, so is its
+    shape). Its top is its own when that could be read (only the bottom could not), else
+    ``conservative_top`` or, if higher, what its own readable tags say it reaches at least.
+    """
+    if extent.top is not None:
+        kept = VerticalExtent(bottom=0.0, top=extent.top, source=extent.source, multi_valued=extent.multi_valued)
+        return kept, f"{extent.reason}; bottom taken as the ground, top {extent.top:g} m as given"
+    top = conservative_top(tallest, rules)
+    if extent.least_top > top:
+        top, why = extent.least_top, extent.least_why
+    elif tallest is None:
+        why = "the default height (no height in the file can be read)"
+    elif tallest < rules.default_height:
+        why = f"the default height (the tallest in the file is {tallest:.1f} m)"
+    else:
+        why = "the tallest in the file"
+    kept = VerticalExtent(bottom=0.0, top=top, source="unreadable", multi_valued=extent.multi_valued)
+    return kept, f"{extent.reason}; taken as {top:.1f} m, {why}"
 
 
 def _first(

@@ -23,7 +23,8 @@ def format_report(result: PlanResult) -> str:
         f"  buildings   {load.buildings} used of {load.features} features"
         + (f", {load.skipped_non_polygon} non-polygon skipped" if load.skipped_non_polygon else "")
         + (f", {len(load.rejected)} rejected" if load.rejected else "")
-        + (f", {len(load.repaired)} repaired" if load.repaired else ""),
+        + (f", {len(load.repaired)} repaired" if load.repaired else "")
+        + (f", {len(load.height_unreadable)} with unreadable heights (kept)" if load.height_unreadable else ""),
         f"  frame       aeqd centred on home {result.frame.lat0:.7f}, {result.frame.lon0:.7f}; altitudes above home",
         f"  ground      {describe_ground(result.terrain).removeprefix('ground ')}",
         f"  map         {nx} x {ny} x {nz} voxels at {info.resolution:g} m ({how}), "
@@ -71,6 +72,12 @@ def format_report(result: PlanResult) -> str:
             lines.append(f"  ... and {len(load.rejected) - 20} more (all in --json)")
     if load.repaired:
         lines += ["", "repaired features"] + [f"  feature {i}: {why}" for i, why in load.repaired[:20]]
+    if load.height_unreadable:
+        unreadable = load.height_unreadable
+        lines += ["", f"unreadable heights: {len(unreadable)} building(s) kept at a conservative height"]
+        lines += [f"  feature {i}: {why}" for i, why, _, _ in unreadable[:20]]
+        if len(unreadable) > 20:
+            lines.append(f"  ... and {len(unreadable) - 20} more (all in --json)")
     return "\n".join(lines)
 
 

@@ -63,6 +63,7 @@ def test_non_polygons_are_counted_and_role_points_taken() -> None:
 
 
 def test_rejected_features_are_listed_with_index_and_reason() -> None:
+    """Only features that are no obstacle (underground) or have no footprint are rejected; bad heights are kept."""
     city = load_city(
         collection(
             feature(polygon(square(LON, LAT)), height="very tall"),
@@ -72,12 +73,15 @@ def test_rejected_features_are_listed_with_index_and_reason() -> None:
             feature({"type": "Polygon", "coordinates": [[[LON, LAT]]]}, height=10),
         )
     )
-    assert len(city.buildings) == 1
+    assert city.buildings.feature_index.tolist() == [0, 1, 2]
     reasons = dict(city.report.rejected)
-    assert set(reasons) == {0, 2, 3, 4}
-    assert "very tall" in reasons[0]
-    assert "min_height" in reasons[2]
+    assert set(reasons) == {3, 4}
     assert "underground" in reasons[3]
+    assert "ring 0 has 1 positions" in reasons[4]
+    unreadable = {i: why for i, why, _, _ in city.report.height_unreadable}
+    assert set(unreadable) == {0, 2}
+    assert "very tall" in unreadable[0]
+    assert "min_height 12 m is not below the top 10 m" in unreadable[2]
 
 
 def test_invalid_polygon_is_repaired_and_reported() -> None:
@@ -156,8 +160,8 @@ def test_missing_file_and_duplicate_roles(tmp_path: Path) -> None:
 
 def test_no_usable_buildings_names_the_first_reason(tmp_path: Path) -> None:
     path = tmp_path / "bad.geojson"
-    path.write_text(json.dumps(collection(feature(polygon(square(LON, LAT)), height="?"))))
-    with pytest.raises(GeoJSONError, match=r"no usable building polygons.*feature 0"):
+    path.write_text(json.dumps(collection(feature(polygon(square(LON, LAT)), height=9, location="underground"))))
+    with pytest.raises(GeoJSONError, match=r"no usable building polygons.*feature 0: underground"):
         load_city(path)
 
 
@@ -336,20 +340,23 @@ def test_osm_multi_valued_tags_read_as_the_tallest_and_counted() -> None:
     assert examples[3]["tags"] == "height='12;15 m': top 15 m, bottom 0 m"
 
 
-def test_empty_extents_stay_rejected_with_tag_and_value() -> None:
+def test_empty_extents_are_kept_at_the_tallest_height_with_tag_and_value() -> None:
     city = load_city(
         collection(
             feature(polygon(square(LON, LAT)), height=10, min_height=10),
             feature(polygon(square(LON + 0.001, LAT)), height=0),
             feature(polygon(square(LON + 0.002, LAT)), **{"building:levels": "-2"}),
-            feature(polygon(square(LON + 0.003, LAT)), height=10),
+            feature(polygon(square(LON + 0.003, LAT)), height=25),
         )
     )
-    assert city.buildings.feature_index.tolist() == [3]
-    assert city.report.rejected == [
-        (0, "min_height 10 m is not below the top 10 m"),
-        (1, "height 0 m is not above the ground"),
-        (2, "building:levels '-2' is not a number of levels"),
+    assert city.buildings.feature_index.tolist() == [0, 1, 2, 3]
+    assert not city.report.rejected
+    assert city.buildings.tops.tolist() == [25.0] * 4 and city.buildings.bottoms.tolist() == [0.0] * 4
+    taken = "taken as 25.0 m, the tallest in the file"
+    assert city.report.height_unreadable == [
+        (0, f"min_height 10 m is not below the top 10 m; {taken}", 25.0, 0.0),
+        (1, f"height 0 m is not above the ground; {taken}", 25.0, 0.0),
+        (2, f"building:levels '-2' is not a number of levels; {taken}", 25.0, 0.0),
     ]
 
 
