@@ -129,6 +129,12 @@ class Plugin:
             self.say(f"  feature {index}: {why}")
         if len(report.rejected) > 5:
             self.say(f"  ... and {len(report.rejected) - 5} more (missionplan save FILE.json lists them)")
+        if report.height_unreadable:
+            self.say(f"  {len(report.height_unreadable)} building(s) with unreadable heights, kept conservatively:")
+        for index, why, _, _ in report.height_unreadable[:5]:
+            self.say(f"  feature {index}: {why}")
+        if len(report.height_unreadable) > 5:
+            self.say(f"  ... and {len(report.height_unreadable) - 5} more (missionplan save FILE.json lists them)")
 
     def _goal(self, words: list[str]) -> None:
         self.goal = None  # a bad goal leaves none

@@ -104,6 +104,12 @@ def warning_lines(scene: Scene) -> list[str]:
             f"{len(rejected)} feature(s) of the file were rejected and are no obstacle to the planner "
             f"({len(scene.rejected)} near the route, outlined)"
         )
+    unreadable = (doc.get("input") or {}).get("height_unreadable") or []
+    if unreadable:
+        out.append(
+            f"{len(unreadable)} building(s) have heights that cannot be read and are kept at a conservative height "
+            f"(up to {max(float(u.get('height_m', 0.0)) for u in unreadable):.1f} m)"
+        )
     return out
 
 

@@ -72,7 +72,7 @@ def height_source(features: Sequence[Any] | None, index: int, rules: HeightRules
     try:
         extent = vertical_extent(props, rules)
     except HeightError as exc:
-        return f"unreadable tags ({exc})"
+        return f"unreadable tags ({exc}), kept at a conservative height"
     if extent.source == "height":
         return f"height tag {props.get('height')!r}"
     if extent.source == "levels":
