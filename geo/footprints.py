@@ -1,5 +1,8 @@
 """Building footprints from GeoJSON Polygon / MultiPolygon coordinates, made for all features at once.
 
+A GeometryCollection (some exporters write one for a building) gives the union of its polygon
+members; its other members (points, lines) are not footprints and are noted as ignored.
+
 numpy reads each ring's list of positions in C, so no Python runs per vertex; the rings,
 polygons and multipolygons are then made by shapely's vectorised constructors from one
 coordinate array, checked for validity as one array, and only the invalid ones are
@@ -19,6 +22,7 @@ import shapely
 from shapely.geometry.base import BaseGeometry
 
 POLYGONAL = ("Polygon", "MultiPolygon")
+FOOTPRINT_TYPES = (*POLYGONAL, "GeometryCollection")  # the geometry types a footprint is read from
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -32,11 +36,15 @@ class Footprints:
     geoms: npt.NDArray[np.object_]  # one per input geometry: a Polygon or MultiPolygon, or None if rejected
     rejected: dict[int, str] = field(default_factory=dict)  # input position -> why it cannot be used
     repaired: dict[int, str] = field(default_factory=dict)  # input position -> what was wrong with it
+    ignored: dict[int, str] = field(default_factory=dict)  # input position -> its members that are no footprint
+    collections: set[int] = field(default_factory=set)  # input positions of the GeometryCollections
 
 
 def build_footprints(geometries: Sequence[Mapping[str, Any]]) -> Footprints:
-    """Footprints for Polygon / MultiPolygon GeoJSON geometries, valid and with an area, or reasons."""
+    """Footprints for Polygon / MultiPolygon / GeometryCollection GeoJSON geometries, valid and with an area,
+    or reasons."""
     footprints = assemble_footprints(geometries)
+    dissolve_collections(footprints)
     validate_footprints(footprints)
     return footprints
 
@@ -45,20 +53,49 @@ def assemble_footprints(geometries: Sequence[Mapping[str, Any]]) -> Footprints:
     """The geometries as given (2D, rings closed), not yet checked for validity."""
     rings = _Rings()
     rejected: dict[int, str] = {}
+    ignored: dict[int, str] = {}
     for i, geometry in enumerate(geometries):
         gtype = geometry.get("type")
         try:
-            polygons = _polygons_of(gtype, geometry.get("coordinates"))
+            if gtype == "GeometryCollection":
+                polygons, others = _collection_polygons(geometry)
+            else:
+                polygons, others = _polygons_of(gtype, geometry.get("coordinates")), []
         except _Malformed as exc:
-            rejected[i] = f"malformed {gtype} coordinates: {exc}"
+            rejected[i] = f"malformed {gtype} {'members' if gtype == 'GeometryCollection' else 'coordinates'}: {exc}"
             continue
+        if others:
+            ignored[i] = f"GeometryCollection member(s) {', '.join(others)}: not polygons, ignored"
         if not polygons:
-            rejected[i] = "empty geometry"
+            rejected[i] = _no_polygons(gtype, geometry, others)
+            ignored.pop(i, None)
             continue
-        rings.add(i, polygons, multi=gtype == "MultiPolygon")
+        rings.add(i, polygons, gtype if gtype != "Polygon" else None)
     flat = rings.flat()
     rejected.update(flat.check())
-    return Footprints(geoms=flat.build(len(geometries), set(rejected)), rejected=rejected)
+    for i in rejected:
+        ignored.pop(i, None)
+    collections = {i for i, g in enumerate(geometries) if g.get("type") == "GeometryCollection"} - set(rejected)
+    geoms = flat.build(len(geometries), set(rejected))
+    return Footprints(geoms=geoms, rejected=rejected, ignored=ignored, collections=collections)
+
+
+def dissolve_collections(footprints: Footprints) -> None:
+    """A GeometryCollection's footprint is the union of its polygons, which may overlap (parts of one building).
+
+    As one MultiPolygon, overlapping parts would be invalid, and make_valid would cut their
+    overlap out of the footprint; the union keeps it. A part that is itself invalid is
+    repaired first (and that is noted in ``repaired``).
+    """
+    geoms = footprints.geoms
+    for i in sorted(footprints.collections):
+        parts = shapely.get_parts(geoms[i])
+        invalid = ~shapely.is_valid(parts)
+        if invalid.any():
+            why = shapely.is_valid_reason(parts[invalid][0])
+            footprints.repaired[i] = f"invalid polygon ({why}) repaired with make_valid"
+            parts[invalid] = [_polygonal_part(shapely.make_valid(part)) for part in parts[invalid]]
+        geoms[i] = _polygonal_part(shapely.union_all(parts))
 
 
 def validate_footprints(footprints: Footprints) -> None:
@@ -81,7 +118,44 @@ def validate_footprints(footprints: Footprints) -> None:
 
 
 class _Malformed(Exception):
-    """What is wrong; the ring (and polygon) number is put in front as it travels up."""
+    """What is wrong; the ring (and polygon, and member) number is put in front as it travels up."""
+
+
+def _collection_polygons(geometry: Mapping[str, Any]) -> tuple[list[list[FloatArray]], list[str]]:
+    """The polygons of a GeometryCollection's Polygon / MultiPolygon members (nested collections too), and
+    the other members as "2 (Point)" ("1.0 (LineString)" in a nested one)."""
+    polygons: list[list[FloatArray]] = []
+    others: list[str] = []
+    pending: list[tuple[str, Any]] = [("", geometry)]
+    while pending:  # not recursive: a nesting as deep as a parsed dict can be does not overflow the stack
+        prefix, collection = pending.pop()
+        members = collection.get("geometries")
+        if not isinstance(members, (list, tuple)):
+            where = f"member {prefix.rstrip('.')} " if prefix else ""
+            raise _Malformed(f"{where}expected a list of geometries, got {_SHORT.repr(members)}")
+        for m, member in enumerate(members):
+            label = f"{prefix}{m}"
+            mtype = member.get("type") if isinstance(member, Mapping) else None
+            if mtype in POLYGONAL:
+                try:
+                    polygons += _polygons_of(mtype, member.get("coordinates"))
+                except _Malformed as exc:
+                    raise _Malformed(f"member {label} ({mtype}) {exc}") from None
+            elif mtype == "GeometryCollection":
+                pending.append((f"{label}.", member))
+            else:
+                others.append(f"{label} ({mtype if isinstance(mtype, str) else 'not a geometry'})")
+    return polygons, others
+
+
+def _no_polygons(gtype: Any, geometry: Mapping[str, Any], others: list[str]) -> str:
+    if gtype != "GeometryCollection":
+        return "empty geometry"
+    if others:
+        return f"GeometryCollection with no Polygon or MultiPolygon member (only {', '.join(others)}): no footprint"
+    if geometry.get("geometries"):
+        return "GeometryCollection whose polygons are all empty: no footprint"
+    return "empty GeometryCollection: no footprint"
 
 
 def _polygons_of(gtype: Any, coords: Any) -> list[list[FloatArray]]:
@@ -136,15 +210,16 @@ class _Rings:
         self.arrays: list[FloatArray] = []
         self.rings_per_polygon: list[int] = []
         self.polygon_geom: list[int] = []  # the input position of each polygon
-        self.multi: set[int] = set()  # input positions of the MultiPolygon geometries
+        self.multi: dict[int, str] = {}  # input position -> type, of the geometries made as MultiPolygons
 
-    def add(self, i: int, polygons: list[list[FloatArray]], multi: bool) -> None:
+    def add(self, i: int, polygons: list[list[FloatArray]], multi: str | None) -> None:
+        """The polygons of input position ``i``; ``multi`` names its type when it is to be one MultiPolygon."""
         for rings in polygons:
             self.arrays.extend(rings)
             self.rings_per_polygon.append(len(rings))
         self.polygon_geom.extend([i] * len(polygons))
         if multi:
-            self.multi.add(i)
+            self.multi[i] = multi
 
     def flat(self) -> _FlatRings:
         lengths = np.fromiter(map(len, self.arrays), np.int64, len(self.arrays))
@@ -166,7 +241,7 @@ class _FlatRings:
     ring_polygon: IntArray  # the polygon of each ring (sorted)
     ring_geom: IntArray  # the input position of each ring's geometry (sorted)
     polygon_geom: IntArray  # the input position of each polygon's geometry (sorted)
-    multi: set[int]
+    multi: dict[int, str]  # input position -> type ("MultiPolygon", "GeometryCollection"), made as MultiPolygons
 
     def check(self) -> dict[int, str]:
         """Reasons for the geometries with a ring that is not finite or too short, by input position."""
@@ -199,6 +274,8 @@ class _FlatRings:
         if i not in self.multi:
             return f"Polygon coordinates: ring {k}"
         p = int(self.ring_polygon[r]) - int(np.searchsorted(self.polygon_geom, i))
+        if self.multi[i] == "GeometryCollection":
+            return f"GeometryCollection members: polygon {p} (of all its members') ring {k}"
         return f"MultiPolygon coordinates: polygon {p} ring {k}"
 
     def build(self, n: int, rejected: set[int]) -> npt.NDArray[np.object_]:
@@ -216,7 +293,7 @@ class _FlatRings:
         rings = shapely.linearrings(xy, indices=np.repeat(np.arange(len(lengths)), lengths + unclosed))
         polygons = shapely.polygons(rings, indices=_renumber(self.ring_polygon[keep]))
         polygon_geom = self.polygon_geom[~np.isin(self.polygon_geom, dropped)]
-        in_multi = np.isin(polygon_geom, np.fromiter(self.multi, np.int64, len(self.multi)))
+        in_multi = np.isin(polygon_geom, np.fromiter(self.multi.keys(), np.int64, len(self.multi)))
         geoms[polygon_geom[~in_multi]] = polygons[~in_multi]
         if in_multi.any():
             geoms[np.unique(polygon_geom[in_multi])] = shapely.multipolygons(

@@ -1,7 +1,7 @@
 """Buildings (footprints with vertical extents) and mission end points from GeoJSON.
 
 Accepts RFC 7946 FeatureCollection, Feature or bare geometry roots; Polygon and
-MultiPolygon footprints (holes and either winding);
+MultiPolygon footprints (holes and either winding), and the polygons of a GeometryCollection;
 heights as ``geo.heights`` reads them. Every feature that is not used is accounted for:
 non-polygon features are counted, rejected ones are listed with their index and reason,
 repaired ones with what was wrong. Bad height data never removes an obstacle: a footprint
@@ -24,7 +24,7 @@ import numpy as np
 import numpy.typing as npt
 import shapely
 
-from geo.footprints import POLYGONAL, build_footprints
+from geo.footprints import FOOTPRINT_TYPES, POLYGONAL, build_footprints
 from geo.frame import LocalFrame
 from geo.geojson_read import GeoJSONError, gc_paused, read_json, too_big
 from geo.heights import HeightRules, UnreadableExtent, VerticalExtent, read_extent, resolve_unreadable
@@ -54,6 +54,8 @@ class LoadReport:
     repaired: list[tuple[int, str]] = field(default_factory=list)
     # buildings kept although their height tags cannot be read: (feature, why and what was taken, top, bottom)
     height_unreadable: list[tuple[int, str, float, float]] = field(default_factory=list)
+    # GeometryCollection members that are not polygons, left out of the building's footprint
+    ignored_members: list[tuple[int, str]] = field(default_factory=list)
     height_sources: dict[str, int] = field(default_factory=dict)
     # buildings with a tag holding several values ("2;4;11"), read as their tallest; the first few as examples
     multi_valued: int = 0
@@ -70,6 +72,7 @@ class LoadReport:
                 {"feature": i, "reason": r, "height_m": top, "bottom_m": bottom}
                 for i, r, top, bottom in self.height_unreadable
             ],
+            "ignored_members": [{"feature": i, "reason": r} for i, r in self.ignored_members],
             "height_sources": dict(self.height_sources),
             "multi_valued": self.multi_valued,
             "multi_valued_examples": [{"feature": i, "tags": t} for i, t in self.multi_valued_examples],
@@ -147,7 +150,7 @@ def _parse(doc: Any, rules: HeightRules, source: str) -> City:
         if gtype == "Point" and props.get("role") in ("start", "goal"):
             _take_end_point(ends, index, geometry, props, source)
             continue
-        if gtype not in POLYGONAL:
+        if gtype not in FOOTPRINT_TYPES:
             report.skipped_non_polygon += 1
             continue
         candidates.append(index)
@@ -166,6 +169,8 @@ def _parse(doc: Any, rules: HeightRules, source: str) -> City:
         if k in footprints.rejected or isinstance(extent, str):
             report.rejected.append((index, footprints.rejected.get(k) or str(extent)))
             continue
+        if k in footprints.ignored:
+            report.ignored_members.append((index, footprints.ignored[k]))
         if isinstance(extent, UnreadableExtent):
             extent, why = resolve_unreadable(extent, tallest, rules)
             report.height_unreadable.append((index, why, extent.top, extent.bottom))

@@ -78,6 +78,11 @@ def format_report(result: PlanResult) -> str:
         lines += [f"  feature {i}: {why}" for i, why, _, _ in unreadable[:20]]
         if len(unreadable) > 20:
             lines.append(f"  ... and {len(unreadable) - 20} more (all in --json)")
+    if load.ignored_members:
+        lines += ["", "ignored GeometryCollection members"]
+        lines += [f"  feature {i}: {why}" for i, why in load.ignored_members[:20]]
+        if len(load.ignored_members) > 20:
+            lines.append(f"  ... and {len(load.ignored_members) - 20} more (all in --json)")
     return "\n".join(lines)
 
 

@@ -362,6 +362,7 @@ def test_empty_extents_are_kept_at_the_tallest_height_with_tag_and_value() -> No
 
 _WORDS = ["type", "features", "geometry", "properties", "coordinates", "height", "building:levels", "min_height"]
 _WORDS += ["building:min_level", "num_floors", "role", "alt", "name", "names", "crs", "bbox", "is_underground"]
+_WORDS += ["geometries"]
 _SCALARS = st.one_of(
     st.none(),
     st.booleans(),
@@ -369,6 +370,7 @@ _SCALARS = st.one_of(
     st.floats(),
     st.floats(8.5, 8.6),
     st.sampled_from(["FeatureCollection", "Feature", "Polygon", "MultiPolygon", "Point", "start", "goal"]),
+    st.just("GeometryCollection"),
     st.sampled_from(["12;15 m", "2;4;11", "", ";", "-1", "40'", "x", "underground"]),
 )
 _JSON = st.recursive(
@@ -377,7 +379,14 @@ _JSON = st.recursive(
     max_leaves=12,
 )
 _RING = st.lists(st.lists(st.floats(8.5, 8.6) | st.floats(47.3, 47.4) | _SCALARS, max_size=4), max_size=6)
-_GEOMETRY = st.fixed_dictionaries({"type": st.just("Polygon"), "coordinates": st.lists(_RING, max_size=3)}) | _JSON
+_POLYGON = st.fixed_dictionaries({"type": st.just("Polygon"), "coordinates": st.lists(_RING, max_size=3)})
+_GEOMETRY = (
+    _POLYGON
+    | st.fixed_dictionaries(
+        {"type": st.just("GeometryCollection"), "geometries": st.lists(_POLYGON | _JSON, max_size=3)}
+    )
+    | _JSON
+)
 _FEATURE = st.fixed_dictionaries(
     {"type": st.just("Feature"), "geometry": _GEOMETRY, "properties": st.dictionaries(st.sampled_from(_WORDS), _JSON)}
 )

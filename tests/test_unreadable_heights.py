@@ -1,5 +1,6 @@
 """Bad height data never removes an obstacle: a footprint whose height cannot be read is kept at a
-conservative height (the tallest readable in the file, never below the default), and said so."""
+conservative height (the tallest readable in the file, never below the default), and said so; the
+polygons of a GeometryCollection are a building's footprint."""
 
 from __future__ import annotations
 
@@ -201,3 +202,72 @@ def test_the_report_and_json_name_each_unreadable_height(
     for e in entries:
         assert e["height_m"] == tallest and e["bottom_m"] == 0.0
         assert lines[e["feature"]] == f"  feature {e['feature']}: {e['reason']}"
+
+
+# --- GeometryCollection footprints ---
+
+
+def test_a_geometry_collections_polygons_are_its_footprint_and_other_members_are_noted() -> None:
+    a, b = square(LON, LAT, 0.0003), square(LON + 0.0002, LAT + 0.0001, 0.0003)  # overlapping parts
+    point = {"type": "Point", "coordinates": [LON, LAT]}
+    line = {"type": "LineString", "coordinates": [[LON, LAT], [LON + 0.001, LAT]]}
+    multi = {"type": "MultiPolygon", "coordinates": [[square(LON + 0.001, LAT)]]}
+    gc = {"type": "GeometryCollection", "geometries": [polygon(a), point, polygon(b), line, multi]}
+    city = load_city(collection(feature(gc, height=30)))
+    assert len(city.buildings) == 1 and city.report.skipped_non_polygon == 0 and not city.report.rejected
+    union = shapely.union_all([shapely.Polygon(a), shapely.Polygon(b), shapely.Polygon(square(LON + 0.001, LAT))])
+    footprint = city.buildings.footprints[0]
+    assert footprint.is_valid
+    assert footprint.symmetric_difference(union).area <= 1e-12 * union.area  # the overlap is in, not cut out
+    assert city.buildings.tops.tolist() == [30.0]
+    assert city.report.ignored_members == [(0, "GeometryCollection member(s) 1 (Point), 3 (LineString): "
+                                                "not polygons, ignored")]  # fmt: skip
+    assert city.report.to_dict()["ignored_members"] == [{"feature": 0, "reason": city.report.ignored_members[0][1]}]
+    assert not city.report.repaired
+
+
+@pytest.mark.parametrize(
+    ("members", "reason"),
+    [
+        ([{"type": "Point", "coordinates": [LON, LAT]}], "no Polygon or MultiPolygon member (only 0 (Point))"),
+        ([], "empty GeometryCollection"),
+        ([{"type": "Polygon", "coordinates": []}], "polygons are all empty"),
+        (None, "malformed GeometryCollection members: expected a list of geometries, got None"),
+        ([polygon(square(LON, LAT)), {"type": "Polygon", "coordinates": [[[LON, "x"]]]}],
+         "malformed GeometryCollection members: member 1 (Polygon) ring 0 holds non-numbers"),
+    ],
+)  # fmt: skip
+def test_a_geometry_collection_without_usable_polygons_is_rejected_with_its_reason(members: Any, reason: str) -> None:
+    gc = {"type": "GeometryCollection", "geometries": members}
+    city = load_city(collection(feature(polygon(square(LON + 0.01, LAT)), height=10), feature(gc, height=10)))
+    assert city.buildings.feature_index.tolist() == [0]
+    ((index, why),) = city.report.rejected
+    assert index == 1 and reason in why, why
+    assert not city.report.ignored_members
+
+
+def test_a_plan_cannot_pass_through_a_geometry_collection(tmp_path: Path) -> None:
+    """A block drawn as a GeometryCollection of two overlapping halves (and a point) stands between start and goal."""
+    west = [[LON - 0.0004, LAT - 0.0004], [LON + 0.00005, LAT - 0.0004], [LON + 0.00005, LAT + 0.0004],
+            [LON - 0.0004, LAT + 0.0004], [LON - 0.0004, LAT - 0.0004]]  # fmt: skip
+    east = [[LON - 0.00005, LAT - 0.0004], [LON + 0.0004, LAT - 0.0004], [LON + 0.0004, LAT + 0.0004],
+            [LON - 0.00005, LAT + 0.0004], [LON - 0.00005, LAT - 0.0004]]  # fmt: skip
+    gc = {"type": "GeometryCollection", "geometries": [polygon(west), {"type": "Point", "coordinates": [LON, LAT]},
+                                                       polygon(east)]}  # fmt: skip
+    doc = collection(feature(gc, height=40))
+    start, goal = (LAT, LON - 0.0008, 20.0), (LAT, LON + 0.0008, 20.0)
+    result = missionplan.plan(doc, start, goal)
+    fps = enu_footprints(doc, [0], result.frame.lat0, result.frame.lon0)
+    block = shapely.union_all(shapely.get_parts(fps[0]))
+    straight = np.array([[0.0, 0.0, 20.0], result.goal])
+    assert sampled_clearance(straight, [block], [0.0], [40.0]) == 0.0  # the straight line goes through it
+    clearance = sampled_clearance(result.frame.to_enu(result.waypoints_lla), [block], [0.0], [40.0])
+    assert clearance - ORACLE_SPACING_M >= result.params.safety_distance, clearance
+    # the overlap strip in the middle is part of the block: a plan through it would be caught here
+    middle = shapely.box(*shapely.bounds(block)).centroid
+    assert block.contains(middle)
+    text = run("--geojson", city_file(tmp_path, doc), "--start", "{},{},20".format(*start[:2]),
+               "--goal", "{},{},20".format(*goal[:2]))  # fmt: skip
+    assert text.returncode == 0, text.stderr
+    assert "ignored GeometryCollection members" in text.stdout
+    assert "  feature 0: GeometryCollection member(s) 1 (Point): not polygons, ignored" in text.stdout
