@@ -157,6 +157,11 @@ class VehicleEmulator:
         return self.flight_model.sim_time
 
     @property
+    def port(self) -> int:
+        """The local UDP port of the vehicle's socket (what ``udpin:HOST:0`` was given by the kernel)."""
+        return int(self.conn.port.getsockname()[1])
+
+    @property
     def running(self) -> bool:
         return not self._stop.is_set()
 

@@ -2,16 +2,45 @@
 
 from __future__ import annotations
 
+import itertools
 import os
+import socket
 from pathlib import Path
 
 import pytest
 
-from sitl.gcs import free_udp_port
-
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "city.geojson"
 CITIES = Path(os.environ.get("MISSIONPLAN_CITIES", ROOT.parent / "shared" / "data" / "cities"))
+
+
+# Loopback UDP ports for tests, each pytest-xdist worker in its own block below the kernel's ephemeral
+# range (32768-60999 on Linux). A port from bind(0) is free only until released: the kernel may then
+# hand it to another worker's implicit bind (a udpout socket, MAVSDK, Dask), and pymavlink's udpin
+# binds with SO_REUSEADDR, so two ground stations could share it silently. A block of our own cannot be.
+PORT_BASE, PORTS_PER_WORKER, BLOCKS = 20000, 200, 60  # 20000..31999
+
+
+def _worker_index() -> int:
+    name = os.environ.get("PYTEST_XDIST_WORKER", "gw0")  # "gw3"; unset when not under xdist
+    return int(name[2:]) if name[2:].isdigit() else 0
+
+
+_next_port = itertools.count()
+
+
+def free_udp_port() -> int:
+    """A loopback UDP port in this worker's block that nothing holds now (checked with a bind)."""
+    first = PORT_BASE + _worker_index() % BLOCKS * PORTS_PER_WORKER
+    for _ in range(PORTS_PER_WORKER):
+        port = first + next(_next_port) % PORTS_PER_WORKER
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            try:
+                sock.bind(("127.0.0.1", port))
+            except OSError:
+                continue  # held by a process outside the suite: the next one
+            return port
+    raise RuntimeError(f"no free UDP port in {first}..{first + PORTS_PER_WORKER - 1}")
 
 
 def _city(relative: str) -> Path:
