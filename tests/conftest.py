@@ -43,6 +43,14 @@ def free_udp_port() -> int:
     raise RuntimeError(f"no free UDP port in {first}..{first + PORTS_PER_WORKER - 1}")
 
 
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The real-SITL tests share fixed ports (5760, 14550): under xdist (--dist loadgroup) they all run
+    on one worker, in order. Marked here so that test_real_sitl.py itself needs no change."""
+    for item in items:
+        if item.module is not None and item.module.__name__.rpartition(".")[2] == "test_real_sitl":
+            item.add_marker(pytest.mark.xdist_group("real_sitl"))
+
+
 def _city(relative: str) -> Path:
     path = CITIES / relative
     if not path.exists():
