@@ -146,7 +146,10 @@ class VehicleEmulator:
 
     @property
     def track(self) -> list[tuple[float, float, float, float]]:
-        return self.flight_model.track
+        """The flight as simulated: (sim time s, east, north, up m from home) after every integration
+        step (``FlightModel.step_s``), from MISSION_START on; a copy, safe to read while it flies."""
+        with self._lock:
+            return list(self.flight_model.track)
 
     @property
     def reached(self) -> list[int]:

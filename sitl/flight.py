@@ -77,7 +77,9 @@ class FlightModel:
         self.max_accel = max_accel
         self.ground = ground  # the world's ground, metres above home at (e, n); None: flat at home's level
         self.state = FlightState(speed=cruise_speed)
-        self.track: list[tuple[float, float, float, float]] = []  # (sim time, e, n, u)
+        # (sim time, e, n, u) after every integration step of a flight: the track as simulated, however
+        # fast the clock runs (the GLOBAL_POSITION_INT stream samples it at the telemetry rate only)
+        self.track: list[tuple[float, float, float, float]] = []
         self.reached: list[int] = []
         self.sim_time = 0.0
         self._legs: list[Leg] = []
@@ -111,16 +113,18 @@ class FlightModel:
         self.radio.send(self.radio.mav.mission_current_encode(self.state.index, max(total, 0), state, 0))
 
     def step(self, dt: float) -> None:
-        self.sim_time += dt
+        """Advance the clock by ``dt`` simulated seconds, in integration steps of at most ``step_s``."""
         f = self.state
         if not f.active or dt <= 0:
+            self.sim_time += max(dt, 0.0)
             return
-        remaining = dt
-        while f.active and remaining > 1e-9:
-            step = min(self.step_s, remaining)
-            remaining -= step
+        end = self.sim_time + dt
+        while f.active and end - self.sim_time > 1e-9:
+            step = min(self.step_s, end - self.sim_time)
             self._integrate(step)
-        self.track.append((self.sim_time, f.e, f.n, f.u))
+            self.sim_time += step
+            self.track.append((self.sim_time, f.e, f.n, f.u))
+        self.sim_time = end
 
     # ---- legs ----------------------------------------------------------------------------
 

@@ -36,6 +36,7 @@ __all__ = [
     "run",
     "sampled_clearance",
     "square",
+    "track_clearance",
 ]
 
 ORACLE_SPACING_M = 0.05  # metres between samples along each leg; also the oracle's tolerance
@@ -128,8 +129,48 @@ def check_flyable(city: Path | str | dict[str, Any], result: missionplan.PlanRes
     assert np.allclose(result.waypoints[0], result.start) and np.allclose(result.waypoints[-1], result.goal)
 
 
-def fly_and_record(session, timeout: float = 30.0) -> list[tuple[float, float, float]]:  # type: ignore[no-untyped-def]
-    """Start the uploaded mission (MAV_CMD_MISSION_START) and record the GLOBAL_POSITION_INT track to the end."""
+def track_clearance(
+    track: npt.ArrayLike,
+    footprints: npt.ArrayLike,
+    bottoms: npt.ArrayLike,
+    tops: npt.ArrayLike,
+    above: float = -math.inf,
+) -> float:
+    """Distance from a flown ENU track to the building solids, taken over its segments, not its points.
+
+    Shares no code with geo/clearance.py. Each segment between consecutive points is a shapely
+    LineString; against each building its 2-D distance to the footprint is combined with the
+    vertical gap between the segment's height band and the building's [bottom, top]. Every point of
+    the segment is at least that far from the solid, so the result never exceeds the true distance
+    of the polyline; it equals it where the segment keeps one height or lies beside the solid
+    (a flight at a constant altitude past walls taller than it: every test here). Only segments
+    with both ends higher than ``above`` count (leave out the take-off and landing pads).
+    """
+    pts = np.atleast_2d(np.asarray(track, float))
+    fps = np.asarray(footprints, dtype=object)
+    lo = np.asarray(bottoms, float)
+    hi = np.asarray(tops, float)
+    if len(fps) == 0 or len(pts) == 0:
+        return math.inf
+    if len(pts) == 1:
+        pts = np.vstack([pts, pts])
+    keep = (pts[:-1, 2] > above) & (pts[1:, 2] > above)
+    a, b = pts[:-1][keep], pts[1:][keep]
+    if len(a) == 0:
+        return math.inf
+    segments = shapely.linestrings(np.stack([a[:, :2], b[:, :2]], axis=1))
+    z0, z1 = np.minimum(a[:, 2], b[:, 2]), np.maximum(a[:, 2], b[:, 2])
+    best = math.inf
+    for i in range(len(fps)):
+        flat = shapely.distance(segments, fps[i])
+        gap = np.maximum.reduce([lo[i] - z1, z0 - hi[i], np.zeros(len(a))])
+        best = min(best, float(np.min(np.hypot(flat, gap))))
+    return best
+
+
+def fly_and_record(session, timeout: float = 30.0, settle: float = 0.5) -> list[tuple[float, float, float]]:  # type: ignore[no-untyped-def]
+    """Start the uploaded mission (MAV_CMD_MISSION_START) and record the GLOBAL_POSITION_INT track to the end,
+    then ``settle`` seconds more of it (0 when the test reads the emulator's own track instead)."""
     from missionplan.vehicle.link import mavlink
 
     link = session.link
@@ -146,8 +187,8 @@ def fly_and_record(session, timeout: float = 30.0) -> list[tuple[float, float, f
         elif msg.get_type() == "MISSION_ITEM_REACHED":
             reached.append(msg.seq)
         elif msg.mission_state == mavlink.MISSION_STATE_COMPLETE and reached:
-            settle = time.monotonic() + 0.5  # the last positions, on the ground
-            while (left := settle - time.monotonic()) > 0:
+            until = time.monotonic() + settle  # the last positions, on the ground
+            while (left := until - time.monotonic()) > 0:
                 msg = link.recv(["GLOBAL_POSITION_INT"], left)
                 if msg is not None:
                     track.append((msg.lat / 1e7, msg.lon / 1e7, msg.relative_alt / 1000.0))
