@@ -19,7 +19,7 @@ from missionplan.vehicle.upload import open_session, upload_mission
 from missionplan.workflow import MissionOptions, run_mission
 from sitl import VehicleEmulator
 from tests.conftest import free_udp_port
-from tests.helpers import fly_and_record
+from tests.helpers import fly_and_record, track_clearance
 
 LON, LAT = 8.54, 47.37
 FRAME = LocalFrame(LAT, LON)
@@ -53,12 +53,12 @@ BLOCK = _city([(0.0, 3.5, 47.0, 48.0)], goal=(50.0, 50.0))
 L_ROUTE = np.array([[0.0, 0.0, 10.0], [50.0, 0.0, 10.0], [50.0, 50.0, 10.0]])
 
 
-def _flown_clearance(city: dict, result: missionplan.PlanResult, track: list[tuple[float, float, float]]) -> float:
-    enu = FRAME.to_enu(np.array(track))
-    airborne = enu[enu[:, 2] > 0.3]
+def _flown_clearance(city: dict, track: list[tuple[float, float, float, float]]) -> float:
+    """The oracle: shapely on the footprints (all 150 m tall), against every segment the emulator
+    integrated (its own track at the simulation rate, not the telemetry's samples), when airborne."""
+    enu = np.array([(e, n, u) for _, e, n, u in track])
     buildings = load_city(city).buildings.projected(FRAME)
-    solids = shapely.union_all(buildings.footprints)  # the oracle: shapely on the footprints (all 150 m tall)
-    return float(shapely.distance(shapely.points(airborne[:, :2]), solids).min())
+    return track_clearance(enu, buildings.footprints, buildings.bottoms, buildings.tops, above=0.3)
 
 
 def _plan(city: dict) -> missionplan.PlanResult:
@@ -70,10 +70,21 @@ def _plan(city: dict) -> missionplan.PlanResult:
     return result
 
 
-def _fly(city: dict, dialect: str, radius: float, speed: float, *, stops: bool = True) -> tuple[float, dict]:
-    result = _plan(city)
+@pytest.fixture(scope="module")
+def plans() -> dict[int, missionplan.PlanResult]:
+    """Each city planned once for the module (every test plans it with the same options)."""
+    return {id(city): _plan(city) for city in (CORNER, SLALOM, BLOCK)}
+
+
+# simulated seconds per wall second: the flown track is the emulator's own, integrated every
+# FlightModel.step_s whatever the clock's rate, so a fast clock loses no detail of it
+SPEEDUP = 500.0
+
+
+def _fly(city: dict, result: missionplan.PlanResult, dialect: str, radius: float, speed: float, *,
+         stops: bool = True) -> tuple[float, dict]:  # fmt: skip
     port = free_udp_port()
-    with VehicleEmulator(f"udpout:127.0.0.1:{port}", dialect, HOME, speedup=40.0):
+    with VehicleEmulator(f"udpout:127.0.0.1:{port}", dialect, HOME, speedup=SPEEDUP) as emulator:
         session = open_session(f"udpin:127.0.0.1:{port}", connect_timeout=5)
         try:
             if stops:
@@ -87,33 +98,39 @@ def _fly(city: dict, dialect: str, radius: float, speed: float, *, stops: bool =
                 mission = build_mission(result.waypoints_lla, acceptance_radius=radius, speed=speed)
                 assert upload_mission(session, mission, home_alt_amsl=HOME[2]).verified
                 doc = {}
-            track = fly_and_record(session, timeout=90)
+            fly_and_record(session, timeout=90, settle=0.0)
         finally:
             session.close()
-    return _flown_clearance(city, result, track), doc
+        assert emulator.flight.finished
+        track = emulator.track
+    return _flown_clearance(city, track), doc
 
 
 @pytest.mark.parametrize("dialect", ["px4", "ardupilot"])
 @pytest.mark.parametrize("radius", [1.0, 2.0, 5.0, 10.0])
 @pytest.mark.parametrize("speed", [3.0, 8.0, 15.0])
-def test_the_flown_track_keeps_the_safety_distance_at_any_radius_and_speed(dialect: str, radius: float,
-                                                                           speed: float) -> None:  # fmt: skip
+def test_the_flown_track_keeps_the_safety_distance_at_any_radius_and_speed(
+    plans: dict[int, missionplan.PlanResult], dialect: str, radius: float, speed: float
+) -> None:
     for city in (CORNER, SLALOM, BLOCK):
-        clearance, doc = _fly(city, dialect, radius, speed)
+        clearance, doc = _fly(city, plans[id(city)], dialect, radius, speed)
         assert doc["radius_m"] == radius, doc
         assert clearance >= SAFETY, f"{dialect} R={radius} v={speed}: flew {clearance:.2f} m from a building"
 
 
 @pytest.mark.parametrize(("dialect", "city", "speed"), [("px4", SLALOM, 8.0), ("ardupilot", BLOCK, 15.0)])
-def test_without_the_stops_a_wide_radius_cuts_into_the_safety_distance(dialect: str, city: dict,
-                                                                      speed: float) -> None:  # fmt: skip
-    clearance, _ = _fly(city, dialect, 10.0, speed, stops=False)
+def test_without_the_stops_a_wide_radius_cuts_into_the_safety_distance(
+    plans: dict[int, missionplan.PlanResult], dialect: str, city: dict, speed: float
+) -> None:
+    clearance, _ = _fly(city, plans[id(city)], dialect, 10.0, speed, stops=False)
     assert clearance < SAFETY, "the control: the stops are what keeps the distance"
 
 
 @pytest.mark.parametrize("city", [CORNER, SLALOM, BLOCK])
-def test_a_small_radius_needs_no_stop_and_a_wide_one_stops_at_the_tight_corners(city: dict) -> None:
-    result = _plan(city)
+def test_a_small_radius_needs_no_stop_and_a_wide_one_stops_at_the_tight_corners(
+    plans: dict[int, missionplan.PlanResult], city: dict
+) -> None:
+    result = plans[id(city)]
     small = corners_to_stop(result.waypoints, 1.0, "test", result.buildings, SAFETY, autopilot="ardupilot")
     assert small.stops == ()
     # ArduCopter blends only over long legs (the planned routes' chamfers are short): BLOCK's corner

@@ -11,14 +11,14 @@ import numpy as np
 import pytest
 
 import missionplan
-from geo import LocalFrame, load_city, point_clearance
+from geo import LocalFrame, load_city
 from missionplan.mission import build_mission
 from missionplan.rtl import check_failsafe_rtl
 from missionplan.vehicle.link import mavlink
 from missionplan.vehicle.upload import open_session, upload_mission
 from sitl import VehicleEmulator
 from tests.conftest import free_udp_port
-from tests.helpers import city_file, fly_and_record, run
+from tests.helpers import city_file, fly_and_record, run, track_clearance
 
 LON, LAT = 8.54, 47.37
 FRAME = LocalFrame(LAT, LON)
@@ -50,21 +50,22 @@ BLOCK = city([((15.0, 10.0, 35.0, 40.0), 30.0)], goal=(50.0, 50.0))
 
 def flown_clearance(mission_city: dict, result: missionplan.PlanResult, dialect: str, rtl_now: bool = False,
                     end: str = "land") -> float:  # fmt: skip
+    """How near the buildings the emulator flew the mission: its own track, every integration step
+    (FlightModel.step_s) as segments, so a fast clock (speedup) loses nothing of it."""
     port = free_udp_port()
-    with VehicleEmulator(f"udpout:127.0.0.1:{port}", dialect, HOME, speedup=25.0) as emulator:
+    with VehicleEmulator(f"udpout:127.0.0.1:{port}", dialect, HOME, speedup=500.0) as emulator:
         session = open_session(f"udpin:127.0.0.1:{port}", connect_timeout=5)
         try:
             holds = {i: 2.0 for i in result.stops}
             assert upload_mission(session, build_mission(result.waypoints_lla, end=end, holds=holds),
                                   home_alt_amsl=HOME[2]).verified  # fmt: skip
-            track = fly_and_record(session, timeout=60)
+            fly_and_record(session, timeout=60, settle=0.0)
         finally:
             session.close()
         assert emulator.flight.finished
-    enu = FRAME.to_enu(np.array(track))
-    airborne = enu[enu[:, 2] > 0.3]
-    clearance, _ = point_clearance(airborne, load_city(mission_city).buildings.projected(FRAME))
-    return float(clearance.min())
+        enu = np.array([(e, n, u) for _, e, n, u in emulator.track])
+    buildings = load_city(mission_city).buildings.projected(FRAME)
+    return track_clearance(enu, buildings.footprints, buildings.bottoms, buildings.tops, above=0.3)
 
 
 @pytest.mark.parametrize("dialect", ["px4", "ardupilot"])
