@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+import shapely
 
 from geo.frame import LocalFrame
 from sitl.flight import FlightModel
@@ -112,7 +113,9 @@ def cut_and_overshoot(track: np.ndarray, turn: float, speed: float) -> tuple[flo
     th = math.radians(turn)
     back, on = np.array([-1.0, 0.0]), np.array([math.cos(th), math.sin(th)])
     p = track - w
-    cut = float(np.hypot(*p.T).min())
+    # the closest pass over the segments between integration steps (a step at 15 m/s is 0.3 m long);
+    # the farthest outside is at a point: the distance outside a convex wedge is convex along a segment
+    cut = float(shapely.distance(shapely.linestrings(track), shapely.Point(w)))
     coeffs = np.linalg.solve(np.column_stack([back, on]), p.T).T
     inside = (coeffs >= 0).all(axis=1)
 
