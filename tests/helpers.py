@@ -3,6 +3,8 @@ clearance oracle for checking planned paths."""
 
 from __future__ import annotations
 
+import contextlib
+import io
 import itertools
 import json
 import math
@@ -30,6 +32,7 @@ __all__ = [
     "assert_keeps_safety_distance",
     "check_flyable",
     "city_file",
+    "cli",
     "collection",
     "feature",
     "independent_clearance",
@@ -45,6 +48,24 @@ ORACLE_SPACING_M = 0.05  # metres between samples along each leg; also the oracl
 def run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
     """``missionplan ARGS`` in a fresh interpreter, as a user runs it."""
     return subprocess.run([sys.executable, "-m", "missionplan", *args], capture_output=True, text=True, timeout=timeout)
+
+
+def cli(*args: str) -> subprocess.CompletedProcess[str]:
+    """``missionplan ARGS`` in this interpreter: ``missionplan.cli.main`` with stdout and stderr captured
+    and SystemExit taken as the exit status, so it answers as ``run`` does without a fresh Python
+    importing the stack again (2-4 s a call). An exception the CLI lets escape, which ``run`` shows
+    as a traceback on stderr, fails the test here. Keep ``run`` where a fresh interpreter matters."""
+    from missionplan.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(list(args))
+        except SystemExit as exc:  # argparse's errors, and the CLI's own exits
+            if isinstance(exc.code, str):
+                print(exc.code, file=sys.stderr)
+            code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    return subprocess.CompletedProcess(["missionplan", *args], code, out.getvalue(), err.getvalue())
 
 
 def city_file(tmp_path: Path, doc: object, name: str = "city.geojson") -> str:

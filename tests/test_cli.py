@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-# run and city_file are also imported from here by test_cli_upload and test_flight_safety (until they switch)
-from tests.helpers import city_file, collection, feature, run, square
+# cli runs the command in this interpreter; run, in a fresh one, is kept for the smoke tests that need that
+from tests.helpers import city_file, cli, collection, feature, run, square
 
 LON, LAT = 8.54, 47.37
 
@@ -19,9 +19,16 @@ def assert_clean_error(proc: subprocess.CompletedProcess[str], code: int, messag
     assert message in proc.stderr, proc.stderr
 
 
+def test_help_in_a_fresh_interpreter() -> None:
+    """The installed entry point starts, parses and exits cleanly (the in-process calls skip that part)."""
+    proc = run("--help")
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("usage: missionplan") and "--geojson" in proc.stdout and proc.stderr == ""
+
+
 def test_report_and_json_file(example_city: Path, tmp_path: Path) -> None:
     out = tmp_path / "plan.json"
-    proc = run("--geojson", str(example_city), "--algo", "astar", "--json", str(out))
+    proc = cli("--geojson", str(example_city), "--algo", "astar", "--json", str(out))
     assert proc.returncode == 0, proc.stderr
     assert "constraints: OK" in proc.stdout and "min clearance" in proc.stdout
     doc = json.loads(out.read_text())
@@ -48,9 +55,9 @@ def test_json_to_stdout_is_only_json_and_quiet_is_silent(example_city: Path) -> 
 
 
 def test_start_and_goal_options_override_the_file(example_city: Path) -> None:
-    doc = json.loads(run("--geojson", str(example_city), "--json", "-").stdout)
+    doc = json.loads(cli("--geojson", str(example_city), "--json", "-").stdout)
     s, g = doc["start"], doc["goal"]
-    proc = run("--geojson", str(example_city), "--start", f"{g['lat']},{g['lon']},15",
+    proc = cli("--geojson", str(example_city), "--start", f"{g['lat']},{g['lon']},15",
                "--goal", f"{s['lat']},{s['lon']}", "--json", "-")  # fmt: skip
     back = json.loads(proc.stdout)
     assert proc.returncode == 0
@@ -74,46 +81,46 @@ def courtyard(tmp_path: Path) -> str:
 
 
 def test_no_path_exits_3(courtyard: str) -> None:
-    assert_clean_error(run("--geojson", courtyard), 3, "no path")
+    assert_clean_error(cli("--geojson", courtyard), 3, "no path")
 
 
 def test_start_inside_a_building(courtyard: str) -> None:
     inside = f"{LAT + 0.0001},{LON + 0.0001},20"
-    assert_clean_error(run("--geojson", courtyard, "--start", inside), 2, "start is inside building #0")
+    assert_clean_error(cli("--geojson", courtyard, "--start", inside), 2, "start is inside building #0")
 
 
 def test_start_too_close_to_a_building(courtyard: str) -> None:
     near = f"{LAT + 0.0005},{LON - 0.000005},20"  # about 0.4 m west of the west wall
-    assert_clean_error(run("--geojson", courtyard, "--start", near), 2, "closer than the 1 m safety distance")
+    assert_clean_error(cli("--geojson", courtyard, "--start", near), 2, "closer than the 1 m safety distance")
 
 
 def test_goal_off_the_map(courtyard: str) -> None:
     far = f"{LAT + 0.01},{LON},20"
-    assert_clean_error(run("--geojson", courtyard, "--goal", far), 2, "goal is off the map")
+    assert_clean_error(cli("--geojson", courtyard, "--goal", far), 2, "goal is off the map")
 
 
 def test_goal_above_the_ceiling_and_below_the_minimum(courtyard: str) -> None:
     high = f"{LAT + 0.0005},{LON + 0.0005},150"
-    assert_clean_error(run("--geojson", courtyard, "--goal", high), 2, "above the 120 m ceiling")
+    assert_clean_error(cli("--geojson", courtyard, "--goal", high), 2, "above the 120 m ceiling")
     low = f"{LAT - 0.0002},{LON - 0.0002},1"
-    assert_clean_error(run("--geojson", courtyard, "--start", low), 2, "below the 2 m minimum")
+    assert_clean_error(cli("--geojson", courtyard, "--start", low), 2, "below the 2 m minimum")
 
 
 def test_infeasible_mission_exits_4_and_still_writes_the_plan(example_city: Path, tmp_path: Path) -> None:
-    doc = json.loads(run("--geojson", str(example_city), "--json", "-").stdout)
+    doc = json.loads(cli("--geojson", str(example_city), "--json", "-").stdout)
     length = doc["metrics"]["path_length_m"]
     out = tmp_path / "plan.json"
-    proc = run("--geojson", str(example_city), "--max-range", str(length - 1), "--json", str(out))
+    proc = cli("--geojson", str(example_city), "--max-range", str(length - 1), "--json", str(out))
     assert proc.returncode == 4
     assert "VIOLATED" in proc.stdout and "flight range" in proc.stdout
     saved = json.loads(out.read_text())
     assert saved["constraints"]["ok"] is False and saved["waypoints"]
-    assert_clean_error(run("--geojson", str(example_city), "--max-range", "50"), 4, "beyond the 50 m flight range")
+    assert_clean_error(cli("--geojson", str(example_city), "--max-range", "50"), 4, "beyond the 50 m flight range")
 
 
 def test_no_end_points_anywhere(tmp_path: Path) -> None:
     path = city_file(tmp_path, collection(feature({"type": "Polygon", "coordinates": [square(LON, LAT)]}, height=5)))
-    assert_clean_error(run("--geojson", path), 2, "no start: give --start")
+    assert_clean_error(cli("--geojson", path), 2, "no start: give --start")
 
 
 @pytest.mark.parametrize(
@@ -127,20 +134,20 @@ def test_bad_files_exit_2(tmp_path: Path, content: str, message: str) -> None:
 
 
 def test_truncated_boston_and_missing_file(boston_truncated: Path, tmp_path: Path) -> None:
-    assert_clean_error(run("--geojson", str(boston_truncated)), 2, "line 920, column 1")
-    assert_clean_error(run("--geojson", str(tmp_path / "missing.json")), 2, "cannot read")
+    assert_clean_error(cli("--geojson", str(boston_truncated)), 2, "line 920, column 1")
+    assert_clean_error(cli("--geojson", str(tmp_path / "missing.json")), 2, "cannot read")
 
 
 def test_bad_options_exit_2(example_city: Path) -> None:
-    assert_clean_error(run("--geojson", str(example_city), "--start", "north"), 2, "not LAT,LON")
-    assert_clean_error(run("--geojson", str(example_city), "--resolution", "-1"), 2, "non-negative")
+    assert_clean_error(cli("--geojson", str(example_city), "--start", "north"), 2, "not LAT,LON")
+    assert_clean_error(cli("--geojson", str(example_city), "--resolution", "-1"), 2, "non-negative")
     assert_clean_error(
-        run("--geojson", str(example_city), "--min-alt", "50", "--max-alt", "40"), 2, "below max altitude"
+        cli("--geojson", str(example_city), "--min-alt", "50", "--max-alt", "40"), 2, "below max altitude"
     )
 
 
 def test_json_error_document_for_scripts(courtyard: str) -> None:
-    proc = run("--geojson", courtyard, "--json", "-")
+    proc = cli("--geojson", courtyard, "--json", "-")
     assert proc.returncode == 3
     # the document carries the same one-line message the user sees on stderr
     message = proc.stderr.strip().removeprefix("missionplan: error: ")
@@ -150,7 +157,7 @@ def test_json_error_document_for_scripts(courtyard: str) -> None:
 
 def test_city_command_writes_a_plannable_city(tmp_path: Path) -> None:
     out = tmp_path / "gen.geojson"
-    proc = run(
+    proc = cli(
         "city", "-o", str(out), "--size", "300", "300", "--seed", "4", "--start", "60", "60", "--goal", "180", "150"
     )
     assert proc.returncode == 0, proc.stderr
@@ -158,7 +165,7 @@ def test_city_command_writes_a_plannable_city(tmp_path: Path) -> None:
     points = {f["properties"].get("role"): f["geometry"]["coordinates"] for f in doc["features"]
               if f["geometry"]["type"] == "Point"}  # fmt: skip
     assert list(points) == ["start", "goal"]
-    planned = run("--geojson", str(out), "--json", "-")
+    planned = cli("--geojson", str(out), "--json", "-")
     assert planned.returncode == 0, planned.stderr  # a path found, and it meets every constraint
     plan = json.loads(planned.stdout)
     assert plan["constraints"] == {"ok": True, "violations": []}

@@ -12,11 +12,11 @@ import pytest
 from geo import LocalFrame
 from sitl import Faults, VehicleEmulator
 from tests.conftest import free_udp_port
-from tests.helpers import run
+from tests.helpers import cli, run
 
 
 def example_start(example_city: Path) -> tuple[float, float]:
-    doc = json.loads(run("--geojson", str(example_city), "--json", "-").stdout)
+    doc = json.loads(cli("--geojson", str(example_city), "--json", "-").stdout)
     return doc["start"]["lat"], doc["start"]["lon"]
 
 
@@ -31,24 +31,24 @@ def test_upload_to_the_bundled_emulator_both_dialects_and_back_ends(example_city
 
 
 def test_infeasible_mission_is_not_uploaded_unless_forced(example_city: Path, tmp_path: Path) -> None:
-    doc = json.loads(run("--geojson", str(example_city), "--json", "-").stdout)
+    doc = json.loads(cli("--geojson", str(example_city), "--json", "-").stdout)
     tight = str(doc["metrics"]["path_length_m"] - 1)
-    proc = run("--geojson", str(example_city), "--max-range", tight, "--upload", "sitl")
+    proc = cli("--geojson", str(example_city), "--max-range", tight, "--upload", "sitl")
     assert proc.returncode == 4
     assert "not uploaded" in proc.stderr and "--force" in proc.stderr
     assert "\nupload (" not in proc.stdout
-    forced = run("--geojson", str(example_city), "--max-range", tight, "--upload", "sitl", "--force")
+    forced = cli("--geojson", str(example_city), "--max-range", tight, "--upload", "sitl", "--force")
     assert forced.returncode == 4, "still infeasible, though uploaded"
     assert "holds exactly" in forced.stdout and "--force" in forced.stderr
 
 
 def test_no_vehicle_exits_5(example_city: Path) -> None:
     url = f"udpin:127.0.0.1:{free_udp_port()}"
-    proc = run("--geojson", str(example_city), "--upload", url, "--connect-timeout", "1")
+    proc = cli("--geojson", str(example_city), "--upload", url, "--connect-timeout", "1")
     assert proc.returncode == 5
     assert "no vehicle heartbeat" in proc.stderr and "Traceback" not in proc.stderr
     lat, lon = example_start(example_city)  # with a start the link is opened after planning
-    late = run("--geojson", str(example_city), "--start", f"{lat},{lon},12", "--upload", url, "--connect-timeout", "1")
+    late = cli("--geojson", str(example_city), "--start", f"{lat},{lon},12", "--upload", url, "--connect-timeout", "1")
     assert late.returncode == 5 and "constraints: OK" in late.stdout
     assert "no vehicle heartbeat" in late.stderr and "Traceback" not in late.stderr
 
@@ -58,7 +58,7 @@ def test_home_is_taken_from_the_vehicle(example_city: Path) -> None:
     home_lon, home_lat = LocalFrame(lat, lon).en_to_lonlat(4.0, 0.0)  # 4 m east, along the street
     port = free_udp_port()
     with VehicleEmulator(f"udpout:127.0.0.1:{port}", "px4", (float(home_lat), float(home_lon), 420.0)):
-        proc = run("--geojson", str(example_city), "--upload", f"udpin:127.0.0.1:{port}", "--json", "-")
+        proc = cli("--geojson", str(example_city), "--upload", f"udpin:127.0.0.1:{port}", "--json", "-")
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(proc.stdout)
     assert (
@@ -73,7 +73,7 @@ def test_failed_upload_exits_6_says_what_the_vehicle_holds_and_keeps_the_plan(ex
     port = free_udp_port()
     faults = Faults(reject_seq=3, reject_result=3)  # MAV_MISSION_UNSUPPORTED at item 3
     with VehicleEmulator(f"udpout:127.0.0.1:{port}", "ardupilot", (lat, lon, 420.0), faults=faults):
-        proc = run("--geojson", str(example_city), "--upload", f"udpin:127.0.0.1:{port}", "--json", "-")
+        proc = cli("--geojson", str(example_city), "--upload", f"udpin:127.0.0.1:{port}", "--json", "-")
     assert proc.returncode == 6
     assert "MAV_MISSION_UNSUPPORTED" in proc.stderr and "The vehicle now holds" in proc.stderr
     assert "Traceback" not in proc.stderr
@@ -84,7 +84,7 @@ def test_failed_upload_exits_6_says_what_the_vehicle_holds_and_keeps_the_plan(ex
 
 def test_mission_files_without_a_vehicle(example_city: Path, tmp_path: Path) -> None:
     plan, wpl = tmp_path / "m.plan", tmp_path / "m.waypoints"
-    proc = run("--geojson", str(example_city), "--plan-out", str(plan), "--waypoints-out", str(wpl), "--quiet")
+    proc = cli("--geojson", str(example_city), "--plan-out", str(plan), "--waypoints-out", str(wpl), "--quiet")
     assert proc.returncode == 0, proc.stderr
     assert json.loads(plan.read_text())["fileType"] == "Plan"
     assert wpl.read_text().startswith("QGC WPL 110\n")
@@ -111,7 +111,7 @@ def test_the_issues_eight_uploads_verify_one_after_another_on_one_vehicle(exampl
     with emulator_at_start(example_city, dialect) as (emulator, url):
         for options in ISSUE_SEQUENCE:
             # --max-range: the way home (--end home) doubles the route past the 200 m default
-            proc = run("--geojson", str(example_city), "--upload", url, "--max-range", "1000", *options, "--json", "-")
+            proc = cli("--geojson", str(example_city), "--upload", url, "--max-range", "1000", *options, "--json", "-")
             assert proc.returncode == 0, (options, proc.stderr)
             docs.append(json.loads(proc.stdout))
         speed = [it for it in emulator.mission if it.command == 178]
@@ -125,9 +125,9 @@ def test_the_issues_eight_uploads_verify_one_after_another_on_one_vehicle(exampl
 
 def test_warnings_are_printed_before_the_upload_but_not_under_quiet_or_json_stdout(example_city: Path) -> None:
     with emulator_at_start(example_city, "ardupilot") as (_, url):
-        shown = run("--geojson", str(example_city), "--upload", url, "--acceptance-radius", "2.5")
-        quiet = run("--geojson", str(example_city), "--upload", url, "--acceptance-radius", "2.5", "--quiet")
-        as_json = run("--geojson", str(example_city), "--upload", url, "--acceptance-radius", "2.5", "--json", "-")
+        shown = cli("--geojson", str(example_city), "--upload", url, "--acceptance-radius", "2.5")
+        quiet = cli("--geojson", str(example_city), "--upload", url, "--acceptance-radius", "2.5", "--quiet")
+        as_json = cli("--geojson", str(example_city), "--upload", url, "--acceptance-radius", "2.5", "--json", "-")
     assert shown.returncode == quiet.returncode == as_json.returncode == 0
     assert "missionplan: warning: --acceptance-radius 2.5: ArduPilot Copter does not store" in shown.stderr
     assert "warning" not in quiet.stderr and "warning" not in as_json.stderr
@@ -141,19 +141,19 @@ def test_set_wp_radius_sets_the_vehicles_parameter_and_reads_it_back(
     example_city: Path, dialect: str, name: str, value: float
 ) -> None:
     with emulator_at_start(example_city, dialect) as (emulator, url):
-        proc = run("--geojson", str(example_city), "--upload", url, "--acceptance-radius", "2.5", "--set-wp-radius")
+        proc = cli("--geojson", str(example_city), "--upload", url, "--acceptance-radius", "2.5", "--set-wp-radius")
         assert emulator.params[name] == value
-        alone = run("--geojson", str(example_city), "--upload", url, "--set-wp-radius")
+        alone = cli("--geojson", str(example_city), "--upload", url, "--set-wp-radius")
     assert proc.returncode == 0, proc.stderr
     assert f"set {name} to {value:g} (read back)" in proc.stdout and "holds exactly" in proc.stdout
     assert alone.returncode == 2 and "--set-wp-radius needs --acceptance-radius" in alone.stderr
-    offline = run("--geojson", str(example_city), "--acceptance-radius", "2.5", "--set-wp-radius")
+    offline = cli("--geojson", str(example_city), "--acceptance-radius", "2.5", "--set-wp-radius")
     assert offline.returncode == 2 and "--set-wp-radius needs --upload" in offline.stderr, "never silently ignored"
 
 
 def test_a_wide_acceptance_radius_stops_the_vehicle_at_the_corners_it_would_cut(example_city: Path) -> None:
     def corners(radius: str) -> tuple[dict, list[int], str]:
-        proc = run("--geojson", str(example_city), "--upload", "sitl", "--acceptance-radius", radius, "--json", "-")
+        proc = cli("--geojson", str(example_city), "--upload", "sitl", "--acceptance-radius", radius, "--json", "-")
         assert proc.returncode == 0, proc.stderr
         doc = json.loads(proc.stdout)
         held = [it["seq"] for it in doc["mission"]["items"] if it["command"] == 16 and it["param1"] > 0]
@@ -165,5 +165,5 @@ def test_a_wide_acceptance_radius_stops_the_vehicle_at_the_corners_it_would_cut(
     assert wide["radius_m"] == 10.0 and "--acceptance-radius" in wide["radius_source"]
     assert wide["stops"] and held == wide["stops"], "a 1 s hold at each corner it must not cut (item k = waypoint k)"
     assert wide["smallest_corner_clearance_m"] >= wide["needed_m"]
-    text = run("--geojson", str(example_city), "--upload", "sitl", "--acceptance-radius", "10")
+    text = cli("--geojson", str(example_city), "--upload", "sitl", "--acceptance-radius", "10")
     assert text.returncode == 0 and "it stops there (1 s hold)" in text.stdout

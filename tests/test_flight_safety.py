@@ -18,7 +18,7 @@ from missionplan.vehicle.link import mavlink
 from missionplan.vehicle.upload import open_session, upload_mission
 from sitl import VehicleEmulator
 from tests.conftest import free_udp_port
-from tests.helpers import city_file, fly_and_record, run, track_clearance
+from tests.helpers import city_file, cli, fly_and_record, track_clearance
 
 LON, LAT = 8.54, 47.37
 FRAME = LocalFrame(LAT, LON)
@@ -114,20 +114,20 @@ def test_cli_reads_and_raises_the_vehicle_return_altitude(tmp_path: Path) -> Non
     port = free_udp_port()
     with VehicleEmulator(f"udpout:127.0.0.1:{port}", "ardupilot", HOME) as emulator:
         url = f"udpin:127.0.0.1:{port}"
-        proc = run("--geojson", path, "--upload", url, "--json", "-")
+        proc = cli("--geojson", path, "--upload", url, "--json", "-")
         assert proc.returncode == 0, proc.stderr
         doc = json.loads(proc.stdout)
         assert doc["failsafe_rtl"]["source"] == "vehicle parameter RTL_ALT"
         assert doc["failsafe_rtl"]["return_alt_m"] == 15.0 and doc["failsafe_rtl"]["safe"] is False
         assert emulator.params["RTL_ALT"] == 1500.0, "never raised silently"
-        raised = run("--geojson", path, "--upload", url, "--set-rtl-alt")
+        raised = cli("--geojson", path, "--upload", url, "--set-rtl-alt")
         assert raised.returncode == 0, raised.stderr
         assert "set RTL_ALT to 3100 (read back)" in raised.stdout
         assert emulator.params["RTL_ALT"] == 3100.0
 
 
 def test_rtl_direct_warns_with_the_buildings_it_would_cross(tmp_path: Path) -> None:
-    proc = run("--geojson", city_file(tmp_path, BLOCK), "--end", "rtl-direct", "--autopilot", "ardupilot",
+    proc = cli("--geojson", city_file(tmp_path, BLOCK), "--end", "rtl-direct", "--autopilot", "ardupilot",
                "--plan-out", str(tmp_path / "m.plan"))  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     assert "blind RTL" in proc.stderr and "through building #0, 30 m tall" in proc.stderr
@@ -136,7 +136,7 @@ def test_rtl_direct_warns_with_the_buildings_it_would_cross(tmp_path: Path) -> N
 
 
 def test_home_end_plans_the_way_back_and_lands_at_home(tmp_path: Path) -> None:
-    proc = run("--geojson", city_file(tmp_path, BLOCK), "--end", "home", "--json", "-", "--plan-out",
+    proc = cli("--geojson", city_file(tmp_path, BLOCK), "--end", "home", "--json", "-", "--plan-out",
                str(tmp_path / "m.plan"))  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(proc.stdout)

@@ -11,7 +11,7 @@ import pytest
 import missionplan
 from geo import VoxelMap
 from missionplan.planners import PSO, RRTStar
-from tests.helpers import check_flyable, city_file, collection, feature, run, square
+from tests.helpers import check_flyable, city_file, cli, collection, feature, run, square
 
 # RRT* runs end on their iteration count, never on the clock, so the outcome does not depend on
 # the machine: the time budget is far beyond what the iterations take (well under a second here)
@@ -63,7 +63,7 @@ def test_no_feasible_path_is_said_not_returned(tmp_path: Path) -> None:
         missionplan.plan(path, algo="pso", iterations=50)
     with pytest.raises(missionplan.NoPath, match="RRT\\* found no path in 2,000 iterations"):
         missionplan.plan(path, algo="rrtstar", **FAST)
-    proc = run("--geojson", path, "--algo", "pso", "--iterations", "30")
+    proc = cli("--geojson", path, "--algo", "pso", "--iterations", "30")
     assert proc.returncode == 3 and "no feasible path" in proc.stderr and "Traceback" not in proc.stderr
 
 
@@ -95,15 +95,16 @@ def test_rrtstar_edges_are_checked_as_segments() -> None:
 
 def test_scenario_and_compare_commands_end_to_end(tmp_path: Path) -> None:
     city = tmp_path / "e.geojson"
-    proc = run("scenario", "e", "--seed", "1", "-o", str(city))
+    proc = cli("scenario", "e", "--seed", "1", "-o", str(city))
     assert proc.returncode == 0 and "--max-range 400" in proc.stderr
     doc = json.loads(city.read_text())
     assert doc["missionplan"]["scenario"] == "e" and doc["missionplan"]["max_range"] == 400
     assert sorted(f["properties"].get("role") for f in doc["features"] if f["geometry"]["type"] == "Point") == [
         "goal", "start"]  # fmt: skip
-    assert run("--geojson", str(city), "--max-range", "400", "--quiet").returncode == 0
+    assert cli("--geojson", str(city), "--max-range", "400", "--quiet").returncode == 0
 
     out = tmp_path / "study"
+    # the README's study command, in a fresh interpreter (its worker processes start from one)
     proc = run("compare", "--scenarios", "a,c", "--algos", "astar,pso", "--seeds", "2", "--out", str(out),
                "--workers", "2", "--iterations", "40", timeout=300)  # fmt: skip
     assert proc.returncode == 0, proc.stderr

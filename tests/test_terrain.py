@@ -23,7 +23,7 @@ from missionplan.errors import BadInput
 from missionplan.workflow import MissionOptions, run_mission
 from sitl import VehicleEmulator
 from tests.conftest import free_udp_port
-from tests.helpers import city_file, fly_and_record, run
+from tests.helpers import city_file, cli, fly_and_record
 
 LAT, LON = 47.37, 8.54
 FRAME = LocalFrame(LAT, LON)
@@ -169,7 +169,7 @@ def test_the_emulator_flies_the_terrain_corrected_mission_clear_of_the_slope(tmp
 def test_amsl_and_terrain_altitude_frames(tmp_path: Path) -> None:
     dem = write_dem(tmp_path / "hill.tif", HILL)
     path = city_file(tmp_path, OPEN)
-    amsl = run("--geojson", path, "--dem", str(dem), "--max-range", "1000", "--alt-frame", "amsl",
+    amsl = cli("--geojson", path, "--dem", str(dem), "--max-range", "1000", "--alt-frame", "amsl",
                "--plan-out", str(tmp_path / "a.plan"), "--json", "-")  # fmt: skip
     assert amsl.returncode == 0, amsl.stderr
     doc = json.loads(amsl.stdout)
@@ -177,7 +177,7 @@ def test_amsl_and_terrain_altitude_frames(tmp_path: Path) -> None:
     assert {it["frame"] for it in items} == {5}
     for it, wp in zip(items, doc["waypoints"][1:], strict=True):
         assert it["z"] == pytest.approx(wp["amsl"], abs=1e-3) and wp["amsl"] == pytest.approx(BASE + wp["alt"], 1e-3)
-    terrain = run("--geojson", path, "--dem", str(dem), "--max-range", "1000", "--alt-frame", "terrain",
+    terrain = cli("--geojson", path, "--dem", str(dem), "--max-range", "1000", "--alt-frame", "terrain",
                   "--autopilot", "ardupilot", "--plan-out", str(tmp_path / "t.plan"), "--json", "-")  # fmt: skip
     assert terrain.returncode == 0, terrain.stderr
     doc = json.loads(terrain.stdout)
@@ -185,10 +185,10 @@ def test_amsl_and_terrain_altitude_frames(tmp_path: Path) -> None:
     assert {it["frame"] for it in items} == {11}
     for it, wp in zip(items, doc["waypoints"][1:], strict=True):
         assert it["z"] == pytest.approx(wp["agl"], abs=1e-3)
-    px4 = run("--geojson", path, "--dem", str(dem), "--max-range", "1000", "--alt-frame", "terrain",
+    px4 = cli("--geojson", path, "--dem", str(dem), "--max-range", "1000", "--alt-frame", "terrain",
               "--autopilot", "px4", "--plan-out", str(tmp_path / "p.plan"))  # fmt: skip
     assert px4.returncode == 2 and "PX4 does not fly GLOBAL_TERRAIN_ALT" in px4.stderr
-    no_dem = run(
+    no_dem = cli(
         "--geojson", path, "--alt-frame", "terrain", "--max-range", "1000", "--plan-out", str(tmp_path / "n.plan")
     )
     assert no_dem.returncode == 2 and "needs --dem" in no_dem.stderr
@@ -233,9 +233,9 @@ def test_bad_dems_get_a_clear_error(tmp_path: Path) -> None:
     with pytest.raises(BadInput, match=r"--dem: DEM .* is not a raster"):
         missionplan.plan(OPEN, dem=str(not_a_raster), max_range=1000)
     small = write_dem(tmp_path / "small.tif", HILL, half=100.0)
-    proc = run("--geojson", city_file(tmp_path, OPEN), "--dem", str(small), "--max-range", "1000")
+    proc = cli("--geojson", city_file(tmp_path, OPEN), "--dem", str(small), "--max-range", "1000")
     assert proc.returncode == 2 and "does not cover the region" in proc.stderr and "Traceback" not in proc.stderr
-    missing = run("--geojson", city_file(tmp_path, OPEN), "--dem", str(tmp_path / "none.tif"))
+    missing = cli("--geojson", city_file(tmp_path, OPEN), "--dem", str(tmp_path / "none.tif"))
     assert missing.returncode == 2 and "no such file" in missing.stderr
 
 

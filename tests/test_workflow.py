@@ -28,7 +28,7 @@ from missionplan.vehicle.verify import compare
 from missionplan.workflow import MissionOptions, run_mission
 from sitl import Faults, VehicleEmulator
 from tests.conftest import EXAMPLE, free_udp_port
-from tests.helpers import city_file, run
+from tests.helpers import city_file, cli
 from tests.test_flight_safety import BLOCK
 from tests.test_flight_safety import HOME as BLOCK_HOME
 
@@ -103,20 +103,20 @@ def test_the_workflow_says_and_writes_what_the_cli_does(tmp_path: Path, dialect:
     path = city_file(tmp_path, BLOCK)
     result = missionplan.plan(path)
     with emulated(dialect, BLOCK_HOME) as (_, url):
-        cli = run("--geojson", path, "--upload", url, "--json", str(tmp_path / "cli.json"))
+        proc = cli("--geojson", path, "--upload", url, "--json", str(tmp_path / "cli.json"))
         session = open_session(url, connect_timeout=10)
         try:
             ours = run_mission(result, session, MissionOptions(), home=session.read_home())
         finally:
             session.close()
-    assert cli.returncode == ours.exit_code == 0, cli.stderr
+    assert proc.returncode == ours.exit_code == 0, proc.stderr
     reference = json.loads((tmp_path / "cli.json").read_text())
     doc = json.loads(dumps(ours.document))
     assert set(doc) == set(reference), "the same --json keys"
     for key in ("failsafe_rtl", "mission", "waypoints", "constraints"):
         assert doc[key] == reference[key], key
     assert {k for k, v in doc["upload"].items() if v != reference["upload"][k]} <= {"url", "seconds"}
-    assert _masked("\n".join(ours.lines) + "\n") == _masked(cli.stdout)
+    assert _masked("\n".join(ours.lines) + "\n") == _masked(proc.stdout)
 
 
 @pytest.mark.parametrize(
