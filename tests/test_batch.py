@@ -361,6 +361,7 @@ class Cluster:
 
 @pytest.fixture
 def cluster(tmp_path: Path) -> Iterator[Cluster]:
+    """A cluster of the test's own, for a test that kills one of its workers."""
     c = Cluster(tmp_path)
     try:
         yield c
@@ -368,9 +369,22 @@ def cluster(tmp_path: Path) -> Iterator[Cluster]:
         c.close()
 
 
+@pytest.fixture(scope="module")
+def shared_cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cluster]:
+    """One cluster for the tests that only need a healthy one (a cluster's start is seconds of
+    process spawning). The study does not load cities through engines.city_for, so the count of
+    loads a worker the batch test checks is the batch's own."""
+    c = Cluster(tmp_path_factory.mktemp("dask"))
+    try:
+        yield c
+    finally:
+        c.close()
+
+
 def test_dask_cluster_plans_what_local_plans_loading_the_city_once_a_worker(
-    cluster: Cluster, forty: Path, local_forty: dict[str, dict[str, Any]], tmp_path: Path
+    shared_cluster: Cluster, forty: Path, local_forty: dict[str, dict[str, Any]], tmp_path: Path
 ) -> None:
+    cluster = shared_cluster
     from missionplan.batch.engines import cities_loaded
 
     out = tmp_path / "dask"
@@ -418,7 +432,8 @@ def _lines(out: Path) -> int:
         return 0
 
 
-def test_compare_on_dask_gives_the_local_study(cluster: Cluster, tmp_path: Path) -> None:
+def test_compare_on_dask_gives_the_local_study(shared_cluster: Cluster, tmp_path: Path) -> None:
+    cluster = shared_cluster
     from missionplan.study import run_study
 
     args: dict[str, Any] = {"overrides": {"iterations": 20, "particles": 20}, "workers": 2}
