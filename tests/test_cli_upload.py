@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -15,9 +16,15 @@ from tests.conftest import free_udp_port
 from tests.helpers import cli, run
 
 
-def example_start(example_city: Path) -> tuple[float, float]:
-    doc = json.loads(cli("--geojson", str(example_city), "--json", "-").stdout)
+@functools.cache
+def _start_of(city: Path) -> tuple[float, float]:
+    doc = json.loads(cli("--geojson", str(city), "--json", "-").stdout)
     return doc["start"]["lat"], doc["start"]["lon"]
+
+
+def example_start(example_city: Path) -> tuple[float, float]:
+    """Where the command plans the example city from (asked of it once for the module)."""
+    return _start_of(example_city)
 
 
 def test_upload_to_the_bundled_emulator_both_dialects_and_back_ends(example_city: Path) -> None:

@@ -48,6 +48,23 @@ CORNER = city([((-50.0, 5.0, 40.0, 60.0), 150.0)], goal=(44.0, 45.0))
 BLOCK = city([((15.0, 10.0, 35.0, 40.0), 30.0)], goal=(50.0, 50.0))
 
 
+@pytest.fixture(scope="module")
+def block_out() -> missionplan.PlanResult:
+    """BLOCK planned once for the module: out to the goal, with the default options."""
+    return missionplan.plan(BLOCK)
+
+
+@pytest.fixture(scope="module")
+def block_round_trip() -> missionplan.PlanResult:
+    return missionplan.plan(BLOCK, return_home=True)
+
+
+@pytest.fixture(scope="module")
+def corner_plans() -> tuple[missionplan.PlanResult, missionplan.PlanResult]:
+    """CORNER without the tracking margin, and with the default one (both dialects fly the same plans)."""
+    return missionplan.plan(CORNER, tracking_margin=0.0, resolution=0.5), missionplan.plan(CORNER, resolution=0.5)
+
+
 def flown_clearance(mission_city: dict, result: missionplan.PlanResult, dialect: str, rtl_now: bool = False,
                     end: str = "land") -> float:  # fmt: skip
     """How near the buildings the emulator flew the mission: its own track, every integration step
@@ -69,9 +86,10 @@ def flown_clearance(mission_city: dict, result: missionplan.PlanResult, dialect:
 
 
 @pytest.mark.parametrize("dialect", ["px4", "ardupilot"])
-def test_the_tracking_margin_keeps_the_flown_track_at_the_safety_distance(dialect: str) -> None:
-    tight = missionplan.plan(CORNER, tracking_margin=0.0, resolution=0.5)
-    margin = missionplan.plan(CORNER, resolution=0.5)  # default margin 1.5 m
+def test_the_tracking_margin_keeps_the_flown_track_at_the_safety_distance(
+    corner_plans: tuple[missionplan.PlanResult, missionplan.PlanResult], dialect: str
+) -> None:
+    tight, margin = corner_plans  # default margin 1.5 m
     assert tight.ok and margin.ok
     assert margin.params.tracking_margin == 1.5 and margin.metrics.min_clearance_m >= 2.5
     if dialect == "px4":  # ArduCopter does not blend over the short chamfer leg here (test_corner_stops has it)
@@ -79,19 +97,22 @@ def test_the_tracking_margin_keeps_the_flown_track_at_the_safety_distance(dialec
     assert flown_clearance(CORNER, margin, dialect) >= 1.0, "with it the flown track keeps it"
 
 
-def test_blind_rtl_hits_the_block_and_the_planned_return_does_not() -> None:
-    out = missionplan.plan(BLOCK)
+def test_blind_rtl_hits_the_block_and_the_planned_return_does_not(
+    block_out: missionplan.PlanResult, block_round_trip: missionplan.PlanResult
+) -> None:
+    out = block_out
     assert out.ok
     assert flown_clearance(BLOCK, out, "ardupilot", end="rtl-direct") == 0.0, "RTL at 15 m flies through the 30 m block"
-    back = missionplan.plan(BLOCK, return_home=True)
+    back = block_round_trip
     assert back.ok and len(back.stops) == 1
     assert np.allclose(back.waypoints[-1], back.start), "the route ends at home"
     assert flown_clearance(BLOCK, back, "ardupilot") >= 1.0
 
 
-def test_round_trip_counts_the_whole_range_and_stops_at_the_goal() -> None:
-    one_way = missionplan.plan(BLOCK)
-    both = missionplan.plan(BLOCK, return_home=True)
+def test_round_trip_counts_the_whole_range_and_stops_at_the_goal(
+    block_out: missionplan.PlanResult, block_round_trip: missionplan.PlanResult
+) -> None:
+    one_way, both = block_out, block_round_trip
     assert both.metrics.path_length_m > 1.8 * one_way.metrics.path_length_m
     goal_index = both.stops[0]
     assert np.allclose(both.waypoints[goal_index], both.goal)
@@ -100,8 +121,8 @@ def test_round_trip_counts_the_whole_range_and_stops_at_the_goal() -> None:
     assert any("flight range" in v for v in short.violations)
 
 
-def test_failsafe_rtl_report_names_the_building_and_the_safe_altitude() -> None:
-    result = missionplan.plan(BLOCK)
+def test_failsafe_rtl_report_names_the_building_and_the_safe_altitude(block_out: missionplan.PlanResult) -> None:
+    result = block_out
     buildings = load_city(BLOCK).buildings.projected(result.frame)
     low = check_failsafe_rtl(result.waypoints, buildings, 15.0, 1.0, "test")
     assert not low.safe and low.building == "building #0" and low.worst_clearance_m == 0.0
