@@ -3,7 +3,9 @@ clearance oracle for checking planned paths."""
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import io
 import itertools
 import json
 import math
@@ -34,12 +36,14 @@ __all__ = [
     "assert_keeps_safety_distance",
     "check_flyable",
     "city_file",
+    "cli",
     "collection",
     "feature",
     "independent_clearance",
     "run",
     "sampled_clearance",
     "square",
+    "track_clearance",
 ]
 
 ORACLE_SPACING_M = 0.05  # metres between samples along each leg; also the oracle's tolerance
@@ -48,6 +52,24 @@ ORACLE_SPACING_M = 0.05  # metres between samples along each leg; also the oracl
 def run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
     """``missionplan ARGS`` in a fresh interpreter, as a user runs it."""
     return subprocess.run([sys.executable, "-m", "missionplan", *args], capture_output=True, text=True, timeout=timeout)
+
+
+def cli(*args: str) -> subprocess.CompletedProcess[str]:
+    """``missionplan ARGS`` in this interpreter: ``missionplan.cli.main`` with stdout and stderr captured
+    and SystemExit taken as the exit status, so it answers as ``run`` does without a fresh Python
+    importing the stack again (2-4 s a call). An exception the CLI lets escape, which ``run`` shows
+    as a traceback on stderr, fails the test here. Keep ``run`` where a fresh interpreter matters."""
+    from missionplan.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(list(args))
+        except SystemExit as exc:  # argparse's errors, and the CLI's own exits
+            if isinstance(exc.code, str):
+                print(exc.code, file=sys.stderr)
+            code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    return subprocess.CompletedProcess(["missionplan", *args], code, out.getvalue(), err.getvalue())
 
 
 def city_file(tmp_path: Path, doc: object, name: str = "city.geojson") -> str:
@@ -132,8 +154,48 @@ def check_flyable(city: Path | str | dict[str, Any], result: missionplan.PlanRes
     assert np.allclose(result.waypoints[0], result.start) and np.allclose(result.waypoints[-1], result.goal)
 
 
-def fly_and_record(session, timeout: float = 30.0) -> list[tuple[float, float, float]]:  # type: ignore[no-untyped-def]
-    """Start the uploaded mission (MAV_CMD_MISSION_START) and record the GLOBAL_POSITION_INT track to the end."""
+def track_clearance(
+    track: npt.ArrayLike,
+    footprints: npt.ArrayLike,
+    bottoms: npt.ArrayLike,
+    tops: npt.ArrayLike,
+    above: float = -math.inf,
+) -> float:
+    """Distance from a flown ENU track to the building solids, taken over its segments, not its points.
+
+    Shares no code with geo/clearance.py. Each segment between consecutive points is a shapely
+    LineString; against each building its 2-D distance to the footprint is combined with the
+    vertical gap between the segment's height band and the building's [bottom, top]. Every point of
+    the segment is at least that far from the solid, so the result never exceeds the true distance
+    of the polyline; it equals it where the segment keeps one height or lies beside the solid
+    (a flight at a constant altitude past walls taller than it: every test here). Only segments
+    with both ends higher than ``above`` count (leave out the take-off and landing pads).
+    """
+    pts = np.atleast_2d(np.asarray(track, float))
+    fps = np.asarray(footprints, dtype=object)
+    lo = np.asarray(bottoms, float)
+    hi = np.asarray(tops, float)
+    if len(fps) == 0 or len(pts) == 0:
+        return math.inf
+    if len(pts) == 1:
+        pts = np.vstack([pts, pts])
+    keep = (pts[:-1, 2] > above) & (pts[1:, 2] > above)
+    a, b = pts[:-1][keep], pts[1:][keep]
+    if len(a) == 0:
+        return math.inf
+    segments = shapely.linestrings(np.stack([a[:, :2], b[:, :2]], axis=1))
+    z0, z1 = np.minimum(a[:, 2], b[:, 2]), np.maximum(a[:, 2], b[:, 2])
+    best = math.inf
+    for i in range(len(fps)):
+        flat = shapely.distance(segments, fps[i])
+        gap = np.maximum.reduce([lo[i] - z1, z0 - hi[i], np.zeros(len(a))])
+        best = min(best, float(np.min(np.hypot(flat, gap))))
+    return best
+
+
+def fly_and_record(session, timeout: float = 30.0, settle: float = 0.5) -> list[tuple[float, float, float]]:  # type: ignore[no-untyped-def]
+    """Start the uploaded mission (MAV_CMD_MISSION_START) and record the GLOBAL_POSITION_INT track to the end,
+    then ``settle`` seconds more of it (0 when the test reads the emulator's own track instead)."""
     from missionplan.vehicle.link import mavlink
 
     link = session.link
@@ -150,8 +212,8 @@ def fly_and_record(session, timeout: float = 30.0) -> list[tuple[float, float, f
         elif msg.get_type() == "MISSION_ITEM_REACHED":
             reached.append(msg.seq)
         elif msg.mission_state == mavlink.MISSION_STATE_COMPLETE and reached:
-            settle = time.monotonic() + 0.5  # the last positions, on the ground
-            while (left := settle - time.monotonic()) > 0:
+            until = time.monotonic() + settle  # the last positions, on the ground
+            while (left := until - time.monotonic()) > 0:
                 msg = link.recv(["GLOBAL_POSITION_INT"], left)
                 if msg is not None:
                     track.append((msg.lat / 1e7, msg.lon / 1e7, msg.relative_alt / 1000.0))

@@ -11,14 +11,14 @@ import numpy as np
 import pytest
 
 import missionplan
-from geo import LocalFrame, load_city, point_clearance
+from geo import LocalFrame, load_city
 from missionplan.mission import build_mission
 from missionplan.rtl import check_failsafe_rtl
 from missionplan.vehicle.link import mavlink
 from missionplan.vehicle.upload import open_session, upload_mission
 from sitl import VehicleEmulator
 from tests.conftest import free_udp_port
-from tests.helpers import city_file, fly_and_record, run
+from tests.helpers import city_file, cli, fly_and_record, track_clearance
 
 LON, LAT = 8.54, 47.37
 FRAME = LocalFrame(LAT, LON)
@@ -48,29 +48,48 @@ CORNER = city([((-50.0, 5.0, 40.0, 60.0), 150.0)], goal=(44.0, 45.0))
 BLOCK = city([((15.0, 10.0, 35.0, 40.0), 30.0)], goal=(50.0, 50.0))
 
 
+@pytest.fixture(scope="module")
+def block_out() -> missionplan.PlanResult:
+    """BLOCK planned once for the module: out to the goal, with the default options."""
+    return missionplan.plan(BLOCK)
+
+
+@pytest.fixture(scope="module")
+def block_round_trip() -> missionplan.PlanResult:
+    return missionplan.plan(BLOCK, return_home=True)
+
+
+@pytest.fixture(scope="module")
+def corner_plans() -> tuple[missionplan.PlanResult, missionplan.PlanResult]:
+    """CORNER without the tracking margin, and with the default one (both dialects fly the same plans)."""
+    return missionplan.plan(CORNER, tracking_margin=0.0, resolution=0.5), missionplan.plan(CORNER, resolution=0.5)
+
+
 def flown_clearance(mission_city: dict, result: missionplan.PlanResult, dialect: str, rtl_now: bool = False,
                     end: str = "land") -> float:  # fmt: skip
+    """How near the buildings the emulator flew the mission: its own track, every integration step
+    (FlightModel.step_s) as segments, so a fast clock (speedup) loses nothing of it."""
     port = free_udp_port()
-    with VehicleEmulator(f"udpout:127.0.0.1:{port}", dialect, HOME, speedup=25.0) as emulator:
+    with VehicleEmulator(f"udpout:127.0.0.1:{port}", dialect, HOME, speedup=500.0) as emulator:
         session = open_session(f"udpin:127.0.0.1:{port}", connect_timeout=5)
         try:
             holds = {i: 2.0 for i in result.stops}
             assert upload_mission(session, build_mission(result.waypoints_lla, end=end, holds=holds),
                                   home_alt_amsl=HOME[2]).verified  # fmt: skip
-            track = fly_and_record(session, timeout=60)
+            fly_and_record(session, timeout=60, settle=0.0)
         finally:
             session.close()
         assert emulator.flight.finished
-    enu = FRAME.to_enu(np.array(track))
-    airborne = enu[enu[:, 2] > 0.3]
-    clearance, _ = point_clearance(airborne, load_city(mission_city).buildings.projected(FRAME))
-    return float(clearance.min())
+        enu = np.array([(e, n, u) for _, e, n, u in emulator.track])
+    buildings = load_city(mission_city).buildings.projected(FRAME)
+    return track_clearance(enu, buildings.footprints, buildings.bottoms, buildings.tops, above=0.3)
 
 
 @pytest.mark.parametrize("dialect", ["px4", "ardupilot"])
-def test_the_tracking_margin_keeps_the_flown_track_at_the_safety_distance(dialect: str) -> None:
-    tight = missionplan.plan(CORNER, tracking_margin=0.0, resolution=0.5)
-    margin = missionplan.plan(CORNER, resolution=0.5)  # default margin 1.5 m
+def test_the_tracking_margin_keeps_the_flown_track_at_the_safety_distance(
+    corner_plans: tuple[missionplan.PlanResult, missionplan.PlanResult], dialect: str
+) -> None:
+    tight, margin = corner_plans  # default margin 1.5 m
     assert tight.ok and margin.ok
     assert margin.params.tracking_margin == 1.5 and margin.metrics.min_clearance_m >= 2.5
     if dialect == "px4":  # ArduCopter does not blend over the short chamfer leg here (test_corner_stops has it)
@@ -78,19 +97,22 @@ def test_the_tracking_margin_keeps_the_flown_track_at_the_safety_distance(dialec
     assert flown_clearance(CORNER, margin, dialect) >= 1.0, "with it the flown track keeps it"
 
 
-def test_blind_rtl_hits_the_block_and_the_planned_return_does_not() -> None:
-    out = missionplan.plan(BLOCK)
+def test_blind_rtl_hits_the_block_and_the_planned_return_does_not(
+    block_out: missionplan.PlanResult, block_round_trip: missionplan.PlanResult
+) -> None:
+    out = block_out
     assert out.ok
     assert flown_clearance(BLOCK, out, "ardupilot", end="rtl-direct") == 0.0, "RTL at 15 m flies through the 30 m block"
-    back = missionplan.plan(BLOCK, return_home=True)
+    back = block_round_trip
     assert back.ok and len(back.stops) == 1
     assert np.allclose(back.waypoints[-1], back.start), "the route ends at home"
     assert flown_clearance(BLOCK, back, "ardupilot") >= 1.0
 
 
-def test_round_trip_counts_the_whole_range_and_stops_at_the_goal() -> None:
-    one_way = missionplan.plan(BLOCK)
-    both = missionplan.plan(BLOCK, return_home=True)
+def test_round_trip_counts_the_whole_range_and_stops_at_the_goal(
+    block_out: missionplan.PlanResult, block_round_trip: missionplan.PlanResult
+) -> None:
+    one_way, both = block_out, block_round_trip
     assert both.metrics.path_length_m > 1.8 * one_way.metrics.path_length_m
     goal_index = both.stops[0]
     assert np.allclose(both.waypoints[goal_index], both.goal)
@@ -99,8 +121,8 @@ def test_round_trip_counts_the_whole_range_and_stops_at_the_goal() -> None:
     assert any("flight range" in v for v in short.violations)
 
 
-def test_failsafe_rtl_report_names_the_building_and_the_safe_altitude() -> None:
-    result = missionplan.plan(BLOCK)
+def test_failsafe_rtl_report_names_the_building_and_the_safe_altitude(block_out: missionplan.PlanResult) -> None:
+    result = block_out
     buildings = load_city(BLOCK).buildings.projected(result.frame)
     low = check_failsafe_rtl(result.waypoints, buildings, 15.0, 1.0, "test")
     assert not low.safe and low.building == "building #0" and low.worst_clearance_m == 0.0
@@ -113,20 +135,20 @@ def test_cli_reads_and_raises_the_vehicle_return_altitude(tmp_path: Path) -> Non
     port = free_udp_port()
     with VehicleEmulator(f"udpout:127.0.0.1:{port}", "ardupilot", HOME) as emulator:
         url = f"udpin:127.0.0.1:{port}"
-        proc = run("--geojson", path, "--upload", url, "--json", "-")
+        proc = cli("--geojson", path, "--upload", url, "--json", "-")
         assert proc.returncode == 0, proc.stderr
         doc = json.loads(proc.stdout)
         assert doc["failsafe_rtl"]["source"] == "vehicle parameter RTL_ALT"
         assert doc["failsafe_rtl"]["return_alt_m"] == 15.0 and doc["failsafe_rtl"]["safe"] is False
         assert emulator.params["RTL_ALT"] == 1500.0, "never raised silently"
-        raised = run("--geojson", path, "--upload", url, "--set-rtl-alt")
+        raised = cli("--geojson", path, "--upload", url, "--set-rtl-alt")
         assert raised.returncode == 0, raised.stderr
         assert "set RTL_ALT to 3100 (read back)" in raised.stdout
         assert emulator.params["RTL_ALT"] == 3100.0
 
 
 def test_rtl_direct_warns_with_the_buildings_it_would_cross(tmp_path: Path) -> None:
-    proc = run("--geojson", city_file(tmp_path, BLOCK), "--end", "rtl-direct", "--autopilot", "ardupilot",
+    proc = cli("--geojson", city_file(tmp_path, BLOCK), "--end", "rtl-direct", "--autopilot", "ardupilot",
                "--plan-out", str(tmp_path / "m.plan"))  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     assert "blind RTL" in proc.stderr and "through building #0, 30 m tall" in proc.stderr
@@ -135,7 +157,7 @@ def test_rtl_direct_warns_with_the_buildings_it_would_cross(tmp_path: Path) -> N
 
 
 def test_home_end_plans_the_way_back_and_lands_at_home(tmp_path: Path) -> None:
-    proc = run("--geojson", city_file(tmp_path, BLOCK), "--end", "home", "--json", "-", "--plan-out",
+    proc = cli("--geojson", city_file(tmp_path, BLOCK), "--end", "home", "--json", "-", "--plan-out",
                str(tmp_path / "m.plan"))  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(proc.stdout)
