@@ -169,14 +169,21 @@ def store(item: Item, vehicle: str = "copter") -> Item | int:
         elif item.frame not in ABSOLUTE_FRAMES:
             return int(mav.MAV_MISSION_UNSUPPORTED_FRAME)
         alt_cm = to_int32(float(np.float32(item.z) * np.float32(100.0)))  # cmd alt in cm
-        x, y, z = item.x, item.y, float(np.float32(alt_cm) / np.float32(100.0))
+        x, y, z = item.x, item.y, centimetres_to_z(alt_cm)
     return Item(item.seq, frame, item.command, 0, 1, *params, x, y, z, item.mission_type)
+
+
+def centimetres_to_z(alt_cm: int) -> float:
+    """``packet.z = cmd.content.location.alt * 0.01f`` (``AP_Mission::mission_cmd_to_mavlink_int``):
+    a float multiply by 0.01f, not a division by 100, so 1502 cm reads back as 15.0199995 m. Seen on
+    real ArduCopter; a division gave 15.0200005."""
+    return float(np.float32(alt_cm) * np.float32(0.01))
 
 
 def home_item(home: tuple[float, float, float]) -> Item:
     """What reading index 0 returns: home from the AHRS, absolute altitude in whole cm."""
     lat, lon, alt = home
-    z = float(np.float32(round(alt * 100)) / np.float32(100.0))
+    z = centimetres_to_z(round(alt * 100))
     return Item(0, int(mav.MAV_FRAME_GLOBAL), int(mav.MAV_CMD_NAV_WAYPOINT), 0, 1, 0.0, 0.0, 0.0, 0.0,
                 round(lat * 1e7), round(lon * 1e7), z)  # fmt: skip
 

@@ -60,6 +60,16 @@ def test_no_vehicle_exits_5(example_city: Path) -> None:
     assert "no vehicle heartbeat" in late.stderr and "Traceback" not in late.stderr
 
 
+def test_json_stdout_stays_json_while_a_tcp_link_retries(example_city: Path) -> None:
+    """Found on real ArduCopter (TCP 5760 accepts a moment after it opens): pymavlink prints its
+    retries ("Connection refused sleeping") to stdout, where the --json - document goes."""
+    url = f"tcp:127.0.0.1:{free_udp_port()}"  # nothing listens there
+    proc = cli("--geojson", str(example_city), "--upload", url, "--connect-timeout", "1", "--json", "-")
+    assert proc.returncode == 5
+    doc = json.loads(proc.stdout)  # the whole of stdout is the document
+    assert "upload" not in doc and "Connection refused" in proc.stderr
+
+
 def test_home_is_taken_from_the_vehicle(example_city: Path) -> None:
     lat, lon = example_start(example_city)
     home_lon, home_lat = LocalFrame(lat, lon).en_to_lonlat(4.0, 0.0)  # 4 m east, along the street

@@ -143,6 +143,17 @@ def test_copter_keeps_whole_hold_seconds_and_no_acceptance_radius() -> None:
     assert flown.param2 == 0.0, "what it flies has no acceptance radius either (WPNAV_RADIUS)"
 
 
+def test_ardupilot_reads_whole_centimetres_back_as_real_arducopter_does() -> None:
+    """Real ArduCopter gave 15.022337 m back as 15.019999504089355: 1502 cm times 0.01f, where
+    a division by 100 gives 15.020000457763672 (the emulator's first answer, found by the
+    differential test against the real SITL)."""
+    sent = [home_item(), item(1, F_REL_INT, WP, z=15.022337913513184)]
+    with vehicle("ardupilot") as (_, gcs):
+        assert gcs.upload(sent).type == mav.MAV_MISSION_ACCEPTED
+        held = gcs.download()
+    assert held[1].z == 15.019999504089355
+
+
 def test_ardupilot_refuses_nan_hold_and_what_its_source_refuses() -> None:
     cases = [
         (item(1, F_REL_INT, WP, NAN), mav.MAV_MISSION_INVALID_PARAM1),

@@ -37,6 +37,7 @@ from sitl.launch import (
     RunningSitl,
     SitlError,
     binary_from_env,
+    copter_defaults,
     find_build,
     missing_build,
     start_ardupilot,
@@ -412,8 +413,9 @@ def test_the_emulator_stores_and_reports_what_the_real_autopilot_does(kind: str,
     disagreements = []
     with (
         sitl_at(kind, frame.lat0, frame.lon0) as sitl,
-        VehicleEmulator(f"udpout:127.0.0.1:{port}", kind, (frame.lat0, frame.lon0, HOME_AMSL)),
+        VehicleEmulator(f"udpout:127.0.0.1:{port}", kind, (frame.lat0, frame.lon0, HOME_AMSL)) as emulator,
     ):
+        emulator.params.update(sitl_parameter_file(kind, emulator.params))
         emulator_url = f"udpin:127.0.0.1:{port}"
         for overrides, options in DIFFERENTIAL_CASES:
             result = missionplan.plan(example_city, **overrides)
@@ -432,7 +434,8 @@ def test_the_emulator_stores_and_reports_what_the_real_autopilot_does(kind: str,
                     continue  # each vehicle's own home, where its GPS put it
                 for f in ITEM_FIELDS:
                     x, y = getattr(a, f), getattr(b, f)
-                    if f == "z" and a.frame == b.frame == 5:  # amsl altitudes follow each vehicle's home
+                    if f == "z" and a.frame == b.frame and a.frame in (0, 5) and a.command in (16, 21, 22):
+                        # amsl altitudes follow each vehicle's home (ArduPilot gives frame 5 back as 0)
                         x, y = round(x - home_amsl["real"], 2), round(y - home_amsl["emulator"], 2)
                     if not (x == y or (isinstance(x, float) and math.isnan(x) and math.isnan(y))):
                         disagreements.append(f"{case}: item {a.seq} {f}: real {x!r}, emulator {y!r}")
@@ -450,6 +453,21 @@ def test_the_emulator_stores_and_reports_what_the_real_autopilot_does(kind: str,
         f"{len(disagreements)} disagreements"
     )
     assert not disagreements, "\n".join(disagreements)
+
+
+def sitl_parameter_file(kind: str, modelled: dict[str, float]) -> dict[str, float]:
+    """The values the SITL's own parameter file gives the parameters the emulator models: the
+    real ArduCopter runs on the autotest's copter.parm (FENCE_RADIUS 150, not AC_Fence's 300),
+    so the emulator gets the same configuration before the two are compared."""
+    path = copter_defaults(_build(kind)) if kind == "ardupilot" else None
+    if path is None:
+        return {}
+    values = {}
+    for line in path.read_text().splitlines():
+        words = line.split("#")[0].replace(",", " ").split()
+        if len(words) >= 2 and words[0] in modelled:
+            values[words[0]] = float(words[1])
+    return values
 
 
 CORNER_TOLERANCE_M = 1.5  # how far the emulator's stray from the legs may be from the real autopilot's

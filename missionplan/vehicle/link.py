@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import os
 import struct
+import sys
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -60,9 +61,12 @@ class Link:
     def __init__(self, url: str, *, baud: int = 57600, signing_key: bytes | None = None) -> None:
         self.url = url
         try:
-            self.conn: Any = mavutil.mavlink_connection(
-                url, baud=baud, source_system=GCS_SYSTEM_ID, source_component=GCS_COMPONENT_ID, autoreconnect=False
-            )
+            # pymavlink prints its TCP retries ("[Errno 111] Connection refused sleeping") to stdout,
+            # which is the --json - document's: they go to stderr with the other progress lines
+            with contextlib.redirect_stdout(sys.stderr):
+                self.conn: Any = mavutil.mavlink_connection(
+                    url, baud=baud, source_system=GCS_SYSTEM_ID, source_component=GCS_COMPONENT_ID, autoreconnect=False
+                )
         except Exception as exc:  # pymavlink raises OSError, ValueError, serial errors...
             raise LinkError(f"cannot open {url}: {exc}") from None
         if signing_key is not None:
