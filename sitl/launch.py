@@ -33,12 +33,14 @@ ready in time, the error says what was run and ends with the last lines it print
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import shlex
 import shutil
 import signal
 import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Mapping
@@ -268,7 +270,8 @@ def _wait_ready(sitl: RunningSitl, timeout: float) -> None:
                     f"its last output:\n{sitl.output_tail()}"
                 )
             try:
-                conn = conn or mavutil.mavlink_connection(sitl.url, source_system=254)
+                with contextlib.redirect_stdout(sys.stderr):  # pymavlink prints its TCP retries
+                    conn = conn or mavutil.mavlink_connection(sitl.url, source_system=254)
             except OSError:
                 time.sleep(0.5)
                 continue

@@ -82,9 +82,10 @@ def sitl_at(kind: str, lat: float, lon: float, **options: Any) -> Iterator[Runni
 
 def cli(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, dict[str, Any], str]:
     """``missionplan ARGV --json -`` in this process: the exit code, the document and stderr."""
+    capsys.readouterr()  # only what this run prints
     code = missionplan.cli.main([*argv, "--json", "-"])
     out, err = capsys.readouterr()
-    return code, (json.loads(out) if out.strip().startswith("{") else {}), err
+    return code, json.loads(out), err
 
 
 def upload(sitl: RunningSitl | _At, argv: list[str], capsys: pytest.CaptureFixture[str]) -> dict[str, Any]:
