@@ -91,6 +91,8 @@ def run_plan(args: argparse.Namespace) -> int:
     params["w_start"], params["w_end"] = args.inertia
     options = _mission_options(args)
     params["return_home"] = options.return_home
+    if options.acceptance_radius is not None:  # no leg shorter than the radius the waypoints are flown with
+        params["min_leg"] = options.acceptance_radius
     with _connection(args, warn) as vehicle:
         home = None
         try:

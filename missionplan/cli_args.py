@@ -184,7 +184,9 @@ def plan_parser() -> argparse.ArgumentParser:
         "--acceptance-radius",
         type=_positive,
         metavar="M",
-        help="waypoint acceptance radius (ArduCopter ignores it in the items: see --set-wp-radius)",
+        help="waypoint acceptance radius (ArduCopter ignores it in the items: see --set-wp-radius); also the "
+        f"shortest leg the plan keeps unless it needs a shorter one (default {d.min_leg:g} m, both autopilots' "
+        "default)",
     )
     m.add_argument(
         "--set-wp-radius",

@@ -36,6 +36,7 @@ from missionplan.endpoints import (
 from missionplan.errors import BadInput, Infeasible, NoPath
 from missionplan.metrics import Metrics, compute_metrics
 from missionplan.planners import PSO, AStar, NoPathFound, Progress, RRTStar, foreign_options, make_planner
+from missionplan.short_legs import LegCheck, ShortLeg, map_and_clearance, merge_short_legs
 from missionplan.terrain import (
     GroundClearance,
     agl_violations,
@@ -65,6 +66,9 @@ class PlanParams:
     default_height: float = 10.0
     meters_per_level: float = 3.0
     default_alt: float = 10.0  # altitude of a start or goal given without one
+    # metres: no leg shorter (the acceptance radius the mission is flown with; 2 m is PX4's multicopter
+    # NAV_ACC_RAD and ArduCopter's WPNAV_RADIUS default), unless the path needs it (short_legs)
+    min_leg: float = 2.0
     margin: float = 60.0  # map extends this far around start and goal (within range and data)
     seed: int | None = None
     column_budget: int = DEFAULT_COLUMN_BUDGET  # the map's (nx * ny): 4 bytes a column
@@ -94,6 +98,7 @@ class PlanParams:
         positive["meters per level"] = self.meters_per_level > 0
         positive["default height"] = self.default_height > 0
         positive["margin"] = self.margin >= 0
+        positive["min leg"] = self.min_leg >= 0
         for what, ok in positive.items():
             if not ok:
                 raise BadInput(f"{what} must be positive")
@@ -151,6 +156,8 @@ class PlanResult:
     warnings: list[str] = field(default_factory=list)  # things the operator should know, e.g. the data's edge
     terrain: Terrain | None = None  # the DEM's ground in this plan's frame; None: flat at home's level
     ground_clearance: GroundClearance = field(default_factory=lambda: GroundClearance(math.inf, -1))
+    short_legs: list[ShortLeg] = field(default_factory=list)  # legs kept under params.min_leg, each with why
+    merged_legs: int = 0  # legs under params.min_leg merged away (two waypoints replaced by one)
 
     @property
     def ok(self) -> bool:
@@ -206,6 +213,9 @@ class PlanResult:
                 "left_for_tracking_m": round(self.min_clearance - self.params.safety_distance, 6),
             },
             "stops": list(self.stops),
+            "min_leg_m": self.params.min_leg,
+            "merged_short_legs": self.merged_legs,
+            "short_legs": [leg.to_dict() for leg in self.short_legs],
             "warnings": list(self.warnings),
             "planner": dict(self.planner_stats),
             "map": {
@@ -335,13 +345,18 @@ def plan(
     # a round trip stops at the goal (it holds there), so the reversal there is not a turn
     waypoints = np.vstack([paths[0], *(p[1:] for p in paths[1:])])
     stops = [len(paths[0]) - 1] if len(paths) > 1 else []
+    # with a DEM the altitude limits hold above the ground all along the route (agl_violations)
+    limits = params.limits if terrain is None else replace(params.limits, min_alt_m=-math.inf, max_alt_m=math.inf)
+    t0 = time.perf_counter()
+    checks = [map_and_clearance(space, buildings, limits), *_ground_checks(terrain, params)]
+    merged = merge_short_legs(waypoints, params.min_leg, checks, limits, stops)
+    waypoints, stops = merged.waypoints, merged.stops
+    timings["prune_s"] += time.perf_counter() - t0
 
     t0 = time.perf_counter()
     clearance = path_clearance(waypoints, buildings)
     on_ground = ground_clearance(waypoints, terrain, reach=params.clearance_needed + 10.0)
     nearest = min(clearance.distance, on_ground.distance)
-    # with a DEM the altitude limits hold above the ground all along the route (agl_violations)
-    limits = params.limits if terrain is None else replace(params.limits, min_alt_m=-math.inf, max_alt_m=math.inf)
     found = violations(waypoints, limits, clearance.distance, stops)
     found += agl_violations(waypoints, terrain, params.min_alt, params.max_alt)
     if on_ground.distance < params.clearance_needed - 1e-9:
@@ -380,7 +395,26 @@ def plan(
         warnings=warnings,
         terrain=terrain,
         ground_clearance=on_ground,
+        short_legs=merged.kept,
+        merged_legs=merged.merged,
     )
+
+
+def _ground_checks(terrain: Terrain | None, params: PlanParams) -> list[LegCheck]:
+    """With a DEM, a merge's new legs keep the clearance from the ground and the limits above it."""
+    if terrain is None:
+        return []
+
+    def check(legs: FloatArray) -> str | None:
+        for why in agl_violations(legs, terrain, params.min_alt, params.max_alt):
+            return "merging would break the " + why
+        near = ground_clearance(legs, terrain, reach=params.clearance_needed + 10.0)
+        if near.distance < params.clearance_needed - 1e-9:
+            return (f"merging would pass {near.distance:.2f} m from the ground (the DEM), closer than the "
+                    f"{params.clearance_needed:g} m the path keeps")  # fmt: skip
+        return None
+
+    return [check]
 
 
 _FLAG = {"w_start": "inertia", "w_end": "inertia", "informed": "no_informed"}  # options named otherwise on the CLI

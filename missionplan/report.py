@@ -38,7 +38,8 @@ def format_report(result: PlanResult) -> str:
         f"  min clearance        {m.min_clearance_m:10.2f} m to the {nearest} (exact geometry): "
         f"safety {p.safety_distance:g} m + tracking margin {p.tracking_margin:g} m; "
         f"{m.min_clearance_m - p.safety_distance:.2f} m left for the vehicle's tracking error",
-        f"  waypoints            {m.waypoint_count:10d}",
+        f"  waypoints            {m.waypoint_count:10d}"
+        + (f" ({result.merged_legs} leg(s) under {p.min_leg:g} m merged)" if result.merged_legs else ""),
         f"  max altitude         {m.max_altitude_m:10.1f} m above home (limits {p.min_alt:g}-{p.max_alt:g} m {limits})",
         "",
     ]
@@ -49,6 +50,9 @@ def format_report(result: PlanResult) -> str:
     else:
         lines.append("constraints: VIOLATED, the mission is infeasible:")
         lines += [f"  - {v}" for v in result.violations]
+    if result.short_legs:
+        lines += ["", f"short legs kept (under the {p.min_leg:g} m acceptance radius; the path needs them)"]
+        lines += [f"  - leg {s.leg}-{s.leg + 1}, {s.length_m:.2f} m: {s.reason}" for s in result.short_legs]
     if result.warnings:
         lines += ["", "warnings"] + [f"  - {w}" for w in result.warnings]
     if result.terrain is None:

@@ -12,6 +12,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from missionplan.errors import EXIT_INFEASIBLE, EXIT_OK, BadInput, Infeasible, MissionPlanError
 from missionplan.mission import Autopilot
 from missionplan.vehicle import autopilots
@@ -325,6 +327,12 @@ def corner_stops_step(run: Run) -> list[int]:
     check = corners_to_stop(result.waypoints, radius, source, result.buildings, needed, result.stops,
                             run.vehicle.dialect(), ground)  # fmt: skip
     run.doc["corners"] = check.to_dict()
+    legs = np.linalg.norm(np.diff(result.waypoints, axis=0), axis=1)
+    if radius > result.params.min_leg and (short := np.flatnonzero(legs < radius)).size:
+        listed = ", ".join(f"{i}-{i + 1} ({legs[i]:.1f} m)" for i in short[:5]) + (" ..." if len(short) > 5 else "")
+        run.warn(f"leg(s) {listed} are shorter than the {radius:g} m acceptance radius ({source}) the plan did not "
+                 f"know of (it kept legs of {result.params.min_leg:g} m and more): plan with --acceptance-radius "
+                 f"{radius:g}")  # fmt: skip
     if check.stops:
         listed = ", ".join(str(i) for i in check.stops)
         run.say(f"corners: at a {radius:g} m acceptance radius ({source}) the vehicle would cut waypoint(s) "
