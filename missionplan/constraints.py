@@ -240,10 +240,14 @@ def _shortened(path: npt.ArrayLike, space: VoxelMap) -> FloatArray:
     return best
 
 
-def violations(path: npt.ArrayLike, limits: Limits, min_clearance_m: float, stops: Sequence[int] = ()) -> list[str]:
+def violations(
+    path: npt.ArrayLike, limits: Limits, min_clearance_m: float, stops: Sequence[int] = (), round_trip: bool = False
+) -> list[str]:
     """Every constraint the waypoints break, each as a sentence with the figures.
 
     ``stops`` are waypoint indices where the vehicle holds (a round trip's goal): no turn there.
+    ``round_trip``: the waypoints go to the goal and back, so the range sentence says so (the
+    route a user sees drawn is the way there).
     """
     pts = np.asarray(path, float)
     found = []
@@ -258,7 +262,8 @@ def violations(path: npt.ArrayLike, limits: Limits, min_clearance_m: float, stop
         )
     length = path_length(pts)
     if length > limits.max_range_m:
-        found.append(f"range: the path is {length:.1f} m, over the {limits.max_range_m:g} m flight range")
+        flight = "the flight, there and back," if round_trip else "the path"
+        found.append(f"range: {flight} is {length:.1f} m, over the {limits.max_range_m:g} m flight range")
     low, high = pts[:, 2].min(), pts[:, 2].max()
     if low < limits.min_alt_m - 1e-9:
         found.append(f"altitude: a waypoint at {low:.1f} m is below the {limits.min_alt_m:g} m minimum")

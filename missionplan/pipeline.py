@@ -357,7 +357,7 @@ def plan(
     clearance = path_clearance(waypoints, buildings)
     on_ground = ground_clearance(waypoints, terrain, reach=params.clearance_needed + 10.0)
     nearest = min(clearance.distance, on_ground.distance)
-    found = violations(waypoints, limits, clearance.distance, stops)
+    found = violations(waypoints, limits, clearance.distance, stops, round_trip=params.return_home)
     found += agl_violations(waypoints, terrain, params.min_alt, params.max_alt)
     if on_ground.distance < params.clearance_needed - 1e-9:
         found.append(f"clearance: the path passes {on_ground.distance:.2f} m from the ground (the DEM), closer than "

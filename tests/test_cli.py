@@ -1,6 +1,8 @@
 """The missionplan command as a user runs it: reports, JSON, exit codes, and no tracebacks."""
 
+import itertools
 import json
+import math
 import subprocess
 from pathlib import Path
 
@@ -109,6 +111,24 @@ def test_infeasible_mission_exits_4_and_still_writes_the_plan(example_city: Path
     saved = json.loads(out.read_text())
     assert saved["constraints"]["ok"] is False and saved["waypoints"]
     assert_clean_error(run("--geojson", str(example_city), "--max-range", "50"), 4, "beyond the 50 m flight range")
+
+
+def test_a_round_trip_over_range_says_the_flight_there_and_back_is_too_long(example_city: Path, tmp_path: Path) -> None:
+    # the map and the report draw the way there; the range counts the way back as well
+    out = tmp_path / "plan.json"
+    proc = run("--geojson", str(example_city), "--end", "home", "--json", str(out))
+    assert proc.returncode == 4, proc.stderr
+    doc = json.loads(out.read_text())
+    total = doc["metrics"]["path_length_m"]
+    there = doc["waypoints"][: doc["stops"][0] + 1]
+    way_there = sum(math.dist((a["e"], a["n"], a["u"]), (b["e"], b["n"], b["u"])) for a, b in itertools.pairwise(there))
+    assert way_there < 200 < total and total == pytest.approx(2 * way_there, rel=0.05)
+    said = f"range: the flight, there and back, is {total:.1f} m, over the 200 m flight range"
+    assert said in proc.stdout and doc["constraints"]["violations"] == [said]
+    assert "the path is" not in proc.stdout
+    fits = run("--geojson", str(example_city), "--end", "home", "--max-range", "400")
+    assert fits.returncode == 0, fits.stdout + fits.stderr
+    assert "constraints: OK" in fits.stdout and "there and back" not in fits.stdout
 
 
 def test_no_end_points_anywhere(tmp_path: Path) -> None:

@@ -76,7 +76,9 @@ def test_each_constraint_is_named_with_its_figures() -> None:
     path = np.array([[0, 0, 1.0], [150, 0, 130.0], [300, 0, 10.0]])
     found = violations(path, Limits(max_range_m=200, min_alt_m=2, max_alt_m=120, clearance_m=1), 0.4)
     text = "\n".join(found)
-    assert "over the 200 m flight range" in text
+    assert "range: the path is 389.9 m, over the 200 m flight range" in text
+    there_and_back = "\n".join(violations(path, Limits(max_range_m=200), 5.0, stops=[1], round_trip=True))
+    assert "range: the flight, there and back, is 389.9 m, over the 200 m flight range" in there_and_back
     assert "below the 2 m minimum" in text
     assert "above the 120 m ceiling" in text
     assert "0.40 m from a building" in text
