@@ -185,6 +185,48 @@ def test_the_map_renders_offline_in_a_real_browser(example: tuple[dict[str, Any]
     assert len(np.unique(image.reshape(-1, 3), axis=0)) > 50  # buildings in many heights' colours
 
 
+# measures, after the page ran, every element of the side panel that reaches past its content box or
+# scrolls inside (a row cut off at the right edge)
+_PANEL_PROBE = """<script>
+window.addEventListener('load', () => setTimeout(() => {
+  const side = document.getElementById('mp-side');
+  const box = side.getBoundingClientRect();
+  const right = box.left + side.clientWidth - parseFloat(getComputedStyle(side).paddingRight);
+  const cut = [];
+  for (const el of side.querySelectorAll('*')) {
+    const b = el.getBoundingClientRect();
+    if (b.right > right + 0.5 || (el.clientWidth > 0 && el.scrollWidth > el.clientWidth))
+      cut.push(el.tagName + ': ' + el.textContent.slice(0, 80));
+  }
+  const html = document.documentElement;
+  html.setAttribute('data-probe-side', side.scrollWidth + ' ' + side.clientWidth);
+  html.setAttribute('data-probe-cut', cut.join(' | '));
+  const row = [...side.querySelectorAll('#mp-info tr')].find(tr => tr.textContent.startsWith('min clearance'));
+  html.setAttribute('data-probe-row', row.querySelector('td').innerText);
+}, 300));
+</script></body>"""
+
+
+@needs_chromium
+def test_long_side_panel_rows_wrap_and_stay_inside_the_panel(busan: Path, tmp_path: Path) -> None:
+    # a file name with nothing to break at widened the table past the panel, cutting every row off at
+    # its right edge: "min clearance 3.13 m to building #36 (way/47703" and no more
+    city_path = tmp_path / ("busan_osm_export_with_a_name_long_enough_to_have_no_break_" + "x" * 30 + ".geojson")
+    city_path.write_bytes(busan.read_bytes())
+    doc, city = plan_document(city_path, start=(35.1364934, 129.101345, 10.0), goal=(35.1376841, 129.1018536, 20.0))
+    page = render_html(doc, city, tmp_path / "map.html")
+    probed = tmp_path / "probed.html"
+    probed.write_text(page.read_text(encoding="utf-8").replace("</body>", _PANEL_PROBE), encoding="utf-8")
+    run = open_offline(probed, screenshot=tmp_path / "map.png", window=(1280, 900))
+    assert run.ready and run.errors == [], run.log[-2000:]
+    scroll, client = (int(v) for v in (run.attribute("data-probe-side") or "").split())
+    assert scroll <= client, (scroll, client)  # nothing wider than the panel: no sideways scrolling
+    assert run.attribute("data-probe-cut") == "", run.attribute("data-probe-cut")
+    row = (run.attribute("data-probe-row") or "").replace("\n", " ")
+    building = doc["clearance"]["nearest_building"]
+    assert f"{doc['clearance']['min_m']:.2f} m to {building}" in row and row.endswith("tracking margin)"), row
+
+
 @needs_chromium
 def test_the_browser_check_sees_errors_and_has_no_network(example: tuple[dict[str, Any], City], tmp_path: Path) -> None:
     """The negative control: a page that fetches from the network and throws must fail the check."""
