@@ -186,7 +186,7 @@ def test_the_map_renders_offline_in_a_real_browser(example: tuple[dict[str, Any]
 
 
 # measures, after the page ran, every element of the side panel that reaches past its content box or
-# scrolls inside (a row cut off at the right edge)
+# scrolls inside (a row cut off at the right edge), and the colour scale's two labels
 _PANEL_PROBE = """<script>
 window.addEventListener('load', () => setTimeout(() => {
   const side = document.getElementById('mp-side');
@@ -201,6 +201,8 @@ window.addEventListener('load', () => setTimeout(() => {
   const html = document.documentElement;
   html.setAttribute('data-probe-side', side.scrollWidth + ' ' + side.clientWidth);
   html.setAttribute('data-probe-cut', cut.join(' | '));
+  html.setAttribute('data-probe-scale', ['mp-height-min', 'mp-height-max'].map(
+    id => document.getElementById(id).textContent).join(' | '));
   const row = [...side.querySelectorAll('#mp-info tr')].find(tr => tr.textContent.startsWith('min clearance'));
   html.setAttribute('data-probe-row', row.querySelector('td').innerText);
 }, 300));
@@ -225,6 +227,44 @@ def test_long_side_panel_rows_wrap_and_stay_inside_the_panel(busan: Path, tmp_pa
     row = (run.attribute("data-probe-row") or "").replace("\n", " ")
     building = doc["clearance"]["nearest_building"]
     assert f"{doc['clearance']['min_m']:.2f} m to {building}" in row and row.endswith("tracking margin)"), row
+    # the legend's scale is the file's lowest and highest building (the test's own read of the file)
+    tops = load_city(busan).buildings.tops
+    assert run.attribute("data-probe-scale") == f"{tops.min():g} m | {tops.max():g} m"
+
+
+def test_the_colour_scale_spans_the_files_buildings_even_with_none_near_the_route(tmp_path: Path) -> None:
+    # two buildings, 8 m and 40 m, 50 m south of a route over open ground: none drawn within 20 m of it,
+    # and the scale read 0-1; it is the file's heights, whatever the route passes
+    lon, lat = 8.54, 47.37
+    city_doc = collection(
+        feature({"type": "Polygon", "coordinates": [square(lon, lat)]}, height=8),
+        feature({"type": "Polygon", "coordinates": [square(lon + 0.0006, lat)]}, height=40),
+    )
+    path = tmp_path / "open.geojson"
+    path.write_text(json.dumps(city_doc))
+    doc, city = plan_document(path, start=(lat + 0.0006, lon, 10.0), goal=(lat + 0.0006, lon + 0.0008, 10.0))
+    page = render_html(doc, city, tmp_path / "open.html", near_m=20.0).read_text(encoding="utf-8")
+    assert "0 buildings within 20 m of the route" in page
+    assert '<span id="mp-height-min">8 m</span><span id="mp-height-max">40 m</span>' in page
+
+
+def test_a_buildings_colour_is_its_heights_place_between_the_files_lowest_and_highest(
+    example: tuple[dict[str, Any], City],
+) -> None:
+    from matplotlib import colormaps
+
+    from missionplan.views.html_map import payload
+    from missionplan.views.panel import HEIGHT_COLOURS
+
+    doc, city = example
+    lo, hi = float(city.buildings.tops.min()), float(city.buildings.tops.max())
+    assert hi - lo > 5  # the example's buildings differ in height
+    data = payload(build_scene(doc, city))
+    assert (data["heightScale"]["min"], data["heightScale"]["max"]) == (round(lo, 1), round(hi, 1))
+    cmap = colormaps[HEIGHT_COLOURS]
+    for _feature, top, _bottom, colour, *_ in data["buildings"]:
+        expected = np.array(cmap((top - lo) / (hi - lo))[:3]) * 255
+        assert np.abs(np.array([int(colour[i : i + 2], 16) for i in (1, 3, 5)]) - expected).max() <= 3, colour
 
 
 @needs_chromium

@@ -23,7 +23,16 @@ from shapely.geometry import shape
 from geo.geojson import City
 from missionplan.views.panel import COLOURS, HEIGHT_COLOURS, side_panel
 from missionplan.views.profile_svg import profile_svg
-from missionplan.views.scene import NEAR_M, Scene, ViewError, altitude_profile, build_scene, place_labels
+from missionplan.views.scene import (
+    NEAR_M,
+    Scene,
+    ViewError,
+    altitude_profile,
+    build_scene,
+    height_fraction,
+    height_range,
+    place_labels,
+)
 
 STATIC = Path(__file__).parent / "static"
 LEAFLET_VERSION = "1.9.4"
@@ -82,10 +91,9 @@ def payload(scene: Scene, tiles_url: str | None = None, tiles_attribution: str |
     doc, city, frame = scene.doc, scene.city, scene.frame
     k = scene.turn_back
     b = city.buildings
-    tops = b.tops[scene.near]
-    top_max = float(max(tops.max(initial=0.0), 1.0))
+    scale = height_range(b)  # the file's buildings, not only those drawn: the same colour means the same height
     cmap = colormaps[HEIGHT_COLOURS]
-    colours = [_hex(cmap(min(float(t) / top_max, 1.0))) for t in tops]
+    colours = [_hex(cmap(float(f))) for f in height_fraction(b.tops[scene.near], scale)]
     buildings = [
         [
             int(b.feature_index[i]),
@@ -112,7 +120,11 @@ def payload(scene: Scene, tiles_url: str | None = None, tiles_attribution: str |
         "home": [*_ll([doc["start"]["lat"], doc["start"]["lon"]]), doc["start"]["alt"]],
         "goal": [*_ll([doc["goal"]["lat"], doc["goal"]["lon"]]), doc["goal"]["alt"]],
         "buildings": buildings,
-        "heightScale": {"max": round(top_max, 1), "stops": [[f, _hex(cmap(f))] for f in np.linspace(0, 1, 6)]},
+        "heightScale": {
+            "min": round(scale[0], 1),
+            "max": round(scale[1], 1),
+            "stops": [[f, _hex(cmap(f))] for f in np.linspace(0, 1, 6)],
+        },
         "rejected": [
             [
                 r.feature,

@@ -128,10 +128,12 @@ def _legend(data: Mapping[str, Any]) -> str:
     ]
     keys += [(sym, text) for key, sym, text in optional if data.get(key)]
     items = "".join(f'<div class="mp-key">{sym}<span>{escape(text)}</span></div>' for sym, text in keys)
+    scale = data["heightScale"]
     return (
-        f'<div id="mp-legend"><b>building height</b><div class="mp-gradient" '
-        f'style="background:linear-gradient(to right,{grad})"></div><div class="mp-gradient-labels">'
-        f"<span>0 m</span><span>{data['heightScale']['max']:g} m</span></div>{items}</div>"
+        f'<div id="mp-legend"><b>building height</b> <span class="mp-hint">(the file\'s buildings, lowest to '
+        f'highest)</span><div class="mp-gradient" style="background:linear-gradient(to right,{grad})"></div>'
+        f'<div class="mp-gradient-labels"><span id="mp-height-min">{scale["min"]:g} m</span>'
+        f'<span id="mp-height-max">{scale["max"]:g} m</span></div>{items}</div>'
     )
 
 

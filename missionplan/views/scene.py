@@ -187,6 +187,24 @@ def subset(buildings: Buildings, index: IntArray) -> Buildings:
     )
 
 
+def height_range(buildings: Buildings) -> tuple[float, float]:
+    """The lowest and highest building in the file (their tops, metres above their own ground): the
+    ends of the colour scale, so a building's colour means the same however near the route it is,
+    and a route far from every building still shows the city's heights (0 to 0 with none)."""
+    tops = buildings.tops[np.isfinite(buildings.tops)]
+    return (float(tops.min()), float(tops.max())) if len(tops) else (0.0, 0.0)
+
+
+def height_fraction(tops: npt.ArrayLike, scale: tuple[float, float]) -> FloatArray:
+    """Where each height falls on the scale, 0 to 1 (the middle when every building is as tall)."""
+    lo, hi = scale
+    t = np.asarray(tops, float)
+    if hi <= lo:
+        return np.full(t.shape, 0.5)
+    out: FloatArray = np.clip((t - lo) / (hi - lo), 0.0, 1.0)
+    return out
+
+
 def buildings_near(buildings: Buildings, frame: LocalFrame, route: FloatArray, distance: float) -> IntArray:
     """Indices of the buildings within ``distance`` metres (horizontally) of the route."""
     corridor = _corridor_lonlat(frame, route, distance * 1.05)  # a little wide: the exact test follows

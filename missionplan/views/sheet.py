@@ -47,6 +47,7 @@ from missionplan.views.scene import (
     altitude_profile,
     build_scene,
     ground_distance,
+    height_range,
     place_labels,
 )
 
@@ -114,8 +115,11 @@ def _top_view(ax: Axes, scene: Scene) -> None:
     b = scene.near_enu
     shown = np.flatnonzero(shapely.intersects(b.footprints, window)) if len(b) else np.zeros(0, int)
     rings = [ring for i in shown for ring in _exteriors(b.footprints[i])]
-    heights = [float(b.tops[i]) for i in shown for _ in _exteriors(b.footprints[i])]
-    norm = Normalize(0.0, max(max(heights, default=1.0), 1.0))
+    # coloured as the map is: each building's own height, on the scale of the file's lowest to highest
+    tops = scene.city.buildings.tops[scene.near]
+    heights = [float(tops[i]) for i in shown for _ in _exteriors(b.footprints[i])]
+    low, high = height_range(scene.city.buildings)
+    norm = Normalize(low, high if high > low else low + 1.0)
     polys = PolyCollection(
         rings,
         array=np.asarray(heights),
