@@ -1,7 +1,9 @@
 """Building footprints from GeoJSON Polygon / MultiPolygon coordinates, made for all features at once.
 
 A GeometryCollection (some exporters write one for a building) gives the union of its polygon
-members; its other members (points, lines) are not footprints and are noted as ignored.
+members; its other members (points, lines) are not footprints and are noted as ignored. An
+invalid MultiPolygon (parts that overlap, common in exporter output) gives the union of its
+parts too: make_valid would turn an overlap into a hole, and a building into open air.
 
 numpy reads each ring's list of positions in C, so no Python runs per vertex; the rings,
 polygons and multipolygons are then made by shapely's vectorised constructors from one
@@ -89,32 +91,56 @@ def dissolve_collections(footprints: Footprints) -> None:
     """
     geoms = footprints.geoms
     for i in sorted(footprints.collections):
-        parts = shapely.get_parts(geoms[i])
-        invalid = ~shapely.is_valid(parts)
-        if invalid.any():
-            why = shapely.is_valid_reason(parts[invalid][0])
-            footprints.repaired[i] = f"invalid polygon ({why}) repaired with make_valid"
-            parts[invalid] = [_polygonal_part(shapely.make_valid(part)) for part in parts[invalid]]
+        parts, repaired = _valid_parts(geoms[i])
         geoms[i] = _polygonal_part(shapely.union_all(parts))
+        if repaired:
+            footprints.repaired[i] = repaired
 
 
 def validate_footprints(footprints: Footprints) -> None:
-    """Repair invalid footprints with make_valid (noted in ``repaired``); reject those with no area."""
+    """Repair invalid footprints (noted in ``repaired``); reject those with no area.
+
+    An invalid MultiPolygon becomes the union of its parts, as a GeometryCollection does: its
+    parts may overlap (invalid by the simple-features rule, common in exporter output), and
+    make_valid would turn their overlap into a hole, an obstacle into open air. An invalid
+    Polygon becomes what make_valid makes of it.
+    """
     geoms = footprints.geoms
     built = np.flatnonzero(shapely.is_geometry(geoms))
-    for i in built[~shapely.is_valid(geoms[built])]:
+    for i in built[~shapely.is_valid(geoms[built])]:  # rare: Python per invalid geometry is fine
         why = shapely.is_valid_reason(geoms[i])
-        repaired = _polygonal_part(shapely.make_valid(geoms[i]))
+        if geoms[i].geom_type == "MultiPolygon":
+            parts, part_repaired = _valid_parts(geoms[i])
+            notes = [part_repaired] if part_repaired else []
+            if not shapely.is_valid(shapely.multipolygons(shapely.get_parts(parts))):  # the parts overlap or touch
+                notes.append(f"invalid MultiPolygon ({why}): overlapping parts merged")
+            what = "; ".join(notes)
+            repaired = _polygonal_part(shapely.union_all(parts))
+        else:
+            repaired = _polygonal_part(shapely.make_valid(geoms[i]))
+            what = f"invalid polygon ({why}) repaired with make_valid"
         if repaired.is_empty or repaired.area <= 0:
             footprints.rejected[int(i)] = f"invalid polygon ({why}) with no area left after repair"
             geoms[i] = None
         else:
-            footprints.repaired[int(i)] = f"invalid polygon ({why}) repaired with make_valid"
+            footprints.repaired[int(i)] = what
             geoms[i] = repaired
     built = np.flatnonzero(shapely.is_geometry(geoms))
     for i in built[shapely.area(geoms[built]) <= 0]:
         footprints.rejected[int(i)] = "polygon with no area"
         geoms[i] = None
+
+
+def _valid_parts(geom: BaseGeometry) -> tuple[npt.NDArray[np.object_], str | None]:
+    """The polygons of a geometry, each repaired with make_valid if invalid, and what was repaired (None if
+    no part was). Their union holds every point of every part: parts that overlap or nest stay solid there."""
+    parts = shapely.get_parts(geom)
+    invalid = ~shapely.is_valid(parts)
+    if not invalid.any():
+        return parts, None
+    why = shapely.is_valid_reason(parts[invalid][0])
+    parts[invalid] = [_polygonal_part(shapely.make_valid(part)) for part in parts[invalid]]
+    return parts, f"invalid polygon ({why}) repaired with make_valid"
 
 
 class _Malformed(Exception):

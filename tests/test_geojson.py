@@ -170,7 +170,9 @@ def test_no_usable_buildings_names_the_first_reason(tmp_path: Path) -> None:
 
 def reference_footprints(doc: dict) -> tuple[list[int], list[bytes], list[tuple[int, str]], list[int]]:
     """Kept feature indices, their footprints (WKB), the repaired list and the rejected indices, as the
-    per-feature loader gave them (for features whose heights are all readable)."""
+    per-feature loader gave them (for features whose heights are all readable), with one rule changed by
+    design: an invalid MultiPolygon is the union of its parts (each made valid first), not make_valid's
+    result, which cuts overlapping parts' overlap out of the footprint."""
     indices, wkbs, repaired, rejected = [], [], [], []
     for index, feat in enumerate(doc["features"]):
         geometry = feat.get("geometry") or {}
@@ -186,10 +188,21 @@ def reference_footprints(doc: dict) -> tuple[list[int], list[bytes], list[tuple[
         geom = shapely.force_2d(geom) if geom.has_z else geom
         if not geom.is_valid:
             why = shapely.is_valid_reason(geom)
-            geom = _polygonal_part(shapely.make_valid(geom))
+            if geom.geom_type == "MultiPolygon":  # the union of its parts, each made valid: overlaps stay solid
+                bad = [part for part in geom.geoms if not part.is_valid]
+                parts = [_polygonal_part(shapely.make_valid(p)) if not p.is_valid else p for p in geom.geoms]
+                notes = [f"invalid polygon ({shapely.is_valid_reason(bad[0])}) repaired with make_valid"] if bad else []
+                flat = [q for part in parts for q in getattr(part, "geoms", [part])]
+                if not shapely.MultiPolygon(flat).is_valid:
+                    notes.append(f"invalid MultiPolygon ({why}): overlapping parts merged")
+                geom = _polygonal_part(shapely.union_all(parts))
+                reason = "; ".join(notes)
+            else:
+                geom = _polygonal_part(shapely.make_valid(geom))
+                reason = f"invalid polygon ({why}) repaired with make_valid"
             if geom.is_empty or geom.area <= 0:
                 continue
-            repaired.append((index, f"invalid polygon ({why}) repaired with make_valid"))
+            repaired.append((index, reason))
         if geom.area > 0:
             rejected.pop()
             indices.append(index)
@@ -239,6 +252,10 @@ def test_odd_geometries_load_as_the_per_feature_reference_does() -> None:
     flat = [[LON, LAT], [LON + 0.001, LAT], [LON + 0.002, LAT], [LON, LAT]]
     outer, hole = square(LON + 0.03, LAT, 0.001), square(LON + 0.0303, LAT + 0.0003, 0.0003)[::-1]
     multi = {"type": "MultiPolygon", "coordinates": [[outer, hole], [square(LON + 0.04, LAT)]]}
+    overlapping = {"type": "MultiPolygon", "coordinates": [[square(LON, LAT + 0.01, 0.0003)],
+                                                           [square(LON + 0.0002, LAT + 0.0101, 0.0003)]]}  # fmt: skip
+    raised_bowtie = [[x, y + 0.02] for x, y in bowtie]  # an invalid part, overlapping the other
+    invalid_part = {"type": "MultiPolygon", "coordinates": [[raised_bowtie], [square(LON, LAT + 0.0205, 0.001)]]}
     doc = collection(
         feature(polygon(bowtie), height=10, name="bowtie"),
         feature(polygon(unclosed), height=11),
@@ -250,6 +267,8 @@ def test_odd_geometries_load_as_the_per_feature_reference_does() -> None:
         feature(polygon([[LON, LAT], [LON + 0.001, LAT], [LON, LAT]]), height=16),
         feature(polygon(square(LON + 0.06, LAT)), height=17, is_underground=True),
         feature(polygon([[8, 47], [9, 47], [9, 48], [8, 48], [8, 47]]), height=18),  # integers
+        feature(overlapping, height=19),  # the union of its parts, not make_valid's hole in the overlap
+        feature(invalid_part, height=20),
     )
     above_ground = [f for f in doc["features"] if not f["properties"].get("is_underground")]
     assert_same_as_reference(collection(*above_ground))  # the reference knows no underground parts
@@ -257,9 +276,16 @@ def test_odd_geometries_load_as_the_per_feature_reference_does() -> None:
     assert city.buildings.footprints[4].geom_type == "MultiPolygon"  # one part stays a MultiPolygon
     reasons = dict(city.report.rejected)
     assert set(reasons) == {4, 7, 8}
-    assert city.buildings.feature_index.tolist() == [0, 1, 3, 5, 6, 9]
+    assert city.buildings.feature_index.tolist() == [0, 1, 3, 5, 6, 9, 10, 11]
     assert "no area" in reasons[4]
     assert "ring 0 has 3 positions" in reasons[7]
+    repaired = dict(city.report.repaired)
+    assert repaired[10].startswith("invalid MultiPolygon (Self-intersection")
+    assert repaired[11].startswith("invalid polygon (Self-intersection")
+    assert "overlapping parts merged" in repaired[10] and "overlapping parts merged" in repaired[11]
+    overlap = shapely.Point(LON + 0.00025, LAT + 0.01015)  # in both parts of feature 10
+    assert not shapely.make_valid(shape(overlapping)).contains(overlap)  # make_valid, the old rule, cuts it out
+    assert city.buildings.footprints[6].contains(overlap)
 
 
 def test_coordinates_as_tuples_as_shapely_mapping_gives_them() -> None:

@@ -271,3 +271,97 @@ def test_a_plan_cannot_pass_through_a_geometry_collection(tmp_path: Path) -> Non
     assert text.returncode == 0, text.stderr
     assert "ignored GeometryCollection members" in text.stdout
     assert "  feature 0: GeometryCollection member(s) 1 (Point): not polygons, ignored" in text.stdout
+
+
+# --- MultiPolygon footprints: overlapping parts are merged, their overlap is no hole ---
+
+
+def test_a_multipolygons_overlapping_parts_are_all_its_footprint() -> None:
+    a, b = square(LON, LAT, 0.0003), square(LON + 0.0002, LAT + 0.0001, 0.0003)  # overlapping parts
+    raw = shapely.MultiPolygon([shapely.Polygon(a), shapely.Polygon(b)])
+    union = shapely.union_all([shapely.Polygon(a), shapely.Polygon(b)])  # from the raw coordinates, not the loader
+    inside_both = shapely.Point(LON + 0.00025, LAT + 0.00015)
+    assert not raw.is_valid and not shapely.make_valid(raw).contains(inside_both)  # what make_valid would do
+    city = load_city(collection(feature({"type": "MultiPolygon", "coordinates": [[a], [b]]}, height=30)))
+    footprint = city.buildings.footprints[0]
+    assert footprint.is_valid and footprint.contains(inside_both)
+    assert footprint.area == pytest.approx(union.area, rel=1e-12)
+    assert footprint.symmetric_difference(union).area <= 1e-12 * union.area
+    ((index, why),) = city.report.repaired
+    assert (
+        index == 0 and why.startswith("invalid MultiPolygon (Self-intersection") and "overlapping parts merged" in why
+    )
+    assert city.report.to_dict()["repaired"] == [{"feature": 0, "reason": why}]
+
+
+def test_a_multipolygon_part_inside_another_and_an_invalid_part_stay_footprint() -> None:
+    outer, inner = square(LON, LAT, 0.0004), square(LON + 0.0001, LAT + 0.0001, 0.0001)  # nested shells
+    bowtie = [[LON + 0.001, LAT], [LON + 0.0013, LAT + 0.0003], [LON + 0.0013, LAT], [LON + 0.001, LAT + 0.0003],
+              [LON + 0.001, LAT]]  # fmt: skip
+    over_bowtie = square(LON + 0.0011, LAT + 0.0001, 0.0003)
+    apart = square(LON + 0.002, LAT)
+    doc = collection(
+        feature({"type": "MultiPolygon", "coordinates": [[outer], [inner]]}, height=20),
+        feature({"type": "MultiPolygon", "coordinates": [[bowtie], [over_bowtie]]}, height=20),
+        feature({"type": "MultiPolygon", "coordinates": [[bowtie], [apart]]}, height=20),
+    )
+    city = load_city(doc)
+    nested, crossed, separate = city.buildings.footprints
+    assert shapely.Point(LON + 0.00015, LAT + 0.00015).within(nested)  # make_valid would make the inner part a hole
+    assert nested.equals(shapely.Polygon(outer))
+    expected = shapely.union_all([shapely.make_valid(shapely.Polygon(bowtie)), shapely.Polygon(over_bowtie)])
+    assert crossed.is_valid and crossed.symmetric_difference(expected).area <= 1e-12 * expected.area
+    reasons = dict(city.report.repaired)
+    assert reasons[0].startswith("invalid MultiPolygon (Nested shells") and "overlapping parts merged" in reasons[0]
+    assert reasons[1].startswith("invalid polygon (Self-intersection") and "repaired with make_valid" in reasons[1]
+    assert "overlapping parts merged" in reasons[1]
+    expected = shapely.union_all([shapely.make_valid(shapely.Polygon(bowtie)), shapely.Polygon(apart)])
+    assert separate.symmetric_difference(expected).area <= 1e-12 * expected.area
+    assert "repaired with make_valid" in reasons[2] and "overlapping" not in reasons[2]  # its parts do not overlap
+
+
+def test_a_multipolygon_with_valid_disjoint_parts_is_left_as_given() -> None:
+    geom = {"type": "MultiPolygon", "coordinates": [[square(LON, LAT)], [square(LON + 0.001, LAT)]]}
+    city = load_city(collection(feature(geom, height=10)))
+    assert city.buildings.footprints[0].equals_exact(shape(geom), 0) and not city.report.repaired
+
+
+def _block_of_two_overlapping_halves() -> dict[str, Any]:
+    """A block drawn as a MultiPolygon of a west and an east half, offset north-south, that overlap in a
+    22 m x 44 m rectangle around (LON, LAT): make_valid leaves that rectangle out, a courtyard that is not there."""
+
+    def box(x0: float, y0: float, x1: float, y1: float) -> list[list[float]]:
+        return [[LON + x0, LAT + y0], [LON + x1, LAT + y0], [LON + x1, LAT + y1], [LON + x0, LAT + y1],
+                [LON + x0, LAT + y0]]  # fmt: skip
+
+    west, east = box(-0.0004, -0.0004, 0.00015, 0.0002), box(-0.00015, -0.0002, 0.0004, 0.0004)
+    return collection(feature({"type": "MultiPolygon", "coordinates": [[west], [east]]}, height=40))
+
+
+def test_a_plan_across_the_overlap_of_a_multipolygons_parts_keeps_clear_of_their_union(tmp_path: Path) -> None:
+    doc = _block_of_two_overlapping_halves()
+    start, goal = (LAT, LON - 0.0008, 20.0), (LAT, LON + 0.0008, 20.0)
+    result = missionplan.plan(doc, start, goal)
+    fps = enu_footprints(doc, [0], result.frame.lat0, result.frame.lon0)
+    block = shapely.union_all(shapely.get_parts(fps[0]))  # the union solid, from the raw coordinates
+    centre = result.frame.to_enu(np.array([[LAT, LON, 20.0]]))[0]
+    assert block.contains(shapely.Point(centre[:2]))  # the overlap is in the block ...
+    assert not shapely.make_valid(fps[0]).contains(shapely.Point(centre[:2]))  # ... and make_valid cuts it out
+    straight = np.array([[0.0, 0.0, 20.0], result.goal])
+    assert sampled_clearance(straight, [block], [0.0], [40.0]) == 0.0  # the straight line crosses the overlap
+    clearance = sampled_clearance(result.frame.to_enu(result.waypoints_lla), [block], [0.0], [40.0])
+    assert clearance - ORACLE_SPACING_M >= result.params.safety_distance, clearance
+    assert result.ok, result.violations
+    text = run("--geojson", city_file(tmp_path, doc), "--start", "{},{},20".format(*start[:2]),
+               "--goal", "{},{},20".format(*goal[:2]))  # fmt: skip
+    assert text.returncode == 0, text.stderr
+    assert "repaired features" in text.stdout
+    line = next(line for line in text.stdout.splitlines() if line.startswith("  feature 0: "))
+    assert "overlapping parts merged" in line, line
+
+
+def test_a_goal_in_the_overlap_of_a_multipolygons_parts_is_inside_the_building() -> None:
+    """make_valid's courtyard would take the plan over the wall and down into the building; it is refused."""
+    doc = _block_of_two_overlapping_halves()
+    with pytest.raises(missionplan.BadInput, match=r"goal is inside building #0"):
+        missionplan.plan(doc, (LAT, LON - 0.0008, 20.0), (LAT, LON, 20.0))
