@@ -406,8 +406,12 @@ _JSON = st.recursive(
 )
 _RING = st.lists(st.lists(st.floats(8.5, 8.6) | st.floats(47.3, 47.4) | _SCALARS, max_size=4), max_size=6)
 _POLYGON = st.fixed_dictionaries({"type": st.just("Polygon"), "coordinates": st.lists(_RING, max_size=3)})
+_MULTIPOLYGON = st.fixed_dictionaries(
+    {"type": st.just("MultiPolygon"), "coordinates": st.lists(st.lists(_RING, max_size=3), max_size=3)}
+)
 _GEOMETRY = (
     _POLYGON
+    | _MULTIPOLYGON
     | st.fixed_dictionaries(
         {"type": st.just("GeometryCollection"), "geometries": st.lists(_POLYGON | _JSON, max_size=3)}
     )
