@@ -25,6 +25,9 @@ class Faults:
     reject_seq: int | None = None  # refuse this upload item ...
     reject_result: int = mav.MAV_MISSION_ERROR  # ... with this MAV_MISSION_RESULT
     silent_after_item: int | None = None  # stop answering the mission protocol once this item came
+    # store the whole upload, then answer its last item with MAV_MISSION_ERROR instead of ACCEPTED
+    # (seen once on real PX4 SIH: its first upload after boot)
+    error_after_storing: bool = False
     # a vehicle whose storage changes a value: this field of the stored item seq ``corrupt_seq``
     # is off by ``corrupt_by`` (to prove that a read-back comparison notices)
     corrupt_seq: int | None = None

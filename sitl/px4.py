@@ -305,6 +305,9 @@ class Px4Missions(Missions):
                 self.current_seq = self.transfer_current
                 self.busy_until = now + self.storage_busy_s
         self._idle()
+        if self.radio.faults.error_after_storing and t == MISSION:
+            self._ack(self.partner, mav.MAV_MISSION_ERROR)
+            return
         self._ack(self.partner, mav.MAV_MISSION_ACCEPTED, self.transfer_crc)
 
     def on_request_list(self, msg: Any, src: tuple[int, int], now: float) -> None:

@@ -99,6 +99,19 @@ def test_failed_upload_exits_6_says_what_the_vehicle_holds_and_keeps_the_plan(ex
     assert doc["waypoints"] and doc["mission"]["items"], "the planned mission is never lost"
 
 
+def test_an_upload_ended_in_error_that_the_read_back_shows_complete_is_verified(example_city: Path) -> None:
+    """Real PX4 SIH once answered the last item of its first upload after boot with MAV_MISSION_ERROR,
+    yet held the whole mission: the read-back is the proof, so the upload verifies and says so."""
+    lat, lon = example_start(example_city)
+    port = free_udp_port()
+    with VehicleEmulator(f"udpout:127.0.0.1:{port}", "px4", (lat, lon, 420.0), faults=Faults(error_after_storing=True)):
+        proc = cli("--geojson", str(example_city), "--upload", f"udpin:127.0.0.1:{port}", "--json", "-")
+    assert proc.returncode == 0, proc.stderr
+    upload = json.loads(proc.stdout)["upload"]
+    assert upload["verified"] and not upload["accepted"]
+    assert any("yet holds exactly the mission sent" in note for note in upload["notes"])
+
+
 def test_mission_files_without_a_vehicle(example_city: Path, tmp_path: Path) -> None:
     plan, wpl = tmp_path / "m.plan", tmp_path / "m.waypoints"
     proc = cli("--geojson", str(example_city), "--plan-out", str(plan), "--waypoints-out", str(wpl), "--quiet")

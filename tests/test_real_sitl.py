@@ -248,11 +248,11 @@ def breach_texts(flight: Flight) -> list[str]:
 
 def _away_from_route(doc: dict[str, Any], distance: float) -> tuple[float, float]:
     """A point ``distance`` metres to the side of the route's last leg, beyond its end."""
-    route = route_enu(doc)
-    d = route[-1, :2] - route[-2, :2]
+    route = np.array([[w["e"], w["n"]] for w in doc["waypoints"]])
+    d = route[-1] - route[-2]
     d /= np.linalg.norm(d)
     side = np.array([-d[1], d[0]])
-    e, n = route[-1, :2] + side * distance
+    e, n = route[-1] + side * distance
     origin = doc["frame"]["origin"]
     lat, lon, _ = LocalFrame(origin["lat"], origin["lon"]).to_lla(np.array([[e, n, 10.0]]))[0]
     return float(lat), float(lon)
@@ -265,8 +265,9 @@ def test_a_failsafe_rtl_at_the_plans_worst_point_flies_home_clear_after_set_rtl_
     frame = _example_frame(example_city)
     with sitl_at(kind, frame.lat0, frame.lon0) as sitl:
         doc = upload(sitl, ["--geojson", str(example_city), "--set-rtl-alt"], capsys)
-        rtl = doc["failsafe_rtl"]
-        assert rtl["safe"], rtl
+        rtl = doc["failsafe_rtl"]  # checked at the vehicle's altitude, then raised where it was too low
+        assert rtl["safe"] or rtl["set_to_m"] >= rtl["needed_return_alt_m"], rtl
+        return_alt = rtl.get("set_to_m", rtl["return_alt_m"])
         worst = np.array(rtl["worst_point_enu"])
         with Pilot(sitl.url, kind) as pilot:
             pilot.arm()
@@ -290,7 +291,7 @@ def test_a_failsafe_rtl_at_the_plans_worst_point_flies_home_clear_after_set_rtl_
     climb = max(s.rel for s in home_leg.track)
     print(
         f"[real-sitl] {kind} failsafe RTL from the worst point {worst.round(1).tolist()} at "
-        f"{rtl['return_alt_m']} m: flown clearance {clearance:.2f} m, highest {climb:.1f} m"
+        f"{return_alt} m: flown clearance {clearance:.2f} m, highest {climb:.1f} m"
     )
     assert clearance >= SAFETY, f"{kind} RTL flew {clearance:.2f} m from a building"
     landed_at(home_leg, doc, "home")
@@ -325,8 +326,10 @@ def _slope_dem(frame: LocalFrame, path: Path) -> Path:
 def test_a_hilly_plan_flies_at_the_planned_altitudes_in_both_frames(
     kind: str, alt_frame: str, example_city: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """The terrain issue: over a DEM, the altitudes the vehicle reports as it passes each
-    waypoint are within 1 m of the plan's (above mean sea level), whichever frame carried them."""
+    """The terrain issue: over a DEM, the altitudes the vehicle reports as it passes each waypoint
+    are within 1 m of the plan's, whichever frame carried them. Compared above home: in the amsl
+    frame the mission follows the vehicle's own home altitude, which PX4's simulated GPS and
+    barometer put up to half a metre off the DEM's."""
     frame = _example_frame(example_city)
     dem = _slope_dem(frame, tmp_path / "slope.tif")
     with sitl_at(kind, frame.lat0, frame.lon0) as sitl:
@@ -335,12 +338,12 @@ def test_a_hilly_plan_flies_at_the_planned_altitudes_in_both_frames(
         with Pilot(sitl.url, kind) as pilot:
             flight = pilot.fly_mission()
     origin = doc["frame"]["origin"]
-    track = track_enu(flight.track, origin["lat"], origin["lon"], alt="amsl")
+    track = track_enu(flight.track, origin["lat"], origin["lon"])
     gaps = []
     for w in doc["waypoints"][1:-1]:  # the take-off point and the landing are flown by other rules
         nearest = track[np.argmin(np.linalg.norm(track[:, :2] - [w["e"], w["n"]], axis=1))]
-        gaps.append(abs(nearest[2] - w["amsl"]))
-    print(f"[real-sitl] {kind} DEM plan, {alt_frame}: altitude gaps at the waypoints {[round(g, 2) for g in gaps]} m")
+        gaps.append(round(float(abs(nearest[2] - w["alt"])), 2))
+    print(f"[real-sitl] {kind} DEM plan, {alt_frame}: altitude gaps at the waypoints {gaps} m")
     assert max(gaps) <= 1.0, gaps
     judge(example_city, doc, flight, kind, f"DEM plan ({alt_frame})")
 

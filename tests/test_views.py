@@ -66,9 +66,11 @@ def example() -> tuple[dict[str, Any], City]:
 
 @pytest.fixture(scope="module")
 def annotated(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, Any], City, Path]:
-    """The example city with one unreadable feature near home, planned as a round trip, plus a fence and volumes."""
+    """The example city with one rejected feature near home (a ring with no area: a building whose height
+    cannot be read is kept, not rejected), planned as a round trip, plus a fence and volumes."""
     city = json.loads(EXAMPLE.read_text())
-    city["features"].append(feature({"type": "Polygon", "coordinates": [square(8.53915, 47.37525)]}, height="tall"))
+    flat = [[8.53915, 47.37525], [8.53935, 47.37525], [8.53925, 47.37525], [8.53915, 47.37525]]
+    city["features"].append(feature({"type": "Polygon", "coordinates": [flat]}, height=12))
     path = tmp_path_factory.mktemp("annotated") / "city.geojson"
     path.write_text(json.dumps(city))
     doc, loaded = plan_document(path, return_home=True)

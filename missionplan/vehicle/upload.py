@@ -109,7 +109,15 @@ def _send_and_read_back(
     try:
         outcome = session.upload(items, settings, progress)
     except TransferError as exc:
-        report.vehicle_holds = describe_holdings(session, items, settings)
+        held = _read_back_quickly(session, settings)
+        if not isinstance(held, str) and _holds_exactly(session, items, held):
+            # the read-back is the proof: seen on real PX4 SIH, whose first upload after boot ended
+            # with MAV_MISSION_ERROR at the last item and yet stored the whole mission
+            report.vehicle_said.append(f"the upload ended with an error ({exc})")
+            report.notes.append("the vehicle ended the upload with an error, yet holds exactly the mission sent "
+                                "(read back and compared)")  # fmt: skip
+            return held
+        report.vehicle_holds = _describe_holdings(session, items, held)
         raise UploadFailed(f"upload failed: {exc}. {report.vehicle_holds}", report) from None
     _record(outcome, report)
     try:
@@ -144,17 +152,32 @@ def _unread(session: Session, items: list[MissionItem], settings: TransferSettin
 
 def describe_holdings(session: Session, sent: Sequence[MissionItem], settings: TransferSettings) -> str:
     """What the vehicle holds after a failed upload, read back and put in words."""
+    return _describe_holdings(session, sent, _read_back_quickly(session, settings))
+
+
+def _read_back_quickly(session: Session, settings: TransferSettings) -> list[MissionItem] | str:
+    """The vehicle's mission after a failed upload, or why it could not be read."""
     quick = TransferSettings(timeout=settings.timeout, retries=2, retry_interval=settings.retry_interval)
     try:
-        held, _ = session.download(quick)
+        return session.download(quick)[0]
     except MissionPlanError as exc:
-        return f"What the vehicle holds now could not be read back ({exc}); treat its mission as unknown."
+        return str(exc)
+
+
+def _holds_exactly(session: Session, sent: Sequence[MissionItem], held: Sequence[MissionItem]) -> bool:
+    first = 1 if session.vehicle.autopilot == Autopilot.ARDUPILOTMEGA else 0
+    return bool(held[first:]) and not compare(sent, held, session.vehicle.autopilot, session.vehicle.vehicle_type)
+
+
+def _describe_holdings(session: Session, sent: Sequence[MissionItem], held: list[MissionItem] | str) -> str:
+    if isinstance(held, str):
+        return f"What the vehicle holds now could not be read back ({held}); treat its mission as unknown."
     autopilot, vehicle_type = session.vehicle.autopilot, session.vehicle.vehicle_type
     first = 1 if autopilot == Autopilot.ARDUPILOTMEGA else 0
     mission = held[first:]
     if not mission:
         return "The vehicle now holds no mission."
-    if not compare(sent, held, autopilot, vehicle_type):
+    if _holds_exactly(session, sent, held):
         return f"The vehicle holds this mission of {len(mission)} items after all (read back and compared)."
     if autopilot == Autopilot.PX4:
         return (f"The vehicle kept its previous mission of {len(mission)} items (PX4 replaces a mission only on "
