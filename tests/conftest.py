@@ -43,12 +43,20 @@ def free_udp_port() -> int:
     raise RuntimeError(f"no free UDP port in {first}..{first + PORTS_PER_WORKER - 1}")
 
 
+# Modules whose tests run on one xdist worker, in order (--dist loadgroup): the real SITLs share fixed
+# ports (5760, 14550); the Dask worker-death tests wait on worker restarts that a flight on the other
+# core slowed past the cluster's 120 s patience, so they take turns with the flights instead
+SERIAL_MODULES = ("test_real_sitl", "test_batch_chunks")
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line("markers", "xdist_group(name): run on one xdist worker with the others of its group")
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """The real-SITL tests share fixed ports (5760, 14550): under xdist (--dist loadgroup) they all run
-    on one worker, in order. Marked here so that test_real_sitl.py itself needs no change."""
     for item in items:
-        if item.module is not None and item.module.__name__.rpartition(".")[2] == "test_real_sitl":
-            item.add_marker(pytest.mark.xdist_group("real_sitl"))
+        if item.module is not None and item.module.__name__.rpartition(".")[2] in SERIAL_MODULES:
+            item.add_marker(pytest.mark.xdist_group("serial"))
 
 
 def _city(relative: str) -> Path:
