@@ -58,6 +58,11 @@ GLOBAL_FRAMES = {Frame.GLOBAL, Frame.GLOBAL_RELATIVE_ALT, Frame.GLOBAL_INT, Fram
                  Frame.GLOBAL_TERRAIN_ALT, Frame.GLOBAL_TERRAIN_ALT_INT}  # fmt: skip
 NAV_WITH_POSITION = {Cmd.NAV_WAYPOINT, Cmd.NAV_LAND, Cmd.NAV_TAKEOFF}
 MAX_ALTITUDE_M = 10_000.0
+# The acceptance radius of a waypoint the vehicle must stop at (a hold). PX4 counts a hold down
+# from the moment it is inside the item's radius (NAV_ACC_RAD without one) and flies on when the
+# time is up, wherever it is: at a 10 m radius and 12 m/s a real PX4 cut a held corner by 1.8 m.
+# Inside 1 m it has all but stopped (docs/autopilots.md, "Holds"). ArduCopter ignores the radius.
+HOLD_RADIUS_M = 1.0
 
 
 class MissionError(ValueError):
@@ -139,7 +144,8 @@ def build_mission(
     ``end``: ``land`` at the last waypoint, ``rtl-direct`` (the autopilot's own RTL: it climbs to
     its return altitude and flies straight home, blind to buildings), or ``none``. A planned way
     home (``home``/``rtl``) is already in the waypoints, so it ends with ``land`` there.
-    ``holds`` maps waypoint indices to seconds to hover there (param1).
+    ``holds`` maps waypoint indices to seconds to hover there (param1); a held waypoint's radius is
+    at most ``HOLD_RADIUS_M``, so that PX4 holds at the waypoint rather than on its way in.
     """
     wps = np.asarray(waypoints_lla, float)
     if wps.ndim != 2 or wps.shape[1] != 3 or len(wps) < 2:
@@ -161,7 +167,10 @@ def build_mission(
     frame = ALT_FRAMES[alt_frame]
     for index, (lat, lon, _) in enumerate(wps[1:], start=1):
         hold = float((holds or {}).get(index, 0.0))
-        raw.append((frame, Cmd.NAV_WAYPOINT, hold, radius, 0.0, nan, lat, lon, float(alts[index])))
+        held_radius = min(radius, HOLD_RADIUS_M) if radius > 0 else HOLD_RADIUS_M
+        raw.append(
+            (frame, Cmd.NAV_WAYPOINT, hold, held_radius if hold > 0 else radius, 0.0, nan, lat, lon, float(alts[index]))
+        )
     goal_lat, goal_lon = float(wps[-1, 0]), float(wps[-1, 1])
     if end == "land":
         raw.append((Frame.GLOBAL_RELATIVE_ALT_INT, Cmd.NAV_LAND, 0.0, 0.0, 0.0, nan, goal_lat, goal_lon, 0.0))

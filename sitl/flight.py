@@ -57,6 +57,10 @@ class Leg:
     origin: Vec = (0.0, 0.0, 0.0)  # the waypoint before (where the leg starts)
     following: Vec | None = None  # the next waypoint, when the vehicle flies on through this one
     accept: float = 0.0  # the waypoint's acceptance radius (PX4's _target_acceptance_radius)
+    # PX4 (navigator/mission_block.cpp): the hold counts down from the moment the vehicle is inside
+    # the acceptance radius; it keeps braking onto the waypoint meanwhile (mission.cpp's
+    # brake_for_hold leaves the triplet's next invalid) and flies on from wherever it is at the end
+    hold_inside: bool = False
 
 
 class FlightModel:
@@ -168,8 +172,10 @@ class FlightModel:
             corner = self.params.values["WPNAV_ACCEL_C"] / 100.0 or 2.0 * self.params.waypoint_accel
             self._track.radius, self._track.corner_accel = radius, corner
             self._track.fly_to((f.e, f.n, f.u), at, following, f.speed, self.params.waypoint_accel)
-        return Leg(at, 0.05 if stop else radius, stop=stop, hold=item.param1, waypoint=True, origin=origin,
-                   following=following, accept=radius)  # fmt: skip
+        hold_inside = self.params.dialect == "px4" and item.param1 > 0
+        reached = radius if hold_inside or not stop else 0.05
+        return Leg(at, reached, stop=stop, hold=item.param1, waypoint=True, origin=origin, following=following,
+                   accept=radius, hold_inside=hold_inside)  # fmt: skip
 
     def _rtl_legs(self) -> list[Leg]:
         f = self.state
@@ -198,7 +204,12 @@ class FlightModel:
         leg = self._legs[0]
         if leg.holding > 0:
             leg.holding -= dt
+            if leg.hold_inside:  # PX4: still braking onto the waypoint while the hold runs
+                here = math.dist(leg.target, (f.e, f.n, f.u))
+                want = self._px4_velocity(leg, here) if here > 0.05 else (0.0, 0.0, 0.0)
+                self._accelerate(want, self.params.waypoint_accel, dt)
             if leg.holding <= 0:
+                self._last_waypoint = leg.target
                 self._legs.pop(0)
             return
         d = (leg.target[0] - f.e, leg.target[1] - f.n, leg.target[2] - f.u)
@@ -221,7 +232,7 @@ class FlightModel:
 
     def _arrive(self, leg: Leg) -> None:
         f = self.state
-        if leg.stop:  # at rest on the target (on the ground, for a landing)
+        if leg.stop and not leg.hold_inside:  # at rest on the target (on the ground, for a landing)
             f.vel = (0.0, 0.0, 0.0)
             f.e, f.n, f.u = leg.target
         self._last_waypoint = leg.target if leg.waypoint else None

@@ -82,15 +82,17 @@ def model_of(dialect: str) -> tuple[FlightModel, Collector, list[Item]]:
     return _MODELS[dialect]
 
 
-def fly(dialect: str, turn: float, speed: float, params: dict[str, float], param2: float = 0.0) -> np.ndarray:
-    """The horizontal track (metres east, north) of takeoff, A, W, B on that dialect."""
+def fly(dialect: str, turn: float, speed: float, params: dict[str, float], param2: float = 0.0,
+        hold: float = 0.0) -> np.ndarray:  # fmt: skip
+    """The horizontal track (metres east, north) of takeoff, A, W, B on that dialect; ``hold`` seconds at W."""
     model, radio, mission = model_of(dialect)
     model.params.values = {**DEFAULTS[dialect], **params}
     model.cruise_speed = speed
     radio.sent.clear()
     wps = corner(turn, speed)
     mission[:] = [item(0, int(mav.MAV_CMD_NAV_TAKEOFF), 0.0, 0.0, ALT)]
-    mission += [item(i + 1, int(mav.MAV_CMD_NAV_WAYPOINT), *p, ALT, param2=param2) for i, p in enumerate(wps)]
+    mission += [item(i + 1, int(mav.MAV_CMD_NAV_WAYPOINT), *p, ALT, param1=hold if i == 1 else 0.0, param2=param2)
+                for i, p in enumerate(wps)]  # fmt: skip
     if dialect == "ardupilot":
         mission.insert(0, item(0, int(mav.MAV_CMD_NAV_WAYPOINT), 0.0, 0.0, 0.0))  # index 0 is home
         mission[1:] = [replace(it, seq=it.seq + 1) for it in mission[1:]]
@@ -209,3 +211,18 @@ def test_px4_flies_param2_else_nav_acc_rad() -> None:
     assert by_item > default + 0.5
     assert by_item == pytest.approx(by_param, abs=1e-6)
     assert default <= px4_cut_bound(90, 2.0) + PX4_CUT_TOLERANCE
+
+
+def test_px4_holds_from_inside_the_acceptance_radius_so_a_wide_one_cuts_a_held_corner() -> None:
+    """navigator/mission_block.cpp counts a hold down from the moment the vehicle is inside the radius,
+    braking onto the waypoint, and flies on when the time is up: on real PX4 SIH a 1 s hold at a
+    90° corner at radius 10 m and 12 m/s cut it by 1.8 m. The mission builder gives held waypoints
+    a radius of HOLD_RADIUS_M, inside which PX4 has all but stopped."""
+    from missionplan.mission import HOLD_RADIUS_M
+
+    wide = cut_and_overshoot(fly("px4", 90, 12.0, {}, param2=10.0, hold=1.0), 90, 12.0)[0]
+    tight = cut_and_overshoot(fly("px4", 90, 12.0, {}, param2=HOLD_RADIUS_M, hold=1.0), 90, 12.0)[0]
+    arducopter = cut_and_overshoot(fly("ardupilot", 90, 12.0, {"WPNAV_RADIUS": 1000.0}, hold=1.0), 90, 12.0)[0]
+    assert wide > 1.0, f"a 1 s hold from 10 m out is not a stop: cut {wide:.2f} m"
+    assert tight < 0.75, f"held inside {HOLD_RADIUS_M} m: cut {tight:.2f} m"
+    assert arducopter < 0.1, "ArduCopter stops at the waypoint before its hold, whatever WPNAV_RADIUS"
