@@ -18,6 +18,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
+from missionplan import jsonio
 from missionplan.citygen import CitySpec, add_end_points, generate_city
 from missionplan.cli_args import city_parser, compare_parser, plan_parser, scenario_parser
 from missionplan.errors import EXIT_OK, BadInput, MissionPlanError
@@ -116,7 +117,7 @@ def run_plan(args: argparse.Namespace) -> int:
         if progress:
             progress.done()
         if args.json:
-            _write_json(outcome.document, args.json)
+            _write_text(jsonio.document_dumps(outcome.document), args.json)
         code = outcome.exit_code
         if args.map_out or args.plot_out:
             code = max(code, _views_step(args, result, outcome.document))
@@ -256,11 +257,15 @@ def run_city(args: argparse.Namespace) -> int:
 def _fail(exc: MissionPlanError, json_target: str | None) -> None:
     print(f"missionplan: error: {exc}", file=sys.stderr)
     if json_target:
-        _write_json({"error": str(exc), "exit_code": exc.exit_code, "kind": type(exc).__name__}, json_target)
+        error = {"error": str(exc), "exit_code": exc.exit_code, "kind": type(exc).__name__}
+        _write_text(jsonio.document_dumps(error), json_target)
 
 
 def _write_json(doc: dict[str, Any], target: str, indent: int | None = 2) -> None:
-    text = dumps(doc, indent)
+    _write_text(dumps(doc, indent), target)
+
+
+def _write_text(text: str, target: str) -> None:
     if target == "-":
         sys.stdout.write(text + "\n")
         return

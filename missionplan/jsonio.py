@@ -26,3 +26,20 @@ def json_safe(value: Any) -> Any:
 
 def dumps(doc: Any, indent: int | None = 2) -> str:
     return json.dumps(json_safe(doc), indent=indent, allow_nan=False)
+
+
+def document_dumps(doc: dict[str, Any], indent: int | None = 2) -> str:
+    """The ``--json`` document (a plan, or an error) as text; its keys are described by
+    ``missionplan/schema/plan-document.schema.json``. Every writer of the document calls this, as
+    ``jsonio.document_dumps`` (never imported by name): the CLI's ``--json``, ``missionplan batch``'s
+    results.jsonl and the MAVProxy module's ``missionplan save FILE.json``; so the tests can check
+    each document written against the schema in one place."""
+    return dumps(doc, indent)
+
+
+def document_schema() -> dict[str, Any]:
+    """The JSON Schema (draft 2020-12) of the ``--json`` document, as shipped with the package."""
+    from importlib.resources import files
+
+    schema: dict[str, Any] = json.loads(files("missionplan").joinpath("schema/plan-document.schema.json").read_text())
+    return schema

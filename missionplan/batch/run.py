@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
+from missionplan import jsonio
 from missionplan.batch.dask_engine import dask_client, import_distributed
 from missionplan.batch.engines import (
     ENGINE_FAILURE,
@@ -133,7 +134,7 @@ def run_batch_files(
 
 
 def _write(results: TextIO, writer: csv.DictWriter[str], summary: TextIO, doc: dict[str, Any]) -> None:
-    results.write(dumps(doc, indent=None) + "\n")
+    results.write(jsonio.document_dumps(doc, indent=None) + "\n")
     results.flush()  # an interrupted batch keeps every line written so far
     writer.writerow(summary_row(doc))
     summary.flush()

@@ -15,6 +15,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+from missionplan import jsonio
 from missionplan.errors import BadInput, MissionPlanError
 from missionplan.jsonio import dumps
 from missionplan.mavproxy.link import MavproxyBridge, MavproxySession, open_mavproxy_session
@@ -226,7 +227,7 @@ class Plugin:
         if suffix == ".json":
             doc = dict(self.document)
             doc.setdefault("mission", {"end": options.end, "items": [asdict(it) for it in mission.items]})
-            Path(temporary).write_text(dumps(doc) + "\n")
+            Path(temporary).write_text(jsonio.document_dumps(doc) + "\n")
         elif suffix in (".plan", ".waypoints"):
             fence = outcome.fence if outcome is not None else None
             home_alt = self.home.alt_amsl if self.home is not None else 0.0
