@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import itertools
+import json
 import os
 import socket
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -49,6 +52,31 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
         if item.module is not None and item.module.__name__.rpartition(".")[2] == "test_real_sitl":
             item.add_marker(pytest.mark.xdist_group("real_sitl"))
+
+
+@pytest.fixture(autouse=True)
+def _every_json_document_matches_the_schema(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
+    """Each ``--json`` document written in this process (the CLI, batch's results.jsonl, the MAVProxy
+    module's save: all through ``jsonio.document_dumps``) is checked against the schema as it is
+    written. A mismatch fails there (pytest.fail is no Exception, so no ``except Exception`` in the
+    product hides it) and again at teardown (in case a thread swallowed it)."""
+    from missionplan import jsonio
+    from tests.document_schema import problems
+
+    original = jsonio.document_dumps
+    found: list[str] = []
+
+    def checked(doc: dict[str, Any], indent: int | None = 2) -> str:
+        text = original(doc, indent)
+        wrong = problems(json.loads(text))
+        if wrong:
+            found.extend(wrong)
+            pytest.fail("a --json document does not match its schema:\n  " + "\n  ".join(wrong), pytrace=False)
+        return text
+
+    monkeypatch.setattr(jsonio, "document_dumps", checked)
+    yield
+    assert not found, "a --json document did not match its schema:\n  " + "\n  ".join(found)
 
 
 def _city(relative: str) -> Path:

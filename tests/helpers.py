@@ -34,6 +34,7 @@ if TYPE_CHECKING:
 __all__ = [
     "ORACLE_SPACING_M",
     "assert_keeps_safety_distance",
+    "check_documents_written",
     "check_flyable",
     "city_file",
     "cli",
@@ -50,8 +51,31 @@ ORACLE_SPACING_M = 0.05  # metres between samples along each leg; also the oracl
 
 
 def run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
-    """``missionplan ARGS`` in a fresh interpreter, as a user runs it."""
-    return subprocess.run([sys.executable, "-m", "missionplan", *args], capture_output=True, text=True, timeout=timeout)
+    """``missionplan ARGS`` in a fresh interpreter, as a user runs it; a ``--json`` document it
+    writes (or batch's results.jsonl) is checked against the schema, as conftest checks those
+    written in this process."""
+    proc = subprocess.run([sys.executable, "-m", "missionplan", *args], capture_output=True, text=True,
+                          timeout=timeout)  # fmt: skip
+    check_documents_written(args, proc.stdout)
+    return proc
+
+
+def check_documents_written(args: tuple[str, ...] | list[str], stdout: str) -> None:
+    """The ``--json`` document a ``missionplan ARGS`` run wrote, against the schema: stdout for
+    ``--json -``, else the file; for ``batch``, each line of OUT/results.jsonl."""
+    from tests.document_schema import check_text, check_written
+
+    args = list(args)
+    if args[:1] == ["batch"] and "--out" in args:
+        results = Path(args[args.index("--out") + 1]) / "results.jsonl"
+        if results.exists():
+            check_written(results)
+    elif "--json" in args[:-1]:
+        target = args[args.index("--json") + 1]
+        if target == "-" and stdout.strip():
+            check_text(stdout, "the --json - document on stdout")
+        elif target != "-" and Path(target).exists():
+            check_written(Path(target))
 
 
 def cli(*args: str) -> subprocess.CompletedProcess[str]:

@@ -34,6 +34,7 @@ from missionplan.vehicle.verify import compare
 from missionplan.workflow import mission_for
 from sitl import VehicleEmulator
 from tests.conftest import EXAMPLE, ROOT, free_udp_port
+from tests.document_schema import check_written
 from tests.helpers import Mavproxy
 
 pytest.importorskip("MAVProxy", reason="MAVProxy is in the test extras: pip install -e '.[test]'")
@@ -69,7 +70,7 @@ def test_unattended_city_goal_plan_upload_save_in_a_real_mavproxy(tmp_path: Path
     text = mavproxy.output
     assert saved and alive, text
     assert "Traceback" not in text and "missionplan: astar over" in text and "failsafe RTL at" in text
-    doc = json.loads(out.read_text())
+    doc = check_written(out)  # MAVProxy's own process: checked here
     assert doc["upload"]["verified"] and doc["upload"]["backend"] == "mavproxy"
     autopilot = Autopilot.ARDUPILOTMEGA if dialect == "ardupilot" else Autopilot.PX4
     nan = float("nan")  # the document writes NaN (a yaw the vehicle chooses) as null
@@ -112,7 +113,7 @@ def test_bad_files_and_goals_say_why_and_mavproxy_keeps_running(tmp_path: Path) 
     for message in expected:  # within a line: MAVProxy's own prints (its thread) can still share one
         assert any(message in line for line in mavproxy.lines), (message, text)
     assert "Traceback" not in text
-    doc = json.loads(ok.read_text())
+    doc = check_written(ok)  # MAVProxy's own process: checked here
     assert doc["algorithm"] == "rrtstar" and doc["params"]["seed"] == 3, "the later commands still work"
     assert doc["params"]["max_range"] == 200.0, "the refused value changed nothing"
     status = text[text.rindex("missionplan status") :]

@@ -45,6 +45,7 @@ from sitl.launch import (
 )
 from sitl.params import DEFAULTS as PARAMETER_DEFAULTS
 from sitl.pilot import Flight, Pilot
+from tests.document_schema import check_written
 from tests.helpers import Mavproxy, city_file, flown_clearance, stray, track_enu
 
 KINDS = ["ardupilot", "px4"]
@@ -384,7 +385,7 @@ def test_the_mavproxy_module_plans_uploads_and_the_mission_flies_on_real_ardupil
         try:
             saved = mavproxy.wait_for(out.exists)
             assert saved and "Traceback" not in mavproxy.output, mavproxy.output[-2000:]
-            doc = json.loads(out.read_text())
+            doc = check_written(out)  # MAVProxy's own process: checked here
             assert doc["upload"]["verified"] and doc["upload"]["backend"] == "mavproxy"
             with Pilot(f"udpin:127.0.0.1:{port}", "ardupilot") as pilot:
                 flight = pilot.fly_mission()
