@@ -72,7 +72,7 @@ def _ardupilot(items: Sequence[MissionItem], vehicle_type: int) -> list[str]:
 def _ap_waypoint(it: MissionItem, plane: bool, build: str, vehicle_type: int) -> list[str]:
     out = []
     radius, hold = it.param2, it.param1
-    if radius > 0 and not plane:
+    if radius > 0 and not plane and hold == 0:  # a held waypoint's radius is the stop's own (HOLD_RADIUS_M)
         name, scale = wp_radius_param(Autopilot.ARDUPILOTMEGA, vehicle_type) or ("WPNAV_RADIUS", 100.0)
         unit = "cm" if scale == 100.0 else "m"
         out.append(f"--acceptance-radius {radius:g}: {build} does not store a waypoint's radius (only its hold "
