@@ -46,8 +46,8 @@ from geo.frame import LocalFrame  # noqa: E402
 from missionplan.batch import plan_many  # noqa: E402
 from missionplan.batch.chunks import ChunkSizer, plan_chunk  # noqa: E402
 from missionplan.batch.dask_engine import dask_client, run_tasks  # noqa: E402
-from missionplan.batch.engines import CitySource, Options, plan_request  # noqa: E402
 from missionplan.batch.requests import Request, parse_row  # noqa: E402
+from missionplan.batch.task import CitySource, Options, plan_request  # noqa: E402
 
 
 def street_requests(path: str, n: int, seed: int = 0, alt: float = 12.0) -> list[Request]:

@@ -372,7 +372,7 @@ def cluster(tmp_path: Path) -> Iterator[Cluster]:
 @pytest.fixture(scope="module")
 def shared_cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cluster]:
     """One cluster for the tests that only need a healthy one (a cluster's start is seconds of
-    process spawning). The study does not load cities through engines.city_for, so the count of
+    process spawning). The study does not load cities through task.city_for, so the count of
     loads a worker the batch test checks is the batch's own."""
     c = Cluster(tmp_path_factory.mktemp("dask"))
     try:
@@ -385,7 +385,7 @@ def test_dask_cluster_plans_what_local_plans_loading_the_city_once_a_worker(
     shared_cluster: Cluster, forty: Path, local_forty: dict[str, dict[str, Any]], tmp_path: Path
 ) -> None:
     cluster = shared_cluster
-    from missionplan.batch.engines import cities_loaded
+    from missionplan.batch.task import cities_loaded
 
     out = tmp_path / "dask"
     assert batch("--requests", str(forty), "--out", str(out), "--engine", "dask", "--scheduler", cluster.address) == 0

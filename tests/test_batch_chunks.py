@@ -17,8 +17,8 @@ from typing import Any
 import pytest
 
 from missionplan.batch.chunks import GROWTH, ChunkSizer, plan_chunk
-from missionplan.batch.engines import Options
 from missionplan.batch.requests import Request
+from missionplan.batch.task import Options
 
 distributed = pytest.importorskip("distributed")
 dask = pytest.importorskip("dask")

@@ -28,8 +28,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from missionplan.batch.engines import CitySource, Options, city_for
 from missionplan.batch.requests import Request
+from missionplan.batch.task import CitySource, Options, city_for
 from missionplan.errors import MissionPlanError
 
 TARGET_S = 0.75  # a chunk's work, in the 0.5-1 s the scheduler's and client's costs vanish in

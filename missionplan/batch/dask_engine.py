@@ -4,7 +4,7 @@ Dask is an optional extra (``pip install 'missionplan[dask]'``); it is imported 
 its absence is a BadInput with the install line. A task plans a chunk of rows
 (``chunks.plan_chunk``: ``plan_request(source, row, options)`` for each, about 0.75 s of work
 in all) with the city's path and height rules, never the city itself, so each worker loads the
-city once (``engines.city_for``). A loaded City given to the API is scattered once to every
+city once (``task.city_for``). A loaded City given to the API is scattered once to every
 worker instead. A worker that dies loses only its in-flight chunks: the scheduler reruns them
 elsewhere (up to ``distributed.scheduler.allowed-failures`` times); a chunk that still fails is
 split into single-request tasks, so that only the request that kills workers is an error line.
@@ -24,8 +24,8 @@ from typing import Any
 
 from geo.geojson import City
 from missionplan.batch.chunks import ChunkSizer, Task, plan_chunk
-from missionplan.batch.engines import CitySource, Options, Outcome, error_doc, plan_request
 from missionplan.batch.requests import Request
+from missionplan.batch.task import CitySource, Options, Outcome, error_doc, plan_request
 from missionplan.errors import BadInput, MissionPlanError
 
 DASK_MISSING = (

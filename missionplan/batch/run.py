@@ -21,16 +21,9 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from missionplan.batch.dask_engine import dask_client, import_distributed
-from missionplan.batch.engines import (
-    ENGINE_FAILURE,
-    CitySource,
-    Options,
-    Outcome,
-    default_workers,
-    options_param,
-    plan_many,
-)
+from missionplan.batch.engines import default_workers, plan_many
 from missionplan.batch.requests import check_requests, iter_requests
+from missionplan.batch.task import ENGINE_FAILURE, CitySource, Options, Outcome, options_param
 from missionplan.errors import EXIT_INFEASIBLE, EXIT_OK, BadInput
 from missionplan.jsonio import dumps
 from missionplan.pipeline import load
