@@ -13,10 +13,9 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any
 
 from missionplan.citygen import CitySpec, add_end_points, generate_city
 from missionplan.cli_args import city_parser, compare_parser, plan_parser, scenario_parser
@@ -24,32 +23,12 @@ from missionplan.errors import EXIT_OK, BadInput, MissionPlanError
 from missionplan.jsonio import dumps
 from missionplan.pipeline import PlanParams, PlanResult, load, plan
 from missionplan.planners import ALGORITHMS
+from missionplan.terminal import TerminalProgress
 from missionplan.vehicle.connection import VehicleConnection, signing_key
 from missionplan.vehicle.protocol import TransferSettings
 from missionplan.workflow import MissionOptions, run_mission, start_from_home
 
 __all__ = ["city_parser", "compare_parser", "main", "plan_parser", "scenario_parser"]
-
-
-class TerminalProgress:
-    """One status line on stderr, rewritten in place, at most ten times a second."""
-
-    def __init__(self, stream: TextIO) -> None:
-        self.stream = stream
-        self.last = 0.0
-        self.shown = False
-
-    def __call__(self, message: str) -> None:
-        now = time.monotonic()
-        if now - self.last >= 0.1:
-            self.stream.write(f"\r\033[K{message}")
-            self.stream.flush()
-            self.last, self.shown = now, True
-
-    def done(self) -> None:
-        if self.shown:
-            self.stream.write("\r\033[K")
-            self.stream.flush()
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -4,7 +4,7 @@
                       [--engine local|dask] [--scheduler tcp://HOST:PORT] [--workers N] [--resume] [--quiet]
 
 The planning options are the main command's own argparse actions (same names, defaults and
-help), taken from ``missionplan.cli.plan_parser()``. Exit 0 when every request was planned
+help), taken from ``missionplan.cli_args.plan_parser()``. Exit 0 when every request was planned
 within its constraints, 4 when some were not, 2 for a bad requests file, city or option.
 """
 
@@ -15,8 +15,12 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
+from missionplan.batch.engines import default_workers
+from missionplan.batch.run import run_batch_files
+from missionplan.cli_args import plan_parser
 from missionplan.errors import MissionPlanError
 from missionplan.pipeline import PlanParams
+from missionplan.terminal import TerminalProgress
 
 # the main command's options that shape a plan: PlanParams fields, plus --inertia (w_start, w_end)
 # and --end (home or rtl plans the way back: return_home); --algo and --geojson as they are there
@@ -25,9 +29,6 @@ ENGINES = ("local", "dask")
 
 
 def batch_parser() -> argparse.ArgumentParser:
-    from missionplan.batch.engines import default_workers
-    from missionplan.cli import plan_parser
-
     p = argparse.ArgumentParser(
         prog="missionplan batch",
         description="Plan many missions over one city; writes DIR/results.jsonl (each line the --json "
@@ -91,9 +92,6 @@ def plan_params(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def run_batch(args: argparse.Namespace) -> int:
-    from missionplan.batch.run import run_batch_files
-    from missionplan.cli import TerminalProgress
-
     if args.workers < 1:
         return _fail(f"--workers must be at least 1, not {args.workers}", 2)
     if args.scheduler and args.engine != "dask":
