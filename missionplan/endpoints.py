@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -20,9 +20,7 @@ from geo.frame import LocalFrame
 from geo.geojson import Buildings, City
 from geo.voxels import Region, VoxelMap
 from missionplan.errors import BadInput
-
-if TYPE_CHECKING:
-    from missionplan.pipeline import PlanParams
+from missionplan.plan_params import PlanParams
 
 FloatArray = npt.NDArray[np.float64]
 LatLonAlt = Sequence[float]
