@@ -32,12 +32,14 @@ from typing import TYPE_CHECKING, Any
 
 from missionplan.errors import EXIT_INFEASIBLE, EXIT_OK, BadInput, Infeasible, MissionPlanError
 from missionplan.jsonio import dumps
-from missionplan.mission import ALT_FRAMES, END_ACTIONS, Autopilot, Mission, MissionError, build_mission
+from missionplan.mission import Autopilot, Mission, MissionError, build_mission
+from missionplan.mission_options import FENCES as FENCES  # the API has them here too
+from missionplan.mission_options import MissionOptions as MissionOptions
 from missionplan.missionfiles import plan_document, write_plan, write_waypoints
 from missionplan.report import format_report, format_upload
 from missionplan.vehicle.autopilots import OPTIONS as AUTOPILOTS
 from missionplan.vehicle.link import Home
-from missionplan.vehicle.protocol import ProgressFn, TransferSettings
+from missionplan.vehicle.protocol import ProgressFn
 from missionplan.vehicle.session import Session
 from missionplan.vehicle.upload import UploadFailed, UploadReport, upload_mission
 from missionplan.workflow_steps import (
@@ -60,58 +62,7 @@ if TYPE_CHECKING:
 
 GOAL_HOLD_S = 2.0  # a round trip hovers this long at the goal before it turns back
 CRUISE_MPS = 5.0  # the volumes' time windows without --speed: a multicopter's usual mission speed
-FENCES = ("corridor",)
 Say = Callable[[str], None]
-
-
-@dataclass
-class MissionOptions:
-    """The CLI's mission and upload options, with its names and defaults."""
-
-    end: str = "land"  # land | home | rtl | rtl-direct | none
-    acceptance_radius: float | None = None
-    speed: float | None = None
-    alt_frame: str = "relative"  # relative | amsl | terrain: the waypoints' altitude frame
-    rtl_alt: float | None = None  # the failsafe RTL's altitude; None: the vehicle's parameter, else the default
-    set_rtl_alt: bool = False
-    set_wp_radius: bool = False
-    fence: str | None = None  # None or "corridor"
-    fence_width: float | None = None  # metres each side; None: the clearance kept plus 5 m
-    fence_enable: bool = False
-    volumes_out: str | None = None  # GeoJSON of the operational volumes
-    force: bool = False
-    autopilot: str = "auto"  # auto | px4 | ardupilot | generic: the mission layout
-    timeout: float = TransferSettings().timeout
-    retries: int = TransferSettings().retries
-    plan_out: str | None = None
-    waypoints_out: str | None = None
-
-    def check(self) -> None:
-        if self.end not in END_ACTIONS:
-            raise BadInput(f"end must be one of {', '.join(END_ACTIONS)}, not {self.end!r}")
-        if self.fence is not None and self.fence not in FENCES:
-            raise BadInput(f"fence must be none or {', '.join(FENCES)}, not {self.fence!r}")
-        if self.alt_frame not in ALT_FRAMES:
-            raise BadInput(f"alt frame must be one of {', '.join(ALT_FRAMES)}, not {self.alt_frame!r}")
-        if self.autopilot not in AUTOPILOTS:
-            raise BadInput(f"autopilot must be one of {', '.join(AUTOPILOTS)}, not {self.autopilot!r}")
-        if not self.timeout > 0 or self.retries < 0:
-            raise BadInput("timeout must be positive and retries at least 0")
-
-    @property
-    def settings(self) -> TransferSettings:
-        return TransferSettings(timeout=self.timeout, retries=self.retries)
-
-    @property
-    def return_home(self) -> bool:
-        """What ``plan(return_home=...)`` must be for this end action: the way back is planned."""
-        return self.end in ("home", "rtl")
-
-    @property
-    def wants_mission(self) -> bool:
-        """Whether the mission is built without a vehicle: for its files, or to refuse a lone parameter flag."""
-        return bool(self.plan_out or self.waypoints_out or self.volumes_out or self.fence or self.set_wp_radius
-                    or self.fence_enable)  # fmt: skip
 
 
 @dataclass

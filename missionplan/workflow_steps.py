@@ -16,6 +16,7 @@ import numpy as np
 
 from missionplan.errors import EXIT_INFEASIBLE, EXIT_OK, BadInput, Infeasible, MissionPlanError
 from missionplan.mission import Autopilot
+from missionplan.mission_options import MissionOptions
 from missionplan.vehicle import autopilots
 
 if TYPE_CHECKING:
@@ -27,7 +28,6 @@ if TYPE_CHECKING:
     from missionplan.vehicle.protocol import ProgressFn
     from missionplan.vehicle.session import Session
     from missionplan.vehicle.upload import UploadReport
-    from missionplan.workflow import MissionOptions
 
 Say = Callable[[str], None]
 MAV_TYPE_QUADROTOR = 2
