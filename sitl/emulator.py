@@ -276,7 +276,7 @@ class VehicleEmulator:
 
     def _send_position(self) -> None:
         f = self.flight
-        lat, lon, rel = self.flight_model.frame.to_lla([[f.e, f.n, f.u]])[0]
+        lat, lon, rel = self.flight_model.frame.to_lla(f.e, f.n, f.u)
         amsl = self.home[2] + rel
         self.radio.send(self.radio.mav.global_position_int_encode(
             int(self.sim_time * 1000) & 0xFFFFFFFF, round(lat * 1e7), round(lon * 1e7), int(amsl * 1000),

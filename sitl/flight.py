@@ -23,9 +23,9 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from geo.frame import LocalFrame
 from sitl.corners import ArduPilotTrack, Px4Guidance, Px4Limits, Vec
 from sitl.faults import Radio
+from sitl.frame import EnuFrame
 from sitl.params import Parameters
 from sitl.wire import Item, mav
 
@@ -69,7 +69,7 @@ class FlightModel:
         self.radio = radio
         self.params = params
         self.home = home
-        self.frame = LocalFrame(home[0], home[1])
+        self.frame = EnuFrame(home[0], home[1])
         self.mission = mission  # the vehicle's stored mission, read as it is now
         self.first_item = first_item  # ArduPilot's index 0 is home: it flies from 1
         self.cruise_speed = cruise_speed
@@ -133,8 +133,8 @@ class FlightModel:
         return item.z - self.home[2] if item.frame in ABSOLUTE_FRAMES else item.z
 
     def _target(self, item: Item) -> tuple[float, float, float]:
-        e, n, _ = self.frame.to_enu([[item.lat, item.lon, 0.0]])[0]
-        return float(e), float(n), self._up(item)
+        e, n, _ = self.frame.to_enu(item.lat, item.lon)
+        return e, n, self._up(item)
 
     def _acceptance(self, item: Item) -> float:
         """PX4: the item's param2, else NAV_ACC_RAD. Copter: always WPNAV_RADIUS (AC_WPNav never reads the item)."""
