@@ -10,11 +10,11 @@ import argparse
 import math
 
 from missionplan import __version__
+from missionplan.autopilots import OPTIONS as AUTOPILOT_OPTIONS
 from missionplan.citygen import DEFAULT_ORIGIN, CitySpec
 from missionplan.mission import ALT_FRAMES, END_ACTIONS
 from missionplan.pipeline import PlanParams
 from missionplan.planners import ALGORITHMS
-from missionplan.vehicle.autopilots import OPTIONS as AUTOPILOT_OPTIONS
 from missionplan.vehicle.protocol import TransferSettings
 from missionplan.vehicle.session import BACKENDS
 

@@ -39,31 +39,25 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, Point, Polygon
 
+from missionplan.autopilots import (
+    ARDUCOPTER_MAX_VERTICES,
+    ARDUPLANE_MAX_VERTICES,
+    MAV_TYPE_QUADROTOR,
+    PX4_MAX_VERTICES,
+    vertex_limit,
+)
 from missionplan.errors import BadInput
-from missionplan.mission import Autopilot, Frame, MissionItem, to_e7
-from missionplan.vehicle.storage import is_arduplane
+from missionplan.mission import MAV_MISSION_TYPE_FENCE, Autopilot, Frame, MissionItem, to_e7
 
 if TYPE_CHECKING:
     from geo.frame import LocalFrame
     from missionplan.pipeline import PlanParams, PlanResult
 
-MAV_MISSION_TYPE_FENCE = 1
 MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION = 5001
-MAV_TYPE_QUADROTOR = 2
 EXTRA_WIDTH_M = 5.0  # beyond safety + tracking margin: room to simplify and to stray a little
-ARDUCOPTER_MAX_VERTICES = 69  # (560 bytes - 4 header - 2 type/count - 1 end marker) // 8
-ARDUPLANE_MAX_VERTICES = 83  # (672 - 7) // 8; Rover shares Plane's layout
-PX4_MAX_VERTICES = 63  # MAX_COUNT[FENCE] on PX4 releases (64 on main)
 _E7 = 1e7
-
-
-def vertex_limit(autopilot: int | None = None, vehicle_type: int = MAV_TYPE_QUADROTOR) -> int:
-    """The most polygon vertices the autopilot stores; the smallest of them when it is not known."""
-    if autopilot == Autopilot.ARDUPILOTMEGA:
-        return ARDUPLANE_MAX_VERTICES if is_arduplane(vehicle_type) else ARDUCOPTER_MAX_VERTICES
-    if autopilot == Autopilot.PX4:
-        return PX4_MAX_VERTICES
-    return min(ARDUCOPTER_MAX_VERTICES, PX4_MAX_VERTICES)
+# the vertex limits (ARDUCOPTER_MAX_VERTICES, ...) and vertex_limit() are the autopilot table's
+# (missionplan.autopilots), shared with the vehicle layer; re-exported here for the fence's users
 
 
 def default_width(params: PlanParams) -> float:

@@ -47,6 +47,7 @@ class Autopilot(IntEnum):
     PX4 = 12
 
 
+MAV_MISSION_TYPE_FENCE = 1  # MissionItem.mission_type of a fence item (0, the default: a mission item)
 END_ACTIONS = ("land", "home", "rtl", "rtl-direct", "none")
 # --alt-frame: the frame of the waypoints' altitudes (relative to home, above mean sea level, above the terrain)
 ALT_FRAMES = {

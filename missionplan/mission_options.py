@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from missionplan.autopilots import OPTIONS as AUTOPILOTS
 from missionplan.errors import BadInput
 from missionplan.mission import ALT_FRAMES, END_ACTIONS
-from missionplan.vehicle.autopilots import OPTIONS as AUTOPILOTS
 from missionplan.vehicle.protocol import TransferSettings
 
 FENCES = ("corridor",)

@@ -38,6 +38,7 @@ from geo.clearance import (
     segment_candidates,
 )
 from geo.geojson import Buildings
+from missionplan.autopilots import default_return_alt, return_alt_param
 from missionplan.metrics import resampled
 
 FloatArray = npt.NDArray[np.float64]
@@ -46,8 +47,6 @@ BoolArray = npt.NDArray[np.bool_]
 BLOCK = 64  # route points checked together; the scan stops after the first block that touches a building
 HOME_M = 1.0  # boxes this close to home meet every way home; farther ones only the legs crossing them
 ANGLE_SLACK = 1e-9  # radians added to each side of a box's directions, for the rounding of atan2
-DEFAULT_RETURN_ALT_M = {"ardupilot": 15.0, "px4": 30.0}
-RETURN_ALT_PARAM = {"ardupilot": ("RTL_ALT", 100.0), "px4": ("RTL_RETURN_ALT", 1.0)}  # name, units per metre
 
 
 @dataclass(frozen=True)
@@ -90,17 +89,19 @@ def return_altitude(
     ``dialect`` is ``ardupilot``, ``px4`` or None (a spec-following or unknown autopilot, for
     which no parameter is read and ArduPilot's lower default is assumed: the cautious one).
     """
-    param = RETURN_ALT_PARAM.get(dialect) if dialect else None
+    param = return_alt_param(dialect)
     if given is not None:
         return ReturnAltitude(float(given), "--rtl-alt", param)
     if dialect is not None and param is not None and read_param is not None:
         value = read_param(param[0])
         if value is None:
-            return ReturnAltitude(DEFAULT_RETURN_ALT_M[dialect], f"{dialect} default (the vehicle did not say "
+            return ReturnAltitude(default_return_alt(dialect), f"{dialect} default (the vehicle did not say "
                                   f"{param[0]})", param)  # fmt: skip
         return ReturnAltitude(value / param[1], f"vehicle parameter {param[0]}", param)
-    key = dialect or "ardupilot"
-    return ReturnAltitude(DEFAULT_RETURN_ALT_M[key], f"{key} default {param[0] if param else 'RTL_ALT'}", param)
+    key = dialect if dialect is not None and param is not None else "ardupilot"  # the cautious, lower default
+    shown = param or return_alt_param(key)
+    assert shown is not None
+    return ReturnAltitude(default_return_alt(key), f"{key} default {shown[0]}", param)
 
 
 def rtl_path(point: FloatArray, return_alt: float) -> FloatArray:

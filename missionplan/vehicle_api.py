@@ -34,9 +34,9 @@ import warnings
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
+from missionplan import autopilots
 from missionplan.errors import MissionPlanError
 from missionplan.pipeline import PlanResult
-from missionplan.vehicle import autopilots
 from missionplan.workflow_steps import ParamNotSet
 
 if TYPE_CHECKING:

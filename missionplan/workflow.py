@@ -30,6 +30,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from missionplan.autopilots import OPTIONS as AUTOPILOTS
 from missionplan.errors import EXIT_INFEASIBLE, EXIT_OK, BadInput, Infeasible, MissionPlanError
 from missionplan.jsonio import dumps
 from missionplan.mission import Autopilot, Mission, MissionError, build_mission
@@ -37,7 +38,6 @@ from missionplan.mission_options import FENCES as FENCES  # the API has them her
 from missionplan.mission_options import MissionOptions as MissionOptions
 from missionplan.missionfiles import plan_document, write_plan, write_waypoints
 from missionplan.report import format_report, format_upload
-from missionplan.vehicle.autopilots import OPTIONS as AUTOPILOTS
 from missionplan.vehicle.link import Home
 from missionplan.vehicle.protocol import ProgressFn
 from missionplan.vehicle.session import Session

@@ -14,10 +14,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from missionplan import autopilots
+from missionplan.autopilots import MAV_TYPE_QUADROTOR, fence_params, wp_radius_param
 from missionplan.errors import EXIT_INFEASIBLE, EXIT_OK, BadInput, Infeasible, MissionPlanError
 from missionplan.mission import Autopilot
 from missionplan.mission_options import MissionOptions
-from missionplan.vehicle import autopilots
 
 if TYPE_CHECKING:
     from missionplan.fence import Fence
@@ -30,8 +31,6 @@ if TYPE_CHECKING:
     from missionplan.vehicle.upload import UploadReport
 
 Say = Callable[[str], None]
-MAV_TYPE_QUADROTOR = 2
-BREACH_ACTION = {int(Autopilot.ARDUPILOTMEGA): "FENCE_ACTION", int(Autopilot.PX4): "GF_ACTION"}
 
 
 class ParamNotSet(MissionPlanError):
@@ -183,8 +182,6 @@ def _raise_rtl_alt(run: Run, needed: float, param: tuple[str, float] | None) -> 
 
 def set_wp_radius(run: Run) -> int:
     """--set-wp-radius: the vehicle's own radius parameter to --acceptance-radius, set and read back."""
-    from missionplan.vehicle.advice import wp_radius_param
-
     autopilot = run.vehicle.session().vehicle.autopilot
     param = wp_radius_param(autopilot, run.vehicle.vehicle_type() or 0)
     if run.options.acceptance_radius is None or param is None:
@@ -221,13 +218,16 @@ def fence_step(run: Run) -> list[str]:
 
 def fence_upload_step(run: Run, progress: ProgressFn | None) -> int:
     """After the mission: the fence, read back and compared; ``fence_enable`` switches it on."""
+    from missionplan.fence import fence_items
     from missionplan.vehicle.fence_upload import FenceUploadFailed, breach_action_warning, upload_fence
 
     assert run.fence is not None
     session = run.vehicle.session()
     layout = autopilots.OPTIONS[run.options.autopilot]
+    # the vehicle layer takes mission items, never geometry: the fence is laid out here
+    items = fence_items(run.fence, layout if layout is not None else int(session.vehicle.autopilot))
     try:
-        report = upload_fence(session, run.fence, layout, run.options.settings, progress)
+        report = upload_fence(session, items, layout, run.options.settings, progress)
     except FenceUploadFailed as exc:
         run.doc["fence_upload"] = exc.report.to_dict()
         return run.fail(exc)
@@ -238,14 +238,15 @@ def fence_upload_step(run: Run, progress: ProgressFn | None) -> int:
     held: dict[str, float] = {}
     if run.options.fence_enable and (code := _enable_fence(run, autopilot, kind, held)) != EXIT_OK:
         return code
-    action = BREACH_ACTION.get(autopilot)
+    names = fence_params(autopilot)
+    action = names.action if names is not None else None
     if action is not None and action not in held and (value := session.read_param(action)) is not None:
         held[action] = value
     warning = breach_action_warning(autopilot, held, kind)
     if warning is not None:
         run.warn(warning)
-    if not run.options.fence_enable and autopilot == Autopilot.ARDUPILOTMEGA:
-        run.say("  the fence is not switched on: FENCE_ENABLE is as it was (--fence-enable sets it)")
+    if not run.options.fence_enable and names is not None and names.enable is not None:
+        run.say(f"  the fence is not switched on: {names.enable} is as it was (--fence-enable sets it)")
     return EXIT_OK
 
 
@@ -253,7 +254,7 @@ def _enable_fence(run: Run, autopilot: int, kind: int, held: dict[str, float]) -
     from missionplan.vehicle.fence_upload import fence_parameters
 
     assert run.fence is not None
-    wanted = fence_parameters(autopilot, run.fence, vehicle_type=kind)
+    wanted = fence_parameters(autopilot, run.fence.ceiling_m, vehicle_type=kind)
     if not wanted:
         return run.fail(BadInput("--fence-enable needs an ArduPilot or PX4 vehicle"))
     for name, value in wanted:
@@ -296,8 +297,6 @@ def flown_radius(run: Run) -> tuple[float, str]:
     (it does not store the item's). The parameter is read when there is a vehicle, else the
     autopilot's default is taken; with no autopilot known, the largest of what either would fly.
     """
-    from missionplan.vehicle.advice import wp_radius_param
-
     item = run.options.acceptance_radius
     autopilot = run.vehicle.autopilot()
     if autopilot == Autopilot.PX4 and item:

@@ -254,7 +254,7 @@ def test_mission_and_fence_upload_and_read_back(vehicle: Emulated, session: Sess
     mission = build_mission(example.waypoints_lla)
     assert upload_mission(session, mission, home_alt_amsl=30.0).verified
     fence = corridor_fence(example, autopilot=vehicle.autopilot)
-    report = upload_fence(session, fence)
+    report = upload_fence(session, fence_items(fence, vehicle.autopilot))
     assert report.verified and report.accepted and report.items_sent == fence.vertices and not report.mismatches
     assert report.autopilot == ("ArduPilot" if vehicle.autopilot == Autopilot.ARDUPILOTMEGA else "PX4")
     stored = vehicle.emulator.missions.fence
@@ -274,13 +274,13 @@ def small_fence(n: int) -> Fence:
 
 def test_a_fence_over_the_storage_is_refused_whole(vehicle: Emulated, session: Session) -> None:
     with pytest.raises(FenceUploadFailed) as failed:
-        upload_fence(session, small_fence(80))
+        upload_fence(session, fence_items(small_fence(80), vehicle.autopilot))
     assert "MAV_MISSION_NO_SPACE" in str(failed.value)
     assert any("stores at most" in w for w in failed.value.report.warnings)
     assert failed.value.report.vehicle_holds == "The vehicle now holds no fence."
-    assert upload_fence(session, small_fence(8)).verified
+    assert upload_fence(session, fence_items(small_fence(8), vehicle.autopilot)).verified
     with pytest.raises(FenceUploadFailed) as failed:
-        upload_fence(session, small_fence(80))
+        upload_fence(session, fence_items(small_fence(80), vehicle.autopilot))
     assert failed.value.report.vehicle_holds == ("The vehicle kept its previous fence of 8 items (a fence is replaced "
                                                  "only by a complete, valid upload).")  # fmt: skip
     assert len(vehicle.emulator.missions.fence) == 8
@@ -288,7 +288,7 @@ def test_a_fence_over_the_storage_is_refused_whole(vehicle: Emulated, session: S
 
 def test_a_polygon_of_two_vertices_is_not_sent(vehicle: Emulated, session: Session) -> None:
     with pytest.raises(FenceUploadFailed, match="at least 3 vertices"):
-        upload_fence(session, small_fence(2))
+        upload_fence(session, fence_items(small_fence(2), vehicle.autopilot))
     assert vehicle.emulator.received_items == []
 
 
@@ -298,7 +298,7 @@ def test_ardupilot_checks_the_fence_on_its_last_item(example: PlanResult) -> Non
     with v.emulator:
         s = open_session(v.url, connect_timeout=10)
         try:
-            assert upload_fence(s, small_fence(5)).verified
+            assert upload_fence(s, fence_items(small_fence(5), Autopilot.ARDUPILOTMEGA)).verified
             items = fence_items(small_fence(4), Autopilot.ARDUPILOTMEGA)
             items[2] = replace(items[2], param1=5.0)  # one vertex says the polygon has 5
             with pytest.raises(TransferError, match="MAV_MISSION_ERROR"):
@@ -317,7 +317,7 @@ def test_the_mavsdk_back_end_uploads_the_fence(dialect: str, example: PlanResult
     with v.emulator:
         s = open_session(v.url, "mavsdk", connect_timeout=10)
         try:
-            report = upload_fence(s, fence)
+            report = upload_fence(s, fence_items(fence, v.autopilot))
             # the .plan geoFence through MAVSDK's own importer (MissionImport::import_geofence)
             doc = plan_document(build_mission(example.waypoints_lla), v.autopilot)
             doc["geoFence"] = plan_geofence(fence)
@@ -336,7 +336,7 @@ def test_mavsdks_mission_server_takes_the_fence(mavsdk_vehicle: Any, example: Pl
     fence = corridor_fence(example)
     s = open_session(mavsdk_vehicle.url, connect_timeout=10)
     try:
-        report = upload_fence(s, fence)
+        report = upload_fence(s, fence_items(fence, s.vehicle.autopilot))
     finally:
         s.close()
     assert report.verified
@@ -354,7 +354,7 @@ def test_fence_parameters_set_and_read_back(vehicle: Emulated, session: Session,
     fence = corridor_fence(example)
     action = "FENCE_ACTION" if vehicle.autopilot == Autopilot.ARDUPILOTMEGA else "GF_ACTION"
     before = {action: session.read_param(action)}
-    wanted = fence_parameters(vehicle.autopilot, fence)
+    wanted = fence_parameters(vehicle.autopilot, fence.ceiling_m)
     assert wanted[-1][0] in ("FENCE_ENABLE", "GF_ACTION")
     for name, value in wanted:
         assert session.set_param(name, value) == value
@@ -378,8 +378,10 @@ def test_breach_actions() -> None:
     assert "RTL" in (breach_action_warning(ap, {"FENCE_ACTION": 1.0}, vehicle_type=1) or "")  # ArduPlane
     assert breach_action_warning(px4, {"GF_ACTION": 2.0}) is None and breach_action_warning(px4, {}) is None
     assert "falls" in (breach_action_warning(px4, {"GF_ACTION": 4.0}) or "")
-    assert fence_parameters(ap, small_fence(4), vehicle_type=1)[-1] == ("FENCE_ENABLE", 1.0)
-    assert "FENCE_ACTION" not in dict(fence_parameters(ap, small_fence(4), vehicle_type=1)), "Plane has no brake"
+    assert fence_parameters(ap, small_fence(4).ceiling_m, vehicle_type=1)[-1] == ("FENCE_ENABLE", 1.0)
+    assert "FENCE_ACTION" not in dict(fence_parameters(ap, small_fence(4).ceiling_m, vehicle_type=1)), (
+        "Plane has no brake"
+    )
 
 
 # ---- what the vehicles keep --------------------------------------------------------------------

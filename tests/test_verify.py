@@ -12,8 +12,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from missionplan.autopilots import wp_radius_param
 from missionplan.mission import Autopilot, Cmd, Frame, MissionItem, build_mission, for_autopilot
-from missionplan.vehicle.advice import storage_warnings, wp_radius_param
+from missionplan.vehicle.advice import storage_warnings
 from missionplan.vehicle.verify import compare, differences
 
 AP, PX4, GENERIC = int(Autopilot.ARDUPILOTMEGA), int(Autopilot.PX4), int(Autopilot.GENERIC)

@@ -15,6 +15,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+from missionplan import autopilots
 from missionplan.errors import BadInput, MissionPlanError
 from missionplan.jsonio import dumps
 from missionplan.mavproxy.link import MavproxyBridge, MavproxySession, open_mavproxy_session
@@ -22,7 +23,6 @@ from missionplan.mavproxy.settings import Settings
 from missionplan.mavproxy.worker import JobQueue
 from missionplan.mavproxy.wpsync import feed, pause
 from missionplan.mission import Autopilot
-from missionplan.vehicle import autopilots
 from missionplan.vehicle.link import Home, mavlink
 from missionplan.workflow import MissionOutcome
 

@@ -13,11 +13,11 @@ import math
 from dataclasses import MISSING, dataclass, fields
 from typing import Any
 
+from missionplan.autopilots import OPTIONS as AUTOPILOTS
 from missionplan.errors import BadInput
 from missionplan.mission import ALT_FRAMES, END_ACTIONS
 from missionplan.pipeline import PlanParams
 from missionplan.planners import ALGORITHMS
-from missionplan.vehicle.autopilots import OPTIONS as AUTOPILOTS
 from missionplan.workflow import FENCES, MissionOptions
 
 FILE_OPTIONS = ("plan_out", "waypoints_out", "volumes_out")  # `missionplan save` writes these

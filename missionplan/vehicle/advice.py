@@ -24,21 +24,15 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+from missionplan.autopilots import (
+    MAV_TYPE_FIXED_WING,
+    MAV_TYPE_GROUND_ROVER,
+    MAV_TYPE_SURFACE_BOAT,
+    MAV_TYPE_VTOL,
+    is_arduplane,
+    wp_radius_param,
+)
 from missionplan.mission import Autopilot, Cmd, MissionItem
-from missionplan.vehicle.storage import MAV_TYPE_FIXED_WING, MAV_TYPE_VTOL, is_arduplane
-
-MAV_TYPE_GROUND_ROVER, MAV_TYPE_SURFACE_BOAT = 10, 11
-
-
-def wp_radius_param(autopilot: int, vehicle_type: int) -> tuple[str, float] | None:
-    """The parameter a vehicle's waypoint acceptance radius comes from: (name, units per metre)."""
-    if autopilot == Autopilot.PX4:
-        return "NAV_ACC_RAD", 1.0
-    if autopilot != Autopilot.ARDUPILOTMEGA:
-        return None
-    if is_arduplane(vehicle_type) or vehicle_type in (MAV_TYPE_GROUND_ROVER, MAV_TYPE_SURFACE_BOAT):
-        return "WP_RADIUS", 1.0
-    return "WPNAV_RADIUS", 100.0
 
 
 def storage_warnings(items: Sequence[MissionItem], autopilot: int, vehicle_type: int) -> list[str]:
@@ -73,7 +67,9 @@ def _ap_waypoint(it: MissionItem, plane: bool, build: str, vehicle_type: int) ->
     out = []
     radius, hold = it.param2, it.param1
     if radius > 0 and not plane:
-        name, scale = wp_radius_param(Autopilot.ARDUPILOTMEGA, vehicle_type) or ("WPNAV_RADIUS", 100.0)
+        param = wp_radius_param(Autopilot.ARDUPILOTMEGA, vehicle_type)
+        assert param is not None, "ArduPilot has a waypoint radius parameter in the autopilot table"
+        name, scale = param
         unit = "cm" if scale == 100.0 else "m"
         out.append(f"--acceptance-radius {radius:g}: {build} does not store a waypoint's radius (only its hold "
                    f"time); it flies every waypoint to its {name} parameter, in {unit} (--set-wp-radius sets it to "

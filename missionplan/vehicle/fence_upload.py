@@ -1,8 +1,10 @@
-"""Put a corridor fence on the vehicle and prove it is there; the parameters that switch it on.
+"""Put a fence on the vehicle and prove it is there; the parameters that switch it on.
 
-``upload_fence`` sends the fence items (mission_type 1) with the mission protocol, reads them
-back and compares them as each autopilot stores a fence vertex; it raises FenceUploadFailed
-(with the report) unless the vehicle holds exactly that polygon. Both autopilots replace a fence
+``upload_fence`` sends the fence items (mission_type 1, one inclusion-polygon vertex each: built
+from the fence's geometry by ``missionplan.fence.fence_items`` before this layer sees them) with
+the mission protocol, reads them back and compares them as each autopilot stores a fence vertex;
+it raises FenceUploadFailed (with the report) unless the vehicle holds exactly that polygon.
+The parameters' names are the autopilot table's (``missionplan.autopilots``). Both autopilots replace a fence
 only once the whole upload checks out (ArduPilot stages the items and writes them in
 ``MissionItemProtocol_Fence::complete`` after ``AC_PolyFence_loader::validate_fence``; PX4 writes
 into its inactive dataman slot and switches in ``update_geofence_count``), so a failed upload
@@ -30,13 +32,13 @@ from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
+from missionplan import autopilots
+from missionplan.autopilots import MAV_TYPE_QUADROTOR, fence_params, is_arduplane, vertex_limit
 from missionplan.errors import MissionPlanError
-from missionplan.fence import MAV_MISSION_TYPE_FENCE, MAV_TYPE_QUADROTOR, Fence, fence_items, vertex_limit
-from missionplan.mission import Autopilot, Frame, MissionItem
-from missionplan.vehicle import autopilots, transfer
+from missionplan.mission import MAV_MISSION_TYPE_FENCE, Autopilot, Frame, MissionItem
+from missionplan.vehicle import transfer
 from missionplan.vehicle.protocol import ProgressFn, TransferError, TransferSettings, UploadOutcome
 from missionplan.vehicle.session import Session
-from missionplan.vehicle.storage import is_arduplane
 
 UNSUPPORTED = 3  # MAV_MISSION_UNSUPPORTED
 _ABSOLUTE = {Frame.GLOBAL, Frame.GLOBAL_INT, Frame.GLOBAL_RELATIVE_ALT, Frame.GLOBAL_RELATIVE_ALT_INT}
@@ -75,24 +77,26 @@ class FenceReport:
 
 def upload_fence(
     session: Session,
-    fence: Fence,
+    items: Sequence[MissionItem],
     autopilot: int | None = None,
     settings: TransferSettings | None = None,
     progress: ProgressFn | None = None,
 ) -> FenceReport:
-    """Send the fence, read it back and compare; raises FenceUploadFailed unless all matches."""
+    """Send the fence items (one polygon's vertices, laid out for ``autopilot``, else for the
+    vehicle's own), read them back and compare; raises FenceUploadFailed unless all matches."""
     settings = settings or TransferSettings()
     vehicle = session.vehicle
     dialect = vehicle.autopilot if autopilot is None else autopilot
-    items = fence_items(fence, dialect)
+    items = list(items)
+    vertices = len(items)
     report = FenceReport(backend=session.backend, url=session.url, autopilot=autopilots.label(dialect),
-                         vertices=fence.vertices, items_sent=len(items))  # fmt: skip
-    if fence.vertices < 3:  # both refuse it (validate_fence; "Fence: too few vertices")
+                         vertices=vertices, items_sent=len(items))  # fmt: skip
+    if vertices < 3:  # both refuse it (validate_fence; "Fence: too few vertices")
         report.vehicle_holds = "unchanged: nothing was sent"
-        raise FenceUploadFailed(f"a fence polygon needs at least 3 vertices, this one has {fence.vertices}", report)
+        raise FenceUploadFailed(f"a fence polygon needs at least 3 vertices, this one has {vertices}", report)
     limit = vertex_limit(dialect, vehicle.vehicle_type)
-    if fence.vertices > limit:
-        report.warnings.append(f"the fence has {fence.vertices} vertices; {report.autopilot} stores at most {limit}")
+    if vertices > limit:
+        report.warnings.append(f"the fence has {vertices} vertices; {report.autopilot} stores at most {limit}")
     started = time.monotonic()
     try:
         outcome = _upload(session, items, settings, progress)
@@ -118,7 +122,7 @@ def upload_fence(
         shown = "; ".join(report.mismatches[:3]) + (" ..." if len(report.mismatches) > 3 else "")
         raise FenceUploadFailed(f"fence verification failed: {shown}", report)
     report.verified = True
-    report.vehicle_holds = f"the vehicle holds exactly the {fence.vertices}-vertex fence sent"
+    report.vehicle_holds = f"the vehicle holds exactly the {vertices}-vertex fence sent"
     return report
 
 
@@ -195,24 +199,26 @@ _RISKS = {
 
 
 def fence_parameters(
-    autopilot: int, fence: Fence, *, vehicle_type: int = MAV_TYPE_QUADROTOR, set_action: bool = True
+    autopilot: int, ceiling_m: float, *, vehicle_type: int = MAV_TYPE_QUADROTOR, set_action: bool = True
 ) -> list[tuple[str, float]]:
     """What ``--fence-enable`` sets, in order (enable last, once the rest is set).
 
     ArduPilot: FENCE_TYPE to the polygon and the altitude ceiling only (the circle around home,
-    FENCE_RADIUS 300 m by default, would end any longer route), FENCE_ALT_MAX the fence ceiling,
+    FENCE_RADIUS 300 m by default, would end any longer route), FENCE_ALT_MAX the fence ceiling
+    (``ceiling_m``, metres above home),
     FENCE_ACTION brake or land (Copter; ``set_action``), FENCE_ENABLE 1. PX4 has no enable
     parameter: an uploaded fence acts unless GF_ACTION is 0, so GF_ACTION hold (2) switches it
     on; GF_MAX_VER_DIST the ceiling. Other autopilots: none known.
     """
-    if autopilot == Autopilot.ARDUPILOTMEGA:
-        out = [("FENCE_TYPE", float(AP_FENCE_TYPE_POLYGON | AP_FENCE_TYPE_ALT_MAX)),
-               ("FENCE_ALT_MAX", float(fence.ceiling_m))]  # fmt: skip
+    names = fence_params(autopilot)
+    if autopilot == Autopilot.ARDUPILOTMEGA and names is not None:
+        assert names.kind is not None and names.enable is not None
+        out = [(names.kind, float(AP_FENCE_TYPE_POLYGON | AP_FENCE_TYPE_ALT_MAX)), (names.ceiling, float(ceiling_m))]
         if set_action and not is_arduplane(vehicle_type):  # Plane has no brake
-            out.append(("FENCE_ACTION", float(AP_BRAKE)))
-        return [*out, ("FENCE_ENABLE", 1.0)]
-    if autopilot == Autopilot.PX4:
-        return [("GF_MAX_VER_DIST", float(fence.ceiling_m)), ("GF_ACTION", float(PX4_HOLD))]
+            out.append((names.action, float(AP_BRAKE)))
+        return [*out, (names.enable, 1.0)]
+    if autopilot == Autopilot.PX4 and names is not None:
+        return [(names.ceiling, float(ceiling_m)), (names.action, float(PX4_HOLD))]
     return []
 
 
@@ -221,14 +227,16 @@ def breach_action_warning(
 ) -> str | None:
     """A warning when the vehicle's breach action is a blind RTL, or does nothing; None when it
     brakes, holds or lands, or when the action was not read (``params`` lacks it)."""
-    if autopilot == Autopilot.ARDUPILOTMEGA and "FENCE_ACTION" in params:
+    names = fence_params(autopilot)
+    name = names.action if names is not None else ""
+    if autopilot == Autopilot.ARDUPILOTMEGA and name in params:
         plane = is_arduplane(vehicle_type)
         table = AP_PLANE_ACTIONS if plane else AP_COPTER_ACTIONS
-        name, value = "FENCE_ACTION", round(params["FENCE_ACTION"])
-        better = "FENCE_ACTION 6 (guided: loiter at the return point)" if plane else f"FENCE_ACTION {AP_BRAKE} (brake)"
-    elif autopilot == Autopilot.PX4 and "GF_ACTION" in params:
-        table, name, value = PX4_ACTIONS, "GF_ACTION", round(params["GF_ACTION"])
-        better = f"GF_ACTION {PX4_HOLD} (hold)"
+        value = round(params[name])
+        better = f"{name} 6 (guided: loiter at the return point)" if plane else f"{name} {AP_BRAKE} (brake)"
+    elif autopilot == Autopilot.PX4 and name in params:
+        table, value = PX4_ACTIONS, round(params[name])
+        better = f"{name} {PX4_HOLD} (hold)"
     else:
         return None
     label, risk = table.get(value, (f"unknown value {value}", "nothing"))

@@ -49,12 +49,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from missionplan.autopilots import is_arduplane
 from missionplan.mission import Autopilot, Cmd, Frame
 
 Same = Callable[[float, float], bool]  # is the held value the sent one, as this vehicle keeps it?
-
-MAV_TYPE_FIXED_WING = 1
-MAV_TYPE_VTOL = range(19, 26)  # MAV_TYPE_VTOL_* (an ArduPlane QuadPlane reports one of these, or 1)
 
 
 def exact(sent: float, held: float) -> bool:
@@ -136,11 +134,6 @@ _AP_FRAME: dict[int, int] = {
     Frame.GLOBAL_TERRAIN_ALT_INT: Frame.GLOBAL_TERRAIN_ALT,
 }
 _PX4_FRAME: dict[int, int] = {Frame.GLOBAL_RELATIVE_ALT: Frame.GLOBAL_RELATIVE_ALT_INT, Frame.GLOBAL: Frame.GLOBAL_INT}
-
-
-def is_arduplane(vehicle_type: int) -> bool:
-    """ArduPlane's HEARTBEAT type: fixed wing, or a VTOL type for a QuadPlane with Q_MAV_TYPE set."""
-    return vehicle_type == MAV_TYPE_FIXED_WING or vehicle_type in MAV_TYPE_VTOL
 
 
 def kept(autopilot: int, vehicle_type: int, command: int) -> Kept:

@@ -10,10 +10,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from missionplan.autopilots import MAV_TYPE_QUADROTOR
 from missionplan.mission import Autopilot, MissionItem
 from missionplan.vehicle import storage
-
-MAV_TYPE_QUADROTOR = 2
 
 
 def compare(
