@@ -19,7 +19,7 @@ from typing import Any
 
 from missionplan.citygen import CitySpec, add_end_points, generate_city
 from missionplan.cli_args import city_parser, compare_parser, plan_parser, scenario_parser
-from missionplan.errors import EXIT_OK, BadInput, MissionPlanError
+from missionplan.errors import BadInput, ExitCode, MissionPlanError
 from missionplan.jsonio import dumps
 from missionplan.pipeline import PlanParams, PlanResult, load, plan
 from missionplan.planners import ALGORITHMS
@@ -51,7 +51,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return run_plan(plan_parser().parse_args(args))
     except KeyboardInterrupt:
         print("\nmissionplan: interrupted", file=sys.stderr)
-        return 130
+        return ExitCode.INTERRUPTED
 
 
 def run_plan(args: argparse.Namespace) -> int:
@@ -118,7 +118,7 @@ def _views_step(args: argparse.Namespace, result: PlanResult, doc: dict[str, Any
     except ViewError as exc:
         _fail(exc, None)
         return exc.exit_code
-    return EXIT_OK
+    return ExitCode.OK
 
 
 def _upload_progress(progress: TerminalProgress | None) -> Any:
@@ -163,7 +163,7 @@ def run_scenario(args: argparse.Namespace) -> int:
     sc = SCENARIOS[args.key]
     print(f"wrote {args.output}: scenario {args.key} ({sc.title}), seed {args.seed}; plan it with "
           f"missionplan --geojson {args.output} --max-range {sc.max_range:g}", file=sys.stderr)  # fmt: skip
-    return EXIT_OK
+    return ExitCode.OK
 
 
 def run_compare(args: argparse.Namespace) -> int:
@@ -199,7 +199,7 @@ def run_compare(args: argparse.Namespace) -> int:
         print("\nthe paper's claims:")
         print(format_verdicts(result["verdicts"]).replace("**", ""))
         print(f"\nwrote {args.out}/: runs.csv, summary.csv, results.json, comparison.md, metrics.png, paths_*.png")
-    return EXIT_OK
+    return ExitCode.OK
 
 
 def run_city(args: argparse.Namespace) -> int:
@@ -229,7 +229,7 @@ def run_city(args: argparse.Namespace) -> int:
         tif = Path(args.output).with_suffix(".tif")
         write_relief_tif(tif, spec, args.relief)
         print(f"wrote {tif}: {args.relief:g} m of relief under the city (use --dem {tif})", file=sys.stderr)
-    return EXIT_OK
+    return ExitCode.OK
 
 
 def _fail(exc: MissionPlanError, json_target: str | None) -> None:

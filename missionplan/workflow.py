@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from missionplan.autopilots import OPTIONS as AUTOPILOTS
-from missionplan.errors import EXIT_INFEASIBLE, EXIT_OK, BadInput, Infeasible, MissionPlanError
+from missionplan.errors import BadInput, ExitCode, Infeasible, MissionPlanError
 from missionplan.jsonio import dumps
 from missionplan.mission import Autopilot, Mission, MissionError, build_mission
 from missionplan.mission_options import FENCES as FENCES  # the API has them here too
@@ -106,7 +106,7 @@ def run_mission(
     options = options or MissionOptions()
     run = Run(result, VehicleAccess(vehicle, options.autopilot if options.autopilot in AUTOPILOTS else "auto",
                                     home, warn), options, result.to_dict(), say, warn, error)  # fmt: skip
-    code = EXIT_OK if result.ok else EXIT_INFEASIBLE
+    code: int = ExitCode.OK if result.ok else ExitCode.INFEASIBLE
     try:
         options.check()
         if report:
@@ -135,7 +135,7 @@ def check_failsafe(
     quiet = MissionOptions(**{**asdict(options), "set_rtl_alt": False})
     run = Run(result, VehicleAccess(vehicle, options.autopilot if options.autopilot in AUTOPILOTS else "auto",
                                     None, warn), quiet, result.to_dict(), say, warn, error)  # fmt: skip
-    code = EXIT_OK if result.ok else EXIT_INFEASIBLE
+    code: int = ExitCode.OK if result.ok else ExitCode.INFEASIBLE
     try:
         code = max(code, failsafe_rtl_step(run))
     except MissionPlanError as exc:
@@ -217,13 +217,13 @@ def _mission_step(run: Run, progress: ProgressFn | None) -> int:
             write_mission_file(path, mission, layout, run.vehicle.home_alt, run.fence)
     if options.volumes_out:
         _write_volumes(run, options.volumes_out)
-    code = refuse_fence(run, outside) if outside else EXIT_OK
+    code = refuse_fence(run, outside) if outside else ExitCode.OK
     if not run.vehicle.has_vehicle:
         for flag, wanted in (("--set-wp-radius", options.set_wp_radius), ("--fence-enable", options.fence_enable)):
             if wanted:  # never silently ignored
                 return max(code, run.fail(BadInput(f"{flag} needs --upload to an ArduPilot or PX4 vehicle")))
         return code
-    if code != EXIT_OK and not options.force:
+    if code != ExitCode.OK and not options.force:
         return code
     if not result.ok and not options.force:
         return run.fail(Infeasible("not uploaded: the mission violates its constraints (above); --force uploads it "
@@ -239,7 +239,7 @@ def _upload_step(run: Run, mission: Mission, autopilot: int | None, progress: Pr
     try:
         session = run.vehicle.session()
         run.vehicle.learn_home_alt()
-        if options.set_wp_radius and (code := set_wp_radius(run)) != EXIT_OK:
+        if options.set_wp_radius and (code := set_wp_radius(run)) != ExitCode.OK:
             return code
         report = upload_mission(session, mission, autopilot=autopilot, home_alt_amsl=run.vehicle.home_alt,
                                 settings=options.settings, progress=progress, warn=run.warn)  # fmt: skip
@@ -253,7 +253,7 @@ def _upload_step(run: Run, mission: Mission, autopilot: int | None, progress: Pr
             run.doc["upload"] = report.to_dict()
             run.upload = report
     run.say(format_upload(report))
-    return fence_upload_step(run, progress) if run.fence is not None else EXIT_OK
+    return fence_upload_step(run, progress) if run.fence is not None else ExitCode.OK
 
 
 def _write_volumes(run: Run, path: str) -> None:

@@ -16,7 +16,7 @@ import numpy as np
 
 from missionplan import autopilots
 from missionplan.autopilots import MAV_TYPE_QUADROTOR, fence_params, wp_radius_param
-from missionplan.errors import EXIT_INFEASIBLE, EXIT_OK, BadInput, Infeasible, MissionPlanError
+from missionplan.errors import BadInput, ExitCode, Infeasible, MissionPlanError
 from missionplan.mission import Autopilot
 from missionplan.mission_options import MissionOptions
 
@@ -36,7 +36,7 @@ Say = Callable[[str], None]
 class ParamNotSet(MissionPlanError):
     """A parameter reads back other than it was set to."""
 
-    exit_code = 6
+    exit_code = ExitCode.UPLOAD_FAILED
 
 
 class VehicleAccess:
@@ -160,7 +160,7 @@ def failsafe_rtl_step(run: Run) -> int:
                  ", which clears the buildings today"))  # fmt: skip
     if options.set_rtl_alt and not check.safe:
         return _raise_rtl_alt(run, check.needed_alt_m, alt.param)
-    return EXIT_OK
+    return ExitCode.OK
 
 
 def _raise_rtl_alt(run: Run, needed: float, param: tuple[str, float] | None) -> int:
@@ -177,7 +177,7 @@ def _raise_rtl_alt(run: Run, needed: float, param: tuple[str, float] | None) -> 
     if abs(held / scale - target) > 0.01:
         return run.fail(ParamNotSet(f"{name} reads back {held:g}, not {target * scale:g}"))
     run.say(f"set {name} to {held:g} (read back): a failsafe RTL now returns at {target} m")
-    return EXIT_OK
+    return ExitCode.OK
 
 
 def set_wp_radius(run: Run) -> int:
@@ -194,7 +194,7 @@ def set_wp_radius(run: Run) -> int:
     if abs(held - target) > 1e-3 * max(1.0, target):
         return run.fail(ParamNotSet(f"{name} reads back {held:g}, not {target:g}"))
     run.say(f"set {name} to {held:g} (read back): waypoints are reached within {held / scale:g} m")
-    return EXIT_OK
+    return ExitCode.OK
 
 
 def fence_step(run: Run) -> list[str]:
@@ -236,7 +236,7 @@ def fence_upload_step(run: Run, progress: ProgressFn | None) -> int:
     autopilot = layout if layout is not None else int(session.vehicle.autopilot)
     kind = int(session.vehicle.vehicle_type)
     held: dict[str, float] = {}
-    if run.options.fence_enable and (code := _enable_fence(run, autopilot, kind, held)) != EXIT_OK:
+    if run.options.fence_enable and (code := _enable_fence(run, autopilot, kind, held)) != ExitCode.OK:
         return code
     names = fence_params(autopilot)
     action = names.action if names is not None else None
@@ -247,7 +247,7 @@ def fence_upload_step(run: Run, progress: ProgressFn | None) -> int:
         run.warn(warning)
     if not run.options.fence_enable and names is not None and names.enable is not None:
         run.say(f"  the fence is not switched on: {names.enable} is as it was (--fence-enable sets it)")
-    return EXIT_OK
+    return ExitCode.OK
 
 
 def _enable_fence(run: Run, autopilot: int, kind: int, held: dict[str, float]) -> int:
@@ -263,7 +263,7 @@ def _enable_fence(run: Run, autopilot: int, kind: int, held: dict[str, float]) -
         if abs(held[name] - value) > 1e-3 * max(1.0, abs(value)):
             return run.fail(ParamNotSet(f"{name} reads back {held[name]:g}, not {value:g}"))
     run.say("  fence switched on: " + ", ".join(f"{n} {v:g}" for n, v in held.items()) + " (set and read back)")
-    return EXIT_OK
+    return ExitCode.OK
 
 
 def refuse_fence(run: Run, found: list[str]) -> int:
@@ -273,7 +273,7 @@ def refuse_fence(run: Run, found: list[str]) -> int:
         return run.fail(Infeasible(f"the route leaves its corridor fence: {shown}"))
     if run.options.force:
         run.warn(f"uploading a route that leaves its corridor fence (--force): {shown}")
-        return EXIT_INFEASIBLE
+        return ExitCode.INFEASIBLE
     return run.fail(Infeasible(f"not uploaded: the route leaves its corridor fence: {shown}; --force uploads it "
                                "anyway"))  # fmt: skip
 

@@ -18,7 +18,7 @@ from typing import Any
 from missionplan.batch.engines import default_workers
 from missionplan.batch.run import run_batch_files
 from missionplan.cli_args import plan_parser
-from missionplan.errors import MissionPlanError
+from missionplan.errors import ExitCode, MissionPlanError
 from missionplan.pipeline import PlanParams
 from missionplan.terminal import TerminalProgress
 
@@ -93,9 +93,9 @@ def plan_params(args: argparse.Namespace) -> dict[str, Any]:
 
 def run_batch(args: argparse.Namespace) -> int:
     if args.workers < 1:
-        return _fail(f"--workers must be at least 1, not {args.workers}", 2)
+        return _fail(f"--workers must be at least 1, not {args.workers}", ExitCode.BAD_INPUT)
     if args.scheduler and args.engine != "dask":
-        return _fail("--scheduler is for --engine dask", 2)
+        return _fail("--scheduler is for --engine dask", ExitCode.BAD_INPUT)
     progress = TerminalProgress(sys.stderr) if not args.quiet and sys.stderr.isatty() else None
     try:
         report = run_batch_files(
@@ -108,7 +108,7 @@ def run_batch(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         _clear(progress)
         print("missionplan batch: interrupted (the results so far are in --out; --resume continues)", file=sys.stderr)
-        return 130
+        return ExitCode.INTERRUPTED
     _clear(progress)
     if not args.quiet:
         print(f"{report.line()}; wrote {args.out}/results.jsonl and summary.csv", file=sys.stderr)

@@ -24,7 +24,7 @@ from missionplan.batch.dask_engine import dask_client, import_distributed
 from missionplan.batch.engines import default_workers, plan_many
 from missionplan.batch.requests import check_requests, iter_requests
 from missionplan.batch.task import ENGINE_FAILURE, CitySource, Options, Outcome, options_param
-from missionplan.errors import EXIT_INFEASIBLE, EXIT_OK, BadInput
+from missionplan.errors import BadInput, ExitCode
 from missionplan.jsonio import dumps
 from missionplan.pipeline import load
 
@@ -44,7 +44,7 @@ class BatchReport:
 
     @property
     def exit_code(self) -> int:
-        return EXIT_OK if self.failed + self.failed_before == 0 else EXIT_INFEASIBLE
+        return ExitCode.OK if self.failed + self.failed_before == 0 else ExitCode.INFEASIBLE
 
     def line(self) -> str:
         rate = (self.planned + self.failed) / self.seconds if self.seconds > 0 else 0.0

@@ -19,13 +19,13 @@ from typing import Any
 
 from geo.geojson import City
 from missionplan.batch.requests import Request
-from missionplan.errors import BadInput, MissionPlanError
+from missionplan.errors import BadInput, ExitCode, MissionPlanError
 from missionplan.jsonio import json_safe
 from missionplan.pipeline import PlanParams, load, plan
 from missionplan.planners import ALGORITHMS
 
 CACHED_CITIES = 2  # per process: a batch uses one; a second for a file replaced mid-batch
-ENGINE_FAILURE = 1  # exit code in an error line for a failure that is not the request's own
+ENGINE_FAILURE = ExitCode.FAILURE  # in an error line: a failure that is not the request's own
 
 
 @dataclass(frozen=True)

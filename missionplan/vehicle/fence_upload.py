@@ -34,7 +34,7 @@ from typing import Any
 
 from missionplan import autopilots
 from missionplan.autopilots import MAV_TYPE_QUADROTOR, fence_params, is_arduplane, vertex_limit
-from missionplan.errors import MissionPlanError
+from missionplan.errors import ExitCode, MissionPlanError
 from missionplan.mission import MAV_MISSION_TYPE_FENCE, Autopilot, Frame, MissionItem
 from missionplan.vehicle import transfer
 from missionplan.vehicle.protocol import ProgressFn, TransferError, TransferSettings, UploadOutcome
@@ -47,7 +47,7 @@ _ABSOLUTE = {Frame.GLOBAL, Frame.GLOBAL_INT, Frame.GLOBAL_RELATIVE_ALT, Frame.GL
 class FenceUploadFailed(MissionPlanError):
     """The fence is not (exactly) on the vehicle; the report says what is."""
 
-    exit_code = 6
+    exit_code = ExitCode.UPLOAD_FAILED
 
     def __init__(self, message: str, report: FenceReport) -> None:
         super().__init__(message)

@@ -21,7 +21,7 @@ os.environ.setdefault("MAVLINK20", "1")  # before pymavlink reads it
 from pymavlink import mavutil as mavutil  # re-exported: MAVLink 2 whoever imported pymavlink first
 
 from missionplan import autopilots
-from missionplan.errors import MissionPlanError
+from missionplan.errors import ExitCode, MissionPlanError
 
 if mavutil.mavlink.WIRE_PROTOCOL_VERSION != "2.0":
     # pymavlink was imported before MAVLINK20 was set: reload its dialect as MAVLink 2
@@ -34,7 +34,7 @@ GCS_COMPONENT_ID = mavlink.MAV_COMP_ID_MISSIONPLANNER
 class LinkError(MissionPlanError):
     """The vehicle could not be reached or did not answer."""
 
-    exit_code = 5
+    exit_code = ExitCode.NO_VEHICLE
 
 
 @dataclass(frozen=True)

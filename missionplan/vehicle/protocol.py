@@ -10,7 +10,7 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from missionplan.errors import MissionPlanError
+from missionplan.errors import ExitCode, MissionPlanError
 from missionplan.mission import ITEM_FIELDS, Autopilot, MissionItem
 from missionplan.vehicle.link import Link, mavlink
 
@@ -52,7 +52,7 @@ def describe_result(code: int) -> str:
 class TransferError(MissionPlanError):
     """The vehicle refused the transfer or stopped answering; ``result`` is its MAV_MISSION_RESULT."""
 
-    exit_code = 6
+    exit_code = ExitCode.UPLOAD_FAILED
 
     def __init__(self, message: str, result: int | None = None, seq: int | None = None) -> None:
         super().__init__(message)

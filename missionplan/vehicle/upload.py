@@ -14,7 +14,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from missionplan import autopilots
-from missionplan.errors import MissionPlanError
+from missionplan.errors import ExitCode, MissionPlanError
 from missionplan.mission import Autopilot, Mission, MissionItem, for_autopilot
 from missionplan.vehicle.advice import storage_warnings
 from missionplan.vehicle.protocol import ProgressFn, TransferError, TransferSettings, UploadOutcome
@@ -29,7 +29,7 @@ __all__ = ["AUTOPILOTS", "BACKENDS", "PymavlinkSession", "Session", "UploadFaile
 class UploadFailed(MissionPlanError):
     """The mission is not (exactly) on the vehicle; the report says what is."""
 
-    exit_code = 6
+    exit_code = ExitCode.UPLOAD_FAILED
 
     def __init__(self, message: str, report: UploadReport) -> None:
         super().__init__(message)

@@ -19,7 +19,7 @@ from typing import Any
 
 from geo.geojson import City, GeoJSONError, load_city
 from geo.heights import HeightRules
-from missionplan.errors import EXIT_OK
+from missionplan.errors import ExitCode
 from missionplan.views.scene import ViewError, check_city_matches, check_document
 
 VIEW_SUFFIXES = (".html", ".htm", ".png", ".svg", ".pdf")
@@ -61,7 +61,7 @@ def show_main(argv: Sequence[str] | None = None) -> int:
     except ViewError as exc:
         print(f"missionplan: error: {exc}", file=sys.stderr)
         return exc.exit_code
-    return EXIT_OK
+    return ExitCode.OK
 
 
 def render_view(
