@@ -13,44 +13,23 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any
 
 from missionplan import jsonio
 from missionplan.citygen import CitySpec, add_end_points, generate_city
 from missionplan.cli_args import city_parser, compare_parser, plan_parser, scenario_parser
-from missionplan.errors import EXIT_OK, BadInput, MissionPlanError
+from missionplan.errors import BadInput, ExitCode, MissionPlanError
 from missionplan.jsonio import dumps
 from missionplan.pipeline import PlanParams, PlanResult, load, plan
 from missionplan.planners import ALGORITHMS
+from missionplan.terminal import TerminalProgress
 from missionplan.vehicle.connection import VehicleConnection, signing_key
 from missionplan.vehicle.protocol import TransferSettings
 from missionplan.workflow import MissionOptions, run_mission, start_from_home
 
 __all__ = ["city_parser", "compare_parser", "main", "plan_parser", "scenario_parser"]
-
-
-class TerminalProgress:
-    """One status line on stderr, rewritten in place, at most ten times a second."""
-
-    def __init__(self, stream: TextIO) -> None:
-        self.stream = stream
-        self.last = 0.0
-        self.shown = False
-
-    def __call__(self, message: str) -> None:
-        now = time.monotonic()
-        if now - self.last >= 0.1:
-            self.stream.write(f"\r\033[K{message}")
-            self.stream.flush()
-            self.last, self.shown = now, True
-
-    def done(self) -> None:
-        if self.shown:
-            self.stream.write("\r\033[K")
-            self.stream.flush()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -73,7 +52,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return run_plan(plan_parser().parse_args(args))
     except KeyboardInterrupt:
         print("\nmissionplan: interrupted", file=sys.stderr)
-        return 130
+        return ExitCode.INTERRUPTED
 
 
 def run_plan(args: argparse.Namespace) -> int:
@@ -140,7 +119,7 @@ def _views_step(args: argparse.Namespace, result: PlanResult, doc: dict[str, Any
     except ViewError as exc:
         _fail(exc, None)
         return exc.exit_code
-    return EXIT_OK
+    return ExitCode.OK
 
 
 def _upload_progress(progress: TerminalProgress | None) -> Any:
@@ -185,7 +164,7 @@ def run_scenario(args: argparse.Namespace) -> int:
     sc = SCENARIOS[args.key]
     print(f"wrote {args.output}: scenario {args.key} ({sc.title}), seed {args.seed}; plan it with "
           f"missionplan --geojson {args.output} --max-range {sc.max_range:g}", file=sys.stderr)  # fmt: skip
-    return EXIT_OK
+    return ExitCode.OK
 
 
 def run_compare(args: argparse.Namespace) -> int:
@@ -221,7 +200,7 @@ def run_compare(args: argparse.Namespace) -> int:
         print("\nthe paper's claims:")
         print(format_verdicts(result["verdicts"]).replace("**", ""))
         print(f"\nwrote {args.out}/: runs.csv, summary.csv, results.json, comparison.md, metrics.png, paths_*.png")
-    return EXIT_OK
+    return ExitCode.OK
 
 
 def run_city(args: argparse.Namespace) -> int:
@@ -251,7 +230,7 @@ def run_city(args: argparse.Namespace) -> int:
         tif = Path(args.output).with_suffix(".tif")
         write_relief_tif(tif, spec, args.relief)
         print(f"wrote {tif}: {args.relief:g} m of relief under the city (use --dem {tif})", file=sys.stderr)
-    return EXIT_OK
+    return ExitCode.OK
 
 
 def _fail(exc: MissionPlanError, json_target: str | None) -> None:

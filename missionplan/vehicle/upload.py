@@ -13,9 +13,9 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from missionplan.errors import MissionPlanError
+from missionplan import autopilots
+from missionplan.errors import ExitCode, MissionPlanError
 from missionplan.mission import Autopilot, Mission, MissionItem, for_autopilot
-from missionplan.vehicle import autopilots
 from missionplan.vehicle.advice import storage_warnings
 from missionplan.vehicle.protocol import ProgressFn, TransferError, TransferSettings, UploadOutcome
 from missionplan.vehicle.session import BACKENDS, PymavlinkSession, Session, Warn, open_session
@@ -29,7 +29,7 @@ __all__ = ["AUTOPILOTS", "BACKENDS", "PymavlinkSession", "Session", "UploadFaile
 class UploadFailed(MissionPlanError):
     """The mission is not (exactly) on the vehicle; the report says what is."""
 
-    exit_code = 6
+    exit_code = ExitCode.UPLOAD_FAILED
 
     def __init__(self, message: str, report: UploadReport) -> None:
         super().__init__(message)
