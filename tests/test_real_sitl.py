@@ -224,8 +224,9 @@ def test_the_corridor_fence_is_flown_without_a_breach_and_a_push_outside_meets_t
             lat, lon = _away_from_route(doc, 60.0)
             modes_before = len(flight.modes)
             pushing = ("GUIDED", "OFFBOARD")
+            # until the breach action: a mode the pilot did not ask for (ArduCopter BRAKE, PX4 hold)
             pilot.push_towards(
-                lat, lon, until=lambda: len(flight.modes) > modes_before + 1 and pilot.mode not in pushing, timeout=60.0
+                lat, lon, until=lambda: len(flight.modes) > modes_before and pilot.mode not in pushing, timeout=60.0
             )
             pilot.pump(3.0)
     action = flight.modes[modes_before:]
@@ -328,9 +329,10 @@ def test_a_hilly_plan_flies_at_the_planned_altitudes_in_both_frames(
     kind: str, alt_frame: str, example_city: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """The terrain issue: over a DEM, the altitudes the vehicle reports as it passes each waypoint
-    are within 1 m of the plan's, whichever frame carried them. Compared above home: in the amsl
-    frame the mission follows the vehicle's own home altitude, which PX4's simulated GPS and
-    barometer put up to half a metre off the DEM's."""
+    are within 1 m of the mission's, in the frame that carried them: above home (relative_alt) or
+    above sea level (GLOBAL_POSITION_INT.alt). In the amsl frame the mission follows the vehicle's
+    home altitude as read at upload; PX4 sets its home again when it arms, and its simulated
+    barometer drifts, so above home the two can differ by a metre while amsl holds."""
     frame = _example_frame(example_city)
     dem = _slope_dem(frame, tmp_path / "slope.tif")
     with sitl_at(kind, frame.lat0, frame.lon0) as sitl:
@@ -339,11 +341,13 @@ def test_a_hilly_plan_flies_at_the_planned_altitudes_in_both_frames(
         with Pilot(sitl.url, kind) as pilot:
             flight = pilot.fly_mission()
     origin = doc["frame"]["origin"]
-    track = track_enu(flight.track, origin["lat"], origin["lon"])
+    track = track_enu(flight.track, origin["lat"], origin["lon"], alt="amsl" if alt_frame == "amsl" else "rel")
+    items = [it for it in doc["mission"]["items"] if it["command"] == 16]  # NAV_WAYPOINT, one per waypoint after home
+    assert len(items) == len(doc["waypoints"]) - 1
     gaps = []
-    for w in doc["waypoints"][1:-1]:  # the take-off point and the landing are flown by other rules
+    for w, it in zip(doc["waypoints"][1:-1], items[:-1], strict=True):  # the landing is flown by other rules
         nearest = track[np.argmin(np.linalg.norm(track[:, :2] - [w["e"], w["n"]], axis=1))]
-        gaps.append(round(float(abs(nearest[2] - w["alt"])), 2))
+        gaps.append(round(float(abs(nearest[2] - it["z"])), 2))
     print(f"[real-sitl] {kind} DEM plan, {alt_frame}: altitude gaps at the waypoints {gaps} m")
     assert max(gaps) <= 1.0, gaps
     judge(example_city, doc, flight, kind, f"DEM plan ({alt_frame})")
