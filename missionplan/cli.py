@@ -5,7 +5,7 @@
 
 The workflow itself (plan, mission, failsafe-RTL check, upload, verify) is ``missionplan.workflow``,
 shared with the MAVProxy module and scripts; the arguments are in ``missionplan.cli_args``.
-Errors are one line on stderr and an exit code (README): 2 bad input, 3 no path, 4 infeasible
+Errors are one line on stderr and an exit code (docs/planning.md): 2 bad input, 3 no path, 4 infeasible
 mission, 5 no vehicle, 6 upload failed; never a traceback for a user's mistake.
 """
 

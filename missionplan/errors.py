@@ -1,4 +1,4 @@
-"""Errors a user can act on, each with its own exit code (documented in the README)."""
+"""Errors a user can act on, each with its own exit code (documented in docs/planning.md, "Exit codes")."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """The paper's six scenarios as seedable synthetic cities with start and goal.
 
 The paper names its scenarios but not all their sizes; where it is silent the choice is ours
-and written here (and in the README):
+and written here (and in docs/batch.md):
 
 | key | experiment | paper | here |
 |---|---|---|---|
