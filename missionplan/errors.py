@@ -1,4 +1,4 @@
-"""Errors a user can act on, and the one table of exit codes (documented in the README).
+"""Errors a user can act on, and the one table of exit codes (documented in docs/planning.md, "Exit codes").
 
 Every exit code the commands return is an ``ExitCode``; each error class carries its own.
 """

@@ -192,7 +192,7 @@ def test_the_check_sees_every_kind_of_import(tmp_path: Path) -> None:
 
 def test_every_exit_code_comes_from_the_one_table() -> None:
     """errors.ExitCode is the table: no module sets an error's exit code, or returns one, as a bare
-    number; and the README's table lists exactly its codes."""
+    number; and docs/planning.md's table lists exactly its codes."""
     bare = []
     for name, path in modules().items():
         if path is None or not inside(name, ("missionplan",)):
@@ -208,8 +208,8 @@ def test_every_exit_code_comes_from_the_one_table() -> None:
     assert not bare, "exit codes not taken from errors.ExitCode:\n  " + "\n  ".join(bare)
     from missionplan.errors import ExitCode
 
-    readme = (ROOT / "README.md").read_text().split("### Exit codes", 1)[1].split("\n#", 1)[0]
+    readme = (ROOT / "docs" / "planning.md").read_text().split("## Exit codes", 1)[1].split("\n#", 1)[0]
     documented = {
         int(line.split("|")[1]) for line in readme.splitlines() if line.startswith("| ") and line[2].isdigit()
     }
-    assert documented == {int(code) for code in ExitCode} - {ExitCode.FAILURE}, "README's exit-code table"
+    assert documented == {int(code) for code in ExitCode} - {ExitCode.FAILURE}, "docs/planning.md's exit-code table"

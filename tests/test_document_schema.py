@@ -3,7 +3,7 @@
 Every document the suite writes is checked by conftest's autouse fixture (and ``helpers.run``);
 here a broad set of options makes one of each kind, each is checked again on its own, together
 they must use every top-level key the schema documents (no key documented that nothing writes),
-and the schema must refuse what it does not describe. The README's key table is generated from
+and the schema must refuse what it does not describe. docs/json.md's key table is generated from
 the schema (tools/schema_table.py) and must be the generated one.
 """
 
@@ -212,7 +212,7 @@ def _schema_table() -> Any:
 
 def test_the_readme_table_is_the_one_generated_from_the_schema() -> None:
     tool = _schema_table()
-    readme = (ROOT / "README.md").read_text()
+    readme = (ROOT / "docs" / "json.md").read_text()
     assert tool.readme_block(readme) == tool.table(SCHEMA), "run: python tools/schema_table.py --write"
     for key in PLAN_KEYS:
         assert f"| `{key}` |" in tool.table(SCHEMA)
