@@ -334,6 +334,8 @@ class Pilot:
             timeout,
             f"climb to {alt_rel:g} m",
         )
+        if self.kind == "px4":  # AUTO.TAKEOFF hands over to a hold (AUTO.LOITER) once it is up
+            self.wait_for(lambda: self.mode == "LOITER", timeout, "the hold after take-off")
 
     def push_towards(
         self, lat: float, lon: float, until: Callable[[], object], timeout: float = 60.0, speed: float = 3.0
