@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 import struct
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -196,19 +196,6 @@ class Pilot:
             *self.target, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, 1e6 / hz, 0, 0, 0, 0, 0
         )
 
-    def read_home(self, timeout: float = 10.0) -> tuple[float, float, float]:
-        """HOME_POSITION (lat, lon, metres amsl), asked for with MAV_CMD_REQUEST_MESSAGE."""
-        self.home = None
-        deadline = time.monotonic() + timeout
-        while self.home is None:
-            if time.monotonic() > deadline:
-                raise PilotError(f"no HOME_POSITION within {timeout:g} s")
-            self.conn.mav.command_long_send(
-                *self.target, mav.MAV_CMD_REQUEST_MESSAGE, 0, mav.MAVLINK_MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0
-            )
-            self.wait_for(lambda: self.home is not None, 1.0, "", raise_on_timeout=False)
-        return self.home
-
     def param(self, name: str, timeout: float = 5.0) -> float:
         """A parameter's value as the vehicle reports it."""
         self._params.pop(name, None)
@@ -217,16 +204,6 @@ class Pilot:
             if self.wait_for(lambda: name in self._params, timeout / 3, "", raise_on_timeout=False):
                 return self._params[name]
         raise PilotError(f"parameter {name} not read")
-
-    def set_param(self, name: str, value: float) -> None:
-        """PARAM_SET of a parameter already read (its type is known), encoded as the autopilot wants."""
-        self._params.pop(name, None)
-        kind = self.param_types.get(name, mav.MAV_PARAM_TYPE_REAL32)
-        wire = value
-        if self.kind == "px4" and kind == mav.MAV_PARAM_TYPE_INT32:
-            wire = struct.unpack("<f", struct.pack("<i", round(value)))[0]
-        self.conn.mav.param_set_send(*self.target, name.encode(), wire, kind)
-        self.wait_for(lambda: name in self._params, 5.0, f"set {name}")
 
     # ---- flying ----------------------------------------------------------------------------
 
@@ -276,53 +253,15 @@ class Pilot:
         self.wait_for(lambda: not self.armed, timeout, "landing and disarming")
         self.pump(0.5)  # the last positions, on the ground
 
-    def wait_reached(self, seq: int, timeout: float = 120.0) -> None:
-        self.wait_for(lambda: any(s >= seq for _, s in self.flight.reached), timeout, f"mission item {seq} reached")
-
-    def goto(self, lat: float, lon: float, alt_rel: float) -> None:
-        """Steer to a point: GUIDED's position target (ArduCopter) or DO_REPOSITION (PX4)."""
-        if self.kind == "ardupilot":
-            self.set_mode("GUIDED")
-            mask = 0b110111111000  # position only
-            self.conn.mav.set_position_target_global_int_send(
-                0,
-                *self.target,
-                mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-                mask,
-                round(lat * 1e7),
-                round(lon * 1e7),
-                alt_rel,
-                0,
-                0,
-                0,
-                0,
-                0,
-                0,
-                0,
-                0,
-            )
-        else:
-            self.conn.mav.command_int_send(
-                *self.target,
-                mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-                mav.MAV_CMD_DO_REPOSITION,
-                0,
-                0,
-                -1,
-                mav.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE,
-                0,
-                math.nan,
-                round(lat * 1e7),
-                round(lon * 1e7),
-                alt_rel,
-            )
-
     def take_off(self, alt_rel: float, timeout: float = 60.0) -> None:
         """Arm where the vehicle stands and climb to ``alt_rel`` above home (GUIDED or AUTO.TAKEOFF)."""
         self.arm()
         if self.kind == "ardupilot":
             result = self.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, alt_rel)
         else:  # PX4 takes the take-off altitude above mean sea level
+            self.conn.mav.command_long_send(
+                *self.target, mav.MAV_CMD_REQUEST_MESSAGE, 0, mav.MAVLINK_MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0
+            )
             self.wait_for(lambda: self.home is not None, 10.0, "a home position")
             assert self.home is not None
             amsl = self.home[2] + alt_rel
@@ -383,8 +322,4 @@ class Pilot:
         self.set_mode("RTL")
 
 
-def since(track: Iterable[Sample], t0: float) -> list[Sample]:
-    return [s for s in track if s.t >= t0]
-
-
-__all__ = ["ARDUCOPTER_MODES", "POSITION_HZ", "Flight", "Pilot", "PilotError", "Sample", "since"]
+__all__ = ["ARDUCOPTER_MODES", "POSITION_HZ", "Flight", "Pilot", "PilotError", "Sample"]

@@ -61,3 +61,21 @@ def test_px4_ignores_a_param_set_of_the_wrong_type_and_sends_integers_bytewise()
             assert emulator.params["GF_ACTION"] == 1.0
         finally:
             gcs.close()
+
+
+@pytest.mark.parametrize("dialect", ["ardupilot", "px4"])
+def test_a_late_answer_to_the_type_read_is_not_taken_for_the_set(dialect: str) -> None:
+    """Seen on real ArduCopter: "WPNAV_RADIUS reads back 200, not 1000". The set reads the parameter's
+    type first; on a slow link a second answer to that read, with the old value, came in after the
+    PARAM_SET went out and was taken for its confirmation."""
+    from sitl import Faults
+
+    name = "WPNAV_RADIUS" if dialect == "ardupilot" else "NAV_ACC_RAD"
+    port = free_udp_port()
+    with VehicleEmulator(f"udpout:127.0.0.1:{port}", dialect, faults=Faults(delay=0.7)) as emulator:
+        session = open_session(f"udpin:127.0.0.1:{port}", connect_timeout=10)
+        try:
+            assert session.set_param(name, 1000.0) == 1000.0
+        finally:
+            session.close()
+        assert emulator.params[name] == 1000.0

@@ -188,11 +188,20 @@ class Link:
         held = self._read_param(name, min(timeout / 2, 1.5))
         kind = held[1] if held is not None else mavlink.MAV_PARAM_TYPE_REAL32
         wire = _encode_param(value, kind, self._bytewise)
+        answer: float | None = None
         while time.monotonic() < deadline:
             self.mav.param_set_send(ts, tc, name.encode(), wire, kind)
-            msg = self.recv(["PARAM_VALUE"], min(0.5, max(0.0, deadline - time.monotonic())))
-            if msg is not None and _param_name(msg) == name:
-                return self._decode(msg)
+            resend = min(deadline, time.monotonic() + 0.5)
+            while (left := resend - time.monotonic()) > 0:
+                msg = self.recv(["PARAM_VALUE"], left)
+                if msg is None or _param_name(msg) != name:
+                    continue
+                answer = self._decode(msg)
+                # a late answer to the read above still carries the old value: wait for the new one
+                if abs(answer - value) <= 1e-3 * max(1.0, abs(value)):
+                    return answer
+        if answer is not None:
+            return answer  # what the vehicle holds, which the caller compares with what was asked
         raise LinkError(f"the vehicle did not confirm {name} = {value:g} within {timeout:g} s")
 
     @property
