@@ -9,7 +9,9 @@ setup(
         # no fused multiply-adds: the lattice must round as numpy does (tests compare bit for bit);
         # no trapping math (changes no value, lets the clamps and selects vectorise)
         Extension(
-            "geo._terrain", ["geo/_terrain.c"], extra_compile_args=["-O3", "-ffp-contract=off", "-fno-trapping-math"]
+            "geo.terrain._terrain",
+            ["geo/terrain/_terrain.c"],
+            extra_compile_args=["-O3", "-ffp-contract=off", "-fno-trapping-math"],
         ),
         Extension("missionplan.planners._astar", ["missionplan/planners/_astar.c"], extra_compile_args=["-O3"]),
     ]

@@ -44,9 +44,9 @@ sys.path.insert(0, str(ROOT))
 
 from geo import HeightRules, LocalFrame, build_voxel_map, load_city  # noqa: E402
 from geo.voxels import Region, VoxelMap  # noqa: E402
-from missionplan.citygen import CitySpec, generate_city  # noqa: E402
 from missionplan.planners import _astar  # type: ignore[attr-defined]  # noqa: E402
 from missionplan.planners.astar import HEURISTICS, AStar  # noqa: E402
+from missionplan.study.citygen import CitySpec, generate_city  # noqa: E402
 
 ALT = 6.0  # "low altitude": the third free layer of 2 m cells above the 2 m ground rule
 

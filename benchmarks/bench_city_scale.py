@@ -36,7 +36,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from geo import LocalFrame, load_city  # noqa: E402
-from missionplan.citygen import CitySpec, generate_city  # noqa: E402
+from missionplan.study.citygen import CitySpec, generate_city  # noqa: E402
 
 CACHE = ROOT / "results" / "bench_city"
 BOSTON = ROOT.parent / "shared" / "data" / "cities" / "boston-overture" / "boston_repaired.geojson"
@@ -109,7 +109,7 @@ def run(city: Path, start: list[float], goal: list[float], *extra: str) -> dict[
     """The real command in a fresh process: its JSON, wall time and peak RSS."""
     out = CACHE / "run.json"
     ends = ["--start", ",".join(map(str, start)), "--goal", ",".join(map(str, goal))]
-    cmd = [sys.executable, "-m", "missionplan.cli", "--geojson", str(city), "--max-range", "20000", "--quiet",
+    cmd = [sys.executable, "-m", "missionplan.cli.command", "--geojson", str(city), "--max-range", "20000", "--quiet",
            *ends, "--json", str(out), *extra]  # fmt: skip
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)

@@ -34,8 +34,8 @@ sys.path.insert(0, str(ROOT))
 
 from geo import Buildings, LocalFrame, load_city, path_clearance, point_clearance  # noqa: E402
 from geo.clearance import building_index  # noqa: E402
-from missionplan.metrics import resampled  # noqa: E402
-from missionplan.rtl import buildings_in_the_way, check_failsafe_rtl, rtl_path  # noqa: E402
+from missionplan.planning.metrics import resampled  # noqa: E402
+from missionplan.safety.rtl import buildings_in_the_way, check_failsafe_rtl, rtl_path  # noqa: E402
 from tests.test_rtl_index import brute_failsafe_rtl  # noqa: E402
 
 CITY = Path("/tmp/cities/big.geojson")

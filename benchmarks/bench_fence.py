@@ -32,9 +32,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import missionplan
-from missionplan.fence import Fence, corridor_fence
-from missionplan.mission import Autopilot, build_mission
-from missionplan.pipeline import PlanResult
+from missionplan.mission.items import Autopilot, build_mission
+from missionplan.planning.pipeline import PlanResult
+from missionplan.safety.fence import Fence, corridor_fence
 from missionplan.vehicle.fence_upload import upload_fence
 from missionplan.vehicle.upload import open_session, upload_mission
 from sitl import VehicleEmulator

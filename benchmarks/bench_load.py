@@ -48,7 +48,7 @@ sys.path.insert(0, str(ROOT))
 from geo import LocalFrame, load_city  # noqa: E402
 from geo.footprints import assemble_footprints, validate_footprints  # noqa: E402
 from geo.geojson_read import gc_paused, read_json  # noqa: E402
-from missionplan.citygen import CitySpec, add_end_points, generate_city  # noqa: E402
+from missionplan.study.citygen import CitySpec, add_end_points, generate_city  # noqa: E402
 
 BIG = Path("/tmp/cities/big.geojson")
 OLD_REF = "59550f168b3b3019dd50a40ad321e1eb59b2fe06"  # geo/geojson.py before the vectorised loader

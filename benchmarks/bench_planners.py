@@ -36,10 +36,10 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from bench_astar import city_map  # noqa: E402
 
 from geo.voxels import VoxelMap  # noqa: E402
-from missionplan.constraints import shorten  # noqa: E402
-from missionplan.metrics import path_length  # noqa: E402
 from missionplan.planners import PSO, AStar, NoPathFound, RRTStar  # noqa: E402
 from missionplan.planners.rrtstar import _default_step  # noqa: E402
+from missionplan.planning.constraints import shorten  # noqa: E402
+from missionplan.planning.metrics import path_length  # noqa: E402
 
 
 def shared_pruning(path: np.ndarray, space: VoxelMap) -> np.ndarray:

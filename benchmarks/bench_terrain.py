@@ -25,7 +25,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from bench_city_scale import CACHE, SYNTHETIC, routes, run, synthetic_city  # noqa: E402
 
-from missionplan.citygen import CitySpec, write_relief_tif  # noqa: E402
+from missionplan.study.citygen import CitySpec, write_relief_tif  # noqa: E402
 
 EXAMPLE = ROOT / "examples" / "city.geojson"
 STAGES = ("load_s", "map_s", "plan_s", "prune_s", "verify_s")
@@ -64,7 +64,17 @@ def _example_run(city: Path, extra: list[str]) -> dict[str, Any]:
     import time
 
     target = CACHE / "terrain_run.json"
-    cmd = [sys.executable, "-m", "missionplan.cli", "--geojson", str(city), "--quiet", "--json", str(target), *extra]
+    cmd = [
+        sys.executable,
+        "-m",
+        "missionplan.cli.command",
+        "--geojson",
+        str(city),
+        "--quiet",
+        "--json",
+        str(target),
+        *extra,
+    ]
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     _, status, usage = os.wait4(proc.pid, 0)

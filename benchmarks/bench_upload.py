@@ -23,7 +23,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from missionplan.errors import MissionPlanError
-from missionplan.mission import Mission, build_mission
+from missionplan.mission.items import Mission, build_mission
 from missionplan.vehicle.transfer import TransferSettings
 from missionplan.vehicle.upload import UploadFailed, open_session, upload_mission
 from sitl import Faults, VehicleEmulator

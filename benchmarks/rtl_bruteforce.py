@@ -1,7 +1,7 @@
 """The failsafe-RTL check as it was before the spatial index: every route point against every building.
 
 Kept only as the benchmarks' side-by-side baseline (bench_city_scale.py); the product's check is
-missionplan/rtl.py.
+missionplan/safety/rtl.py.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import shapely
 
 from geo.clearance import TINY, Clearance, _flat_length, segment_prism_distance
 from geo.geojson import Buildings
-from missionplan.metrics import resampled  # the same route points the product checks
+from missionplan.planning.metrics import resampled  # the same route points the product checks
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from geo.ground import GroundGrid
-from geo.terrain_map import vertical_origin, vertical_span
+from geo.terrain.columns import vertical_origin, vertical_span
+from geo.terrain.ground import GroundGrid
 
 FloatArray = npt.NDArray[np.float64]
 

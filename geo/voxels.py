@@ -9,7 +9,7 @@ Given a ``GroundGrid`` (terrain), the map's vertical origin moves down to the lo
 whole number of cells below home's ground (0); each column's floor (the ground, kept at
 ``min_alt`` AGL and at the safety distance) joins its blocked interval from k = 0, and
 ``max_alt`` becomes a per-column ceiling ``top`` (cells above it are blocked): see
-``geo.terrain_map`` for the rule and why it is conservative. ``ground`` (the scalar) is then
+``geo.terrain.columns`` for the rule and why it is conservative. ``ground`` (the scalar) is then
 the lowest floor over the map, so a flat ``GroundGrid`` gives exactly the map without one
 (when ``min_alt`` >= d, since terrain is an obstacle too). Without terrain, ``top`` is None
 and nothing changes.
@@ -51,8 +51,8 @@ from geo.grid_budget import (
     choose_resolution,
     grid_shape,
 )
-from geo.ground import GroundGrid
-from geo.terrain_map import terrain_columns
+from geo.terrain.columns import terrain_columns
+from geo.terrain.ground import GroundGrid
 
 __all__ = [
     "DEFAULT_COLUMN_BUDGET",

@@ -4,7 +4,7 @@ import missionplan
 result = missionplan.plan("city.geojson", start=(47.37, 8.54, 10), goal=(47.371, 8.542, 20))
 result.waypoints_lla, result.metrics, result.ok
 
-with missionplan.connect("udp:127.0.0.1:14550") as vehicle:      # see missionplan.vehicle_api
+with missionplan.connect("udp:127.0.0.1:14550") as vehicle:      # see missionplan.scripting.vehicle
     result = missionplan.plan("city.geojson", start=vehicle.home, goal=(47.371, 8.542, 20))
     report = vehicle.upload(result, end="land")                  # read back and compared
     report.verified, report.vehicle_holds
@@ -15,18 +15,18 @@ In MAVProxy: ``module load missionplan`` (see missionplan.mavproxy); MAVProxy is
 from typing import Any
 
 from missionplan.errors import BadInput, Infeasible, MissionPlanError, NoPath
-from missionplan.metrics import Metrics
-from missionplan.pipeline import PlanParams, PlanResult, load, plan
+from missionplan.planning.metrics import Metrics
+from missionplan.planning.pipeline import PlanParams, PlanResult, load, plan
 
 __version__ = "0.1.0"
 
 _LAZY = {  # these import the MAVLink layer (pymavlink): only when asked for
-    "ConnectedVehicle": "missionplan.vehicle_api",
-    "VehicleWarning": "missionplan.vehicle_api",
-    "connect": "missionplan.vehicle_api",
-    "MissionOptions": "missionplan.workflow",
-    "MissionOutcome": "missionplan.workflow",
-    "run_mission": "missionplan.workflow",
+    "ConnectedVehicle": "missionplan.scripting.vehicle",
+    "VehicleWarning": "missionplan.scripting.vehicle",
+    "connect": "missionplan.scripting.vehicle",
+    "MissionOptions": "missionplan.workflow.sequence",
+    "MissionOutcome": "missionplan.workflow.sequence",
+    "run_mission": "missionplan.workflow.sequence",
     "LinkError": "missionplan.vehicle.link",
     "UploadFailed": "missionplan.vehicle.upload",
     "UploadReport": "missionplan.vehicle.upload",

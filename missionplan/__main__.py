@@ -1,3 +1,3 @@
-from missionplan.cli import main
+from missionplan.cli.command import main
 
 raise SystemExit(main())

@@ -16,31 +16,37 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("geo", "missionplan", "sitl")
 
-# the planning side: from a city to mission items, which never talks to a vehicle
-# (and the autopilot table, neutral MAVLink knowledge both it and the vehicle layer read)
-PLANNING = ("missionplan.pipeline", "missionplan.plan_params", "missionplan.endpoints", "missionplan.planners",
-            "missionplan.constraints", "missionplan.metrics", "missionplan.reroute", "missionplan.short_legs",
-            "missionplan.terrain", "missionplan.corners", "missionplan.rtl", "missionplan.fence",
-            "missionplan.volumes", "missionplan.mission", "missionplan.missionfiles",
-            "missionplan.autopilots")  # fmt: skip
+# the planning side: from a city to mission items, which never talks to a vehicle (with the
+# neutral modules both sides read: errors and the JSON writer)
+PLANNING = ("missionplan.planning", "missionplan.planners", "missionplan.safety", "missionplan.mission")
+NEUTRAL = ("missionplan.errors", "missionplan.jsonio")
 # what drives the layers: the workflow and every way in (commands, MAVProxy, batch, views, scripting)
-FRONT_ENDS = ("missionplan.workflow", "missionplan.workflow_steps", "missionplan.mission_options",
-              "missionplan.report", "missionplan.cli", "missionplan.cli_args", "missionplan.terminal",
-              "missionplan.mavproxy", "missionplan.batch", "missionplan.views", "missionplan.vehicle_api",
-              "missionplan.study")  # fmt: skip
+FRONT_ENDS = ("missionplan.workflow", "missionplan.cli", "missionplan.mavproxy", "missionplan.batch",
+              "missionplan.views", "missionplan.scripting", "missionplan.study")  # fmt: skip
+SIDE_BY_SIDE = ("missionplan.cli", "missionplan.mavproxy", "missionplan.views", "missionplan.scripting")
 
 # (who, what it must not import, even through another module; why)
 RULES: list[tuple[tuple[str, ...], tuple[str, ...], str]] = [
     (("geo",), ("missionplan", "sitl"), "geo knows nothing of planners or MAVLink"),
     (("sitl",), ("missionplan", "geo"), "the emulator is an independent second opinion: it shares no code"),
-    (("missionplan.planners",), ("missionplan.vehicle", "missionplan.mission", *FRONT_ENDS),
-     "planners see a map, never missions, vehicles or front ends"),
-    (("missionplan.vehicle",), ("geo", "missionplan.planners", "missionplan.pipeline", "missionplan.fence",
-                                "missionplan.rtl", "missionplan.terrain", *FRONT_ENDS),
+    (NEUTRAL, ("geo", "missionplan.planning", "missionplan.planners", "missionplan.safety",
+               "missionplan.mission", "missionplan.vehicle", *FRONT_ENDS),
+     "the neutral modules are read by both sides and import neither"),
+    (("missionplan.planners",), ("missionplan.planning", "missionplan.safety", "missionplan.vehicle",
+                                 "missionplan.mission", *FRONT_ENDS),
+     "planners see a map, never the pipeline, missions, vehicles or front ends"),
+    (("missionplan.mission",), ("geo", "missionplan.planning", "missionplan.planners", "missionplan.safety",
+                                "missionplan.vehicle", *FRONT_ENDS),
+     "mission items are plain MAVLink data, made from points, not from maps or plans"),
+    (("missionplan.vehicle",), ("geo", "missionplan.planning", "missionplan.planners", "missionplan.safety",
+                                *FRONT_ENDS),
      "the vehicle layer takes mission items, never geometry, plans or front ends"),
     (PLANNING, ("missionplan.vehicle", *FRONT_ENDS), "the planning side never imports the vehicle link or a front end"),
-    (("missionplan.batch",), ("missionplan.cli", "missionplan.mavproxy", "missionplan.views"),
-     "missionplan batch stands beside the main command, sharing cli_args and terminal, not above it"),
+    (("missionplan.workflow",), SIDE_BY_SIDE, "the workflow is shared by every front end, so imports none"),
+    (("missionplan.batch", "missionplan.study"), ("missionplan.workflow", *SIDE_BY_SIDE),
+     "batch planning and the study plan, they do not fly, and no front end sits under them"),
+    (("missionplan.mavproxy", "missionplan.scripting", "missionplan.views"), ("missionplan.cli",),
+     "the front ends stand side by side: none is built on the command line's"),
 ]  # fmt: skip
 ACYCLIC = "missionplan"  # no import cycle among its modules
 
@@ -154,7 +160,8 @@ def test_no_layer_imports_what_it_must_not() -> None:
     graph = import_graph()
     broken = []
     for who, forbidden, why in RULES:
-        for module in sorted(m for m in graph if inside(m, who)):
+        # a package's __main__ is an entry point, above every layer by definition
+        for module in sorted(m for m in graph if inside(m, who) and not m.endswith(".__main__")):
             chain = chain_to(graph, module, forbidden)
             # through another module of the same group: that one is named with its own chain
             if chain is not None and (len(chain) == 2 or not inside(chain[1], who)):
@@ -178,14 +185,14 @@ def test_the_check_sees_every_kind_of_import(tmp_path: Path) -> None:
         "import missionplan.errors\n"
         "from . import metrics\n"
         "from missionplan.planners import _astar\n"
-        "if TYPE_CHECKING:\n    from missionplan.pipeline import PlanResult\n"
-        "def late():\n    from missionplan.cli import main\n"
+        "if TYPE_CHECKING:\n    from missionplan.planning.pipeline import PlanResult\n"
+        "def late():\n    from missionplan.cli.command import main\n"
     )
     known = modules()
     assert "missionplan.planners._astar" in known
-    found = set(imports_of("missionplan.fake", source, known))
-    assert found == {"missionplan.errors", "missionplan.metrics", "missionplan.planners._astar",
-                     "missionplan.pipeline", "missionplan.cli"}  # fmt: skip
+    found = set(imports_of("missionplan.planning.fake", source, known))
+    assert found == {"missionplan.errors", "missionplan.planning.metrics", "missionplan.planners._astar",
+                     "missionplan.planning.pipeline", "missionplan.cli.command"}  # fmt: skip
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
     assert chain_to({"a": {"b"}, "b": {"c"}, "c": set()}, "a", ("c",)) == ["a", "b", "c"]
 

@@ -23,9 +23,9 @@ import shapely
 import missionplan
 from geo.frame import LocalFrame
 from missionplan.batch import Request, RequestError, plan_many, read_requests
-from missionplan.batch.cli import batch_parser, main, plan_params
 from missionplan.batch.requests import parse_row
-from missionplan.pipeline import PlanParams
+from missionplan.cli.batch import batch_parser, main, plan_params
+from missionplan.planning.pipeline import PlanParams
 
 distributed = pytest.importorskip("distributed")
 
@@ -157,7 +157,7 @@ def test_an_unreadable_requests_file_exits_2(tmp_path: Path, capsys: pytest.Capt
 
 
 def test_the_planning_options_are_the_main_commands() -> None:
-    from missionplan.cli import plan_parser
+    from missionplan.cli.command import plan_parser
 
     ours = {a.dest: a for a in batch_parser()._actions}
     theirs = [a for a in plan_parser()._actions
@@ -434,7 +434,7 @@ def _lines(out: Path) -> int:
 
 def test_compare_on_dask_gives_the_local_study(shared_cluster: Cluster, tmp_path: Path) -> None:
     cluster = shared_cluster
-    from missionplan.study import run_study
+    from missionplan.study.compare import run_study
 
     args: dict[str, Any] = {"overrides": {"iterations": 20, "particles": 20}, "workers": 2}
     local = run_study(["a"], ["astar", "pso"], 2, tmp_path / "local", **args)["rows"]

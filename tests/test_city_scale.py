@@ -9,10 +9,10 @@ import shapely
 import missionplan
 from geo import Buildings, LocalFrame, build_voxel_map, load_city, path_clearance
 from geo.voxels import Region
-from missionplan.citygen import CitySpec, generate_city
-from missionplan.constraints import at_other_altitudes, prune, shorten
 from missionplan.errors import BadInput
-from missionplan.metrics import path_length
+from missionplan.planning.constraints import at_other_altitudes, prune, shorten
+from missionplan.planning.metrics import path_length
+from missionplan.study.citygen import CitySpec, generate_city
 from tests.conftest import EXAMPLE
 
 SPEC = CitySpec(width_m=240, height_m=240, coverage=0.3, seed=5)

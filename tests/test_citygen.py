@@ -1,7 +1,7 @@
 import shapely
 
 from geo import LocalFrame, load_city
-from missionplan.citygen import CitySpec, generate_city
+from missionplan.study.citygen import CitySpec, generate_city
 
 
 def test_same_seed_same_city_other_seed_other_city() -> None:

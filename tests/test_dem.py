@@ -16,10 +16,10 @@ import shapely
 from pyproj import Transformer
 from rasterio.transform import from_origin
 
-from geo.dem import DemError, ground_under, read_dem
 from geo.frame import LocalFrame
-from geo.ground import GroundGrid
-from missionplan.citygen import CitySpec, relief_grid, write_relief_tif
+from geo.terrain.dem import DemError, ground_under, read_dem
+from geo.terrain.ground import GroundGrid
+from missionplan.study.citygen import CitySpec, relief_grid, write_relief_tif
 from tests.helpers import clamped_bilinear
 
 LAT0, LON0 = 47.3769, 8.5417

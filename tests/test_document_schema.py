@@ -169,7 +169,7 @@ def test_every_writer_reaches_the_document_through_the_one_hook() -> None:
     assert by_name == []
     callers = {p.relative_to(ROOT).as_posix() for p in (ROOT / "missionplan").rglob("*.py")
                if "jsonio.document_dumps(" in p.read_text()}  # fmt: skip
-    assert callers == {"missionplan/cli.py", "missionplan/batch/run.py", "missionplan/mavproxy/plugin.py"}
+    assert callers == {"missionplan/cli/command.py", "missionplan/batch/run.py", "missionplan/mavproxy/plugin.py"}
     assert jsonio.document_dumps.__name__ == "checked", "the autouse fixture is in place"
 
 

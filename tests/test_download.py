@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from missionplan.mission import Autopilot, MissionItem, build_mission, for_autopilot
+from missionplan.mission.items import Autopilot, MissionItem, build_mission, for_autopilot
 from missionplan.vehicle import transfer
 from missionplan.vehicle.link import mavlink
 from missionplan.vehicle.transfer import TransferError, TransferSettings

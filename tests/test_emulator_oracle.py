@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from missionplan.mission import Autopilot, Cmd, MissionItem, build_mission, for_autopilot
+from missionplan.mission.items import Autopilot, Cmd, MissionItem, build_mission, for_autopilot
 from missionplan.vehicle import transfer, verify
 from missionplan.vehicle.upload import UploadFailed, UploadReport, open_session, upload_mission
 from sitl import Faults, VehicleEmulator

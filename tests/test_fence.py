@@ -20,7 +20,10 @@ from shapely.geometry import LineString, Point, Polygon, shape
 
 import missionplan
 from missionplan.errors import BadInput
-from missionplan.fence import (
+from missionplan.mission.files import plan_document
+from missionplan.mission.items import Autopilot, Frame, MissionItem, build_mission, for_autopilot
+from missionplan.planning.pipeline import PlanResult
+from missionplan.safety.fence import (
     ARDUCOPTER_MAX_VERTICES,
     PX4_MAX_VERTICES,
     Fence,
@@ -30,9 +33,7 @@ from missionplan.fence import (
     plan_geofence,
     vertex_limit,
 )
-from missionplan.mission import Autopilot, Frame, MissionItem, build_mission, for_autopilot
-from missionplan.missionfiles import plan_document
-from missionplan.pipeline import PlanResult
+from missionplan.safety.volumes import operational_volumes
 from missionplan.vehicle import transfer
 from missionplan.vehicle.fence_upload import (
     FenceUploadFailed,
@@ -45,7 +46,6 @@ from missionplan.vehicle.protocol import TransferError, TransferSettings
 from missionplan.vehicle.session import Session, open_session
 from missionplan.vehicle.upload import upload_mission
 from missionplan.vehicle.verify import compare
-from missionplan.volumes import operational_volumes
 from sitl import VehicleEmulator
 from sitl import ardupilot as ap_dialect
 from sitl import px4 as px4_dialect
@@ -170,7 +170,7 @@ def test_a_loop_route_fills_its_hole_and_says_so(example: PlanResult) -> None:
 
 
 def test_vertices_are_stored_clockwise_whatever_the_input(example: PlanResult) -> None:
-    from missionplan.fence import _clockwise_lla
+    from missionplan.safety.fence import _clockwise_lla
 
     square = Polygon([(0, 0), (50, 0), (50, 50), (0, 50)])  # counter-clockwise
     for polygon in (square, Polygon(square.exterior.coords[::-1])):

@@ -12,8 +12,8 @@ import pytest
 
 import missionplan
 from geo import LocalFrame, load_city
-from missionplan.mission import build_mission
-from missionplan.rtl import check_failsafe_rtl
+from missionplan.mission.items import build_mission
+from missionplan.safety.rtl import check_failsafe_rtl
 from missionplan.vehicle.link import mavlink
 from missionplan.vehicle.upload import open_session, upload_mission
 from sitl import VehicleEmulator
@@ -169,8 +169,8 @@ def test_home_end_plans_the_way_back_and_lands_at_home(tmp_path: Path) -> None:
 
 
 def test_the_study_keeps_the_papers_one_metre() -> None:
-    from missionplan.scenarios import scenario_city
-    from missionplan.study import Case, run_case
+    from missionplan.study.compare import Case, run_case
+    from missionplan.study.scenarios import scenario_city
 
     row = run_case(Case("b", "astar", 0))
     paper = missionplan.plan(scenario_city("b", 0), tracking_margin=0.0)

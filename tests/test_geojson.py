@@ -11,7 +11,7 @@ from shapely.geometry import shape
 
 from geo import GeoJSONError, HeightRules, LocalFrame, load_city
 from geo.heights import vertical_extent
-from missionplan.citygen import CitySpec, generate_city
+from missionplan.study.citygen import CitySpec, generate_city
 from tests.conftest import ROOT, collection, feature, square
 
 LON, LAT = 8.54, 47.37

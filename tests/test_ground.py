@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from geo.dem import terrain_clearance
-from geo.ground import GroundGrid
-from geo.terrain_clearance import CLEARANCE_TOL
+from geo.terrain.clearance import CLEARANCE_TOL
+from geo.terrain.dem import terrain_clearance
+from geo.terrain.ground import GroundGrid
 from tests.helpers import clamped_bilinear
 
 TOL = CLEARANCE_TOL

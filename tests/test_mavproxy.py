@@ -28,10 +28,10 @@ from missionplan.mavproxy.plugin import Plugin
 from missionplan.mavproxy.settings import SETTINGS, Settings
 from missionplan.mavproxy.worker import JobQueue
 from missionplan.mavproxy.wpsync import feed, pause
-from missionplan.mission import Autopilot, Mission, MissionItem, for_autopilot
+from missionplan.mission.items import Autopilot, Mission, MissionItem, for_autopilot
 from missionplan.vehicle.link import mavlink
 from missionplan.vehicle.verify import compare
-from missionplan.workflow import mission_for
+from missionplan.workflow.sequence import mission_for
 from sitl import VehicleEmulator
 from tests.conftest import EXAMPLE, ROOT, free_udp_port
 from tests.document_schema import check_written
@@ -121,9 +121,8 @@ def test_bad_files_and_goals_say_why_and_mavproxy_keeps_running(tmp_path: Path) 
 
 
 def test_missionplan_alone_never_imports_mavproxy() -> None:
-    code = (
-        "import sys, missionplan, missionplan.workflow, missionplan.mavproxy.plugin; print('MAVProxy' in sys.modules)"
-    )
+    modules = "missionplan, missionplan.workflow.sequence, missionplan.mavproxy.plugin"
+    code = f"import sys, {modules}; print('MAVProxy' in sys.modules)"
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert proc.returncode == 0 and proc.stdout.strip() == "False", proc.stderr
 

@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 
-from missionplan.mission import Autopilot, build_mission
+from missionplan.mission.items import Autopilot, build_mission
 from missionplan.vehicle.transfer import TransferSettings
 from missionplan.vehicle.upload import open_session, upload_mission
 from missionplan.vehicle.verify import compare
@@ -43,7 +43,7 @@ def test_upload_to_mavsdk_mission_server(mavsdk_vehicle, backend: str) -> None: 
     got = received_items(mavsdk_vehicle)
     assert len(got) == len(MISSION.items), "no home item for a spec-following vehicle"
     # what the other implementation received, field by field, is what we planned
-    from missionplan.mission import MissionItem
+    from missionplan.mission.items import MissionItem
 
     as_items = [MissionItem(**{f: getattr(g, f) for f in MissionItem.__dataclass_fields__}) for g in got]
     assert compare(MISSION.items, as_items, Autopilot.GENERIC) == []

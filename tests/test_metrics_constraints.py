@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from geo import VoxelMap
-from missionplan.constraints import Limits, prune, relieve_sharp_turns, tighten, violations
-from missionplan.metrics import compute_metrics, interior_angles_deg, path_length, turn_angles
+from missionplan.planning.constraints import Limits, prune, relieve_sharp_turns, tighten, violations
+from missionplan.planning.metrics import compute_metrics, interior_angles_deg, path_length, turn_angles
 
 SQUARE = np.array([[0, 0, 10], [10, 0, 10], [10, 10, 10], [0, 10, 10]], float)
 

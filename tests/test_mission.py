@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from missionplan.mission import Autopilot, Cmd, Frame, MissionError, build_mission, for_autopilot, validate
+from missionplan.mission.items import Autopilot, Cmd, Frame, MissionError, build_mission, for_autopilot, validate
 
 WPS = np.array([[47.37, 8.54, 12.0], [47.3705, 8.5405, 20.0], [47.371, 8.541, 15.0]])
 
@@ -84,7 +84,7 @@ def test_numbering_current_and_rtl_frame_rules() -> None:
 def test_one_field_list_in_wire_order() -> None:
     from pymavlink.dialects.v20 import common
 
-    from missionplan.mission import FLOAT_FIELDS, ITEM_FIELDS, PARAM_FIELDS
+    from missionplan.mission.items import FLOAT_FIELDS, ITEM_FIELDS, PARAM_FIELDS
 
     wire = [f for f in common.MAVLink_mission_item_int_message.fieldnames if not f.startswith("target_")]
     assert list(ITEM_FIELDS) == wire, "send_item passes the fields positionally in this order"

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from pymavlink import mavwp
 
-from missionplan.mission import Autopilot, build_mission
-from missionplan.missionfiles import write_plan, write_waypoints
+from missionplan.mission.files import write_plan, write_waypoints
+from missionplan.mission.items import Autopilot, build_mission
 from missionplan.vehicle.mavsdk_backend import MavsdkSession
 
 WPS = np.array([[47.37, 8.54, 12.0], [47.3705123, 8.5405456, 20.25], [47.371, 8.541, 15.0]])

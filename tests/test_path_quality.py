@@ -17,10 +17,10 @@ import shapely
 
 from geo import Buildings, build_voxel_map
 from geo.voxels import Region, VoxelMap
-from missionplan.constraints import prune, shorten, tighten
-from missionplan.metrics import interior_angles_deg, path_length, resampled
 from missionplan.planners import AStar
-from missionplan.reroute import rerouted_copies
+from missionplan.planning.constraints import prune, shorten, tighten
+from missionplan.planning.metrics import interior_angles_deg, path_length, resampled
+from missionplan.planning.reroute import rerouted_copies
 
 SAFETY = 1.0
 CLEARANCE = 2.5  # the safety distance plus the default tracking margin, as the pipeline inflates

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 import missionplan
 from geo import load_city
-from missionplan.metrics import path_length
+from missionplan.planning.metrics import path_length
 from tests.helpers import (
     ORACLE_SPACING_M,
     assert_keeps_safety_distance,

@@ -14,7 +14,7 @@ import shapely
 
 from geo import Buildings
 from geo.clearance import segment_prism_distance
-from missionplan.rtl import BLOCK, _fan_pairs, buildings_in_the_way, check_failsafe_rtl, rtl_path
+from missionplan.safety.rtl import BLOCK, _fan_pairs, buildings_in_the_way, check_failsafe_rtl, rtl_path
 from tests.test_clearance import brute_path_clearance, random_city
 from tests.test_voxels import buildings
 

@@ -130,7 +130,7 @@ def test_scenario_and_compare_commands_end_to_end(tmp_path: Path) -> None:
 
 
 def test_all_six_scenarios_give_usable_missions() -> None:
-    from missionplan.scenarios import SCENARIOS, scenario_city
+    from missionplan.study.scenarios import SCENARIOS, scenario_city
 
     for key, sc in SCENARIOS.items():
         result = missionplan.plan(scenario_city(key, 0), max_range=sc.max_range)

@@ -1,4 +1,4 @@
-"""No leg shorter than the acceptance radius, unless the path needs it (missionplan.short_legs)."""
+"""No leg shorter than the acceptance radius, unless the path needs it (missionplan.planning.short_legs)."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ import shapely
 
 from geo import Buildings, Region, build_voxel_map
 from missionplan import plan
-from missionplan.constraints import Limits
-from missionplan.short_legs import map_and_clearance, merge_short_legs
+from missionplan.planning.constraints import Limits
+from missionplan.planning.short_legs import map_and_clearance, merge_short_legs
 from tests.helpers import check_flyable, run, sampled_clearance
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "city.geojson"

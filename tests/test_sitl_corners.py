@@ -218,7 +218,7 @@ def test_px4_holds_from_inside_the_acceptance_radius_so_a_wide_one_cuts_a_held_c
     braking onto the waypoint, and flies on when the time is up: on real PX4 SIH a 1 s hold at a
     90° corner at radius 10 m and 12 m/s cut it by 1.8 m. The mission builder gives held waypoints
     a radius of HOLD_RADIUS_M, inside which PX4 has all but stopped."""
-    from missionplan.mission import HOLD_RADIUS_M
+    from missionplan.mission.items import HOLD_RADIUS_M
 
     wide = cut_and_overshoot(fly("px4", 90, 12.0, {}, param2=10.0, hold=1.0), 90, 12.0)[0]
     tight = cut_and_overshoot(fly("px4", 90, 12.0, {}, param2=HOLD_RADIUS_M, hold=1.0), 90, 12.0)[0]

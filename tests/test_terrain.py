@@ -2,7 +2,7 @@
 
 The DEMs here are planes written as GeoTIFFs in UTM 32N, for which the bilinear surface is the
 plane itself: the oracle evaluates the plane at each point (converted with pyproj on its own),
-so it shares nothing with geo/dem.py or the map."""
+so it shares nothing with geo/terrain/dem.py or the map."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ from rasterio.transform import from_origin
 import missionplan
 from geo import LocalFrame
 from missionplan.errors import BadInput
-from missionplan.workflow import MissionOptions, run_mission
+from missionplan.workflow.sequence import MissionOptions, run_mission
 from sitl import VehicleEmulator
 from tests.conftest import free_udp_port
 from tests.helpers import city_file, cli, fly_and_record

@@ -1,4 +1,4 @@
-"""geo._terrain (C) against the numpy reference of geo.terrain_map: the same bits, every column.
+"""geo.terrain._terrain (C) against the numpy reference of geo.terrain.columns: the same bits, every column.
 
 Random bilinear grounds with post spacings below, at and far above the cell size, origins off
 the cell lattice (and on it, where posts fall exactly on cell edges), grids smaller than the map
@@ -16,15 +16,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.lib.stride_tricks import sliding_window_view
 
-from geo import _terrain  # type: ignore[attr-defined]
-from geo.ground import GroundGrid
-from geo.terrain_map import (
+from geo.terrain import _terrain  # type: ignore[attr-defined]
+from geo.terrain.columns import (
     CLEARANCE_MARGIN,
     _column_extremes_reference,
     _terrain_columns_reference,
     column_extremes,
     terrain_columns,
 )
+from geo.terrain.ground import GroundGrid
 
 STEP_OVER_R = [0.3, 0.5, 1.0, 1.7, 4.0, 15.0]  # post spacing over cell size: finer, equal, much coarser
 

@@ -13,7 +13,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from missionplan.mission import Autopilot, Mission, build_mission
+from missionplan.mission.items import Autopilot, Mission, build_mission
 from missionplan.vehicle import transfer
 from missionplan.vehicle.link import Link, LinkError, Vehicle
 from missionplan.vehicle.protocol import UploadOutcome

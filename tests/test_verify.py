@@ -12,8 +12,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from missionplan.autopilots import wp_radius_param
-from missionplan.mission import Autopilot, Cmd, Frame, MissionItem, build_mission, for_autopilot
+from missionplan.mission.autopilots import wp_radius_param
+from missionplan.mission.items import Autopilot, Cmd, Frame, MissionItem, build_mission, for_autopilot
 from missionplan.vehicle.advice import storage_warnings
 from missionplan.vehicle.verify import compare, differences
 

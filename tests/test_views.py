@@ -23,8 +23,8 @@ import missionplan
 from geo import LocalFrame, load_city
 from geo.geojson import City
 from missionplan.jsonio import dumps
-from missionplan.mission import build_mission
-from missionplan.rtl import check_failsafe_rtl
+from missionplan.mission.items import build_mission
+from missionplan.safety.rtl import check_failsafe_rtl
 from missionplan.views import (
     NEAR_M,
     ViewError,

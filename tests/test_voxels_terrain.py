@@ -28,8 +28,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from geo.geojson import Buildings
-from geo.ground import GroundGrid
-from geo.terrain_map import column_extremes
+from geo.terrain.columns import column_extremes
+from geo.terrain.ground import GroundGrid
 from geo.voxels import Region, VoxelMap, build_voxel_map, grid_shape
 from missionplan.planners.astar import AStar
 

@@ -1,4 +1,4 @@
-"""The shared workflow (missionplan.workflow) and the scripting API (missionplan.connect), against the
+"""The shared workflow (missionplan.workflow.sequence) and the scripting API (missionplan.connect), against the
 emulator in both dialects on loopback, and through MAVSDK where it applies.
 
 The workflow must do what ``missionplan --upload`` does: the CLI's own output and --json document
@@ -19,13 +19,13 @@ import pytest
 import missionplan
 from missionplan.errors import BadInput, Infeasible
 from missionplan.jsonio import dumps
-from missionplan.mission import Autopilot, MissionItem, for_autopilot
-from missionplan.rtl import return_altitude
+from missionplan.mission.items import Autopilot, MissionItem, for_autopilot
+from missionplan.safety.rtl import return_altitude
 from missionplan.vehicle.link import Home, LinkError
 from missionplan.vehicle.session import open_session
 from missionplan.vehicle.upload import UploadFailed
 from missionplan.vehicle.verify import compare
-from missionplan.workflow import MissionOptions, run_mission
+from missionplan.workflow.sequence import MissionOptions, run_mission
 from sitl import Faults, VehicleEmulator
 from tests.conftest import EXAMPLE, free_udp_port
 from tests.helpers import city_file, cli

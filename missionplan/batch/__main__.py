@@ -1,5 +1,5 @@
 """``python -m missionplan.batch``: the batch command on its own (also ``missionplan batch``)."""
 
-from missionplan.batch.cli import main
+from missionplan.cli.batch import main
 
 raise SystemExit(main())

@@ -27,7 +27,7 @@ from missionplan.batch.requests import check_requests, iter_requests
 from missionplan.batch.task import ENGINE_FAILURE, CitySource, Options, Outcome, options_param
 from missionplan.errors import BadInput, ExitCode
 from missionplan.jsonio import dumps
-from missionplan.pipeline import load
+from missionplan.planning.pipeline import load
 
 RESULTS = "results.jsonl"
 SUMMARY = "summary.csv"

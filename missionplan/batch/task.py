@@ -21,8 +21,8 @@ from geo.geojson import City
 from missionplan.batch.requests import Request
 from missionplan.errors import BadInput, ExitCode, MissionPlanError
 from missionplan.jsonio import json_safe
-from missionplan.pipeline import PlanParams, load, plan
 from missionplan.planners import ALGORITHMS
+from missionplan.planning.pipeline import PlanParams, load, plan
 
 CACHED_CITIES = 2  # per process: a batch uses one; a second for a file replaced mid-batch
 ENGINE_FAILURE = ExitCode.FAILURE  # in an error line: a failure that is not the request's own

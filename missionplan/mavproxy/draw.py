@@ -14,7 +14,7 @@ import numpy as np
 import shapely
 
 if TYPE_CHECKING:
-    from missionplan.pipeline import PlanResult
+    from missionplan.planning.pipeline import PlanResult
 
 LAYER = "missionplan"
 NEAR_M = 30.0  # buildings this close to the route (ground track) are drawn

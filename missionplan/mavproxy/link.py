@@ -21,7 +21,7 @@ from contextlib import AbstractContextManager
 from typing import Any
 
 from missionplan.errors import MissionPlanError
-from missionplan.mission import MissionItem
+from missionplan.mission.items import MissionItem
 from missionplan.vehicle.link import Home, Link, LinkError, Vehicle, mavlink
 from missionplan.vehicle.protocol import ProgressFn, TransferSettings, UploadOutcome, quirks_for
 from missionplan.vehicle.session import LinkSession

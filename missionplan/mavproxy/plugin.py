@@ -15,16 +15,17 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from missionplan import autopilots, jsonio
+from missionplan import jsonio
 from missionplan.errors import BadInput, MissionPlanError
 from missionplan.jsonio import dumps
 from missionplan.mavproxy.link import MavproxyBridge, MavproxySession, open_mavproxy_session
 from missionplan.mavproxy.settings import Settings
 from missionplan.mavproxy.worker import JobQueue
 from missionplan.mavproxy.wpsync import feed, pause
-from missionplan.mission import Autopilot
+from missionplan.mission import autopilots
+from missionplan.mission.items import Autopilot
 from missionplan.vehicle.link import Home, mavlink
-from missionplan.workflow import MissionOutcome
+from missionplan.workflow.sequence import MissionOutcome
 
 USAGE = """usage: missionplan COMMAND
   city FILE            load a GeoJSON city of building footprints
@@ -114,7 +115,7 @@ class Plugin:
     # ---- jobs (the worker's thread) ------------------------------------------------------------
 
     def _city(self, path: str) -> None:
-        from missionplan.pipeline import load
+        from missionplan.planning.pipeline import load
 
         self.city = self.city_path = self.city_rules = None  # a failed load leaves no city
         rules = (float(self.settings["meters_per_level"]), float(self.settings["default_height"]))
@@ -161,9 +162,9 @@ class Plugin:
         self.say(f"missionplan: {name} = {'none' if chosen is None else chosen}")
 
     def _plan(self) -> None:
-        from missionplan.pipeline import load, plan
-        from missionplan.report import format_report
-        from missionplan.workflow import check_failsafe, start_from_home
+        from missionplan.planning.pipeline import load, plan
+        from missionplan.workflow.report import format_report
+        from missionplan.workflow.sequence import check_failsafe, start_from_home
 
         self.result = self.document = self.outcome = None  # a failed plan leaves nothing to upload
         if self.city is None or self.city_path is None:
@@ -190,7 +191,7 @@ class Plugin:
                  + (f"; drawn on the map with {drawn} buildings near it" if drawn is not None else ""))  # fmt: skip
 
     def _upload(self) -> None:
-        from missionplan.workflow import run_mission
+        from missionplan.workflow.sequence import run_mission
 
         if self.result is None:
             raise BadInput("nothing to upload: missionplan plan first (a failed plan leaves none)")
@@ -212,7 +213,7 @@ class Plugin:
         self.say(f"missionplan: upload {state} (the CLI would exit {outcome.exit_code})")
 
     def _save(self, path: str) -> None:
-        from missionplan.workflow import mission_for, write_mission_file
+        from missionplan.workflow.sequence import mission_for, write_mission_file
 
         if self.result is None or self.document is None:
             raise BadInput("nothing to save: missionplan plan first")
@@ -233,8 +234,8 @@ class Plugin:
             write_mission_file(temporary + suffix, mission, self._layout(), home_alt, fence)
             temporary += suffix
         elif suffix == ".geojson":
-            from missionplan.volumes import operational_volumes
-            from missionplan.workflow import CRUISE_MPS, GOAL_HOLD_S
+            from missionplan.safety.volumes import operational_volumes
+            from missionplan.workflow.sequence import CRUISE_MPS, GOAL_HOLD_S
 
             holds = {i: GOAL_HOLD_S for i in self.result.stops}
             volumes = operational_volumes(self.result, options.speed or CRUISE_MPS, options.fence_width, holds=holds)

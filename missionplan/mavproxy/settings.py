@@ -13,12 +13,12 @@ import math
 from dataclasses import MISSING, dataclass, fields
 from typing import Any
 
-from missionplan.autopilots import OPTIONS as AUTOPILOTS
 from missionplan.errors import BadInput
-from missionplan.mission import ALT_FRAMES, END_ACTIONS
-from missionplan.pipeline import PlanParams
+from missionplan.mission.autopilots import OPTIONS as AUTOPILOTS
+from missionplan.mission.items import ALT_FRAMES, END_ACTIONS
 from missionplan.planners import ALGORITHMS
-from missionplan.workflow import FENCES, MissionOptions
+from missionplan.planning.pipeline import PlanParams
+from missionplan.workflow.sequence import FENCES, MissionOptions
 
 FILE_OPTIONS = ("plan_out", "waypoints_out", "volumes_out")  # `missionplan save` writes these
 DERIVED = ("return_home",)  # follows from `end`

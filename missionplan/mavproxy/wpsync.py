@@ -19,7 +19,7 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from missionplan.mission import Frame, MissionItem
+from missionplan.mission.items import Frame, MissionItem
 
 PAUSED = ("request_list_send", "send_all_items")  # what `list`, `save`, `load`, `clear`... go through
 TRANSFER = frozenset({"MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_REQUEST", "MISSION_REQUEST_INT",

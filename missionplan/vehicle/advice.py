@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from missionplan.autopilots import (
+from missionplan.mission.autopilots import (
     MAV_TYPE_FIXED_WING,
     MAV_TYPE_GROUND_ROVER,
     MAV_TYPE_SURFACE_BOAT,
@@ -32,7 +32,7 @@ from missionplan.autopilots import (
     is_arduplane,
     wp_radius_param,
 )
-from missionplan.mission import Autopilot, Cmd, MissionItem
+from missionplan.mission.items import Autopilot, Cmd, MissionItem
 
 
 def storage_warnings(items: Sequence[MissionItem], autopilot: int, vehicle_type: int) -> list[str]:

@@ -13,7 +13,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from missionplan.mission import MissionItem
+from missionplan.mission.items import MissionItem
 from missionplan.vehicle.link import Link
 from missionplan.vehicle.opaque_id import opaque_id_of, with_opaque_id
 from missionplan.vehicle.protocol import (

@@ -1,10 +1,10 @@
 """Put a fence on the vehicle and prove it is there; the parameters that switch it on.
 
 ``upload_fence`` sends the fence items (mission_type 1, one inclusion-polygon vertex each: built
-from the fence's geometry by ``missionplan.fence.fence_items`` before this layer sees them) with
+from the fence's geometry by ``missionplan.safety.fence.fence_items`` before this layer sees them) with
 the mission protocol, reads them back and compares them as each autopilot stores a fence vertex;
 it raises FenceUploadFailed (with the report) unless the vehicle holds exactly that polygon.
-The parameters' names are the autopilot table's (``missionplan.autopilots``). Both autopilots replace a fence
+The parameters' names are the autopilot table's (``missionplan.mission.autopilots``). Both autopilots replace a fence
 only once the whole upload checks out (ArduPilot stages the items and writes them in
 ``MissionItemProtocol_Fence::complete`` after ``AC_PolyFence_loader::validate_fence``; PX4 writes
 into its inactive dataman slot and switches in ``update_geofence_count``), so a failed upload
@@ -32,10 +32,10 @@ from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
-from missionplan import autopilots
-from missionplan.autopilots import MAV_TYPE_QUADROTOR, fence_params, is_arduplane, vertex_limit
 from missionplan.errors import ExitCode, MissionPlanError
-from missionplan.mission import MAV_MISSION_TYPE_FENCE, Autopilot, Frame, MissionItem
+from missionplan.mission import autopilots
+from missionplan.mission.autopilots import MAV_TYPE_QUADROTOR, fence_params, is_arduplane, vertex_limit
+from missionplan.mission.items import MAV_MISSION_TYPE_FENCE, Autopilot, Frame, MissionItem
 from missionplan.vehicle import transfer
 from missionplan.vehicle.protocol import ProgressFn, TransferError, TransferSettings, UploadOutcome
 from missionplan.vehicle.session import Session

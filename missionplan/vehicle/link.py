@@ -20,8 +20,8 @@ os.environ.setdefault("MAVLINK20", "1")  # before pymavlink reads it
 
 from pymavlink import mavutil as mavutil  # re-exported: MAVLink 2 whoever imported pymavlink first
 
-from missionplan import autopilots
 from missionplan.errors import ExitCode, MissionPlanError
+from missionplan.mission import autopilots
 
 if mavutil.mavlink.WIRE_PROTOCOL_VERSION != "2.0":
     # pymavlink was imported before MAVLINK20 was set: reload its dialect as MAVLink 2

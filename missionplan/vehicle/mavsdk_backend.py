@@ -14,8 +14,8 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from missionplan import autopilots
-from missionplan.mission import ITEM_FIELDS, MissionItem
+from missionplan.mission import autopilots
+from missionplan.mission.items import ITEM_FIELDS, MissionItem
 from missionplan.vehicle.link import Home, LinkError, Vehicle
 from missionplan.vehicle.protocol import ProgressFn, TransferError, TransferSettings, UploadOutcome
 

@@ -11,7 +11,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from missionplan.errors import ExitCode, MissionPlanError
-from missionplan.mission import ITEM_FIELDS, Autopilot, MissionItem
+from missionplan.mission.items import ITEM_FIELDS, Autopilot, MissionItem
 from missionplan.vehicle.link import Link, mavlink
 
 ProgressFn = Callable[[str, int, int], None]  # (what, done, total)

@@ -12,7 +12,7 @@ from contextlib import AbstractContextManager
 from typing import Protocol
 
 from missionplan.errors import MissionPlanError
-from missionplan.mission import MissionItem
+from missionplan.mission.items import MissionItem
 from missionplan.vehicle import transfer
 from missionplan.vehicle.link import Home, Link, LinkError, Vehicle
 from missionplan.vehicle.protocol import ProgressFn, Quirks, TransferSettings, UploadOutcome, quirks_for

@@ -49,8 +49,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from missionplan.autopilots import is_arduplane
-from missionplan.mission import Autopilot, Cmd, Frame
+from missionplan.mission.autopilots import is_arduplane
+from missionplan.mission.items import Autopilot, Cmd, Frame
 
 Same = Callable[[float, float], bool]  # is the held value the sent one, as this vehicle keeps it?
 

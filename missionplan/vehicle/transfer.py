@@ -53,7 +53,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from missionplan.mission import FLOAT_FIELDS, ITEM_FIELDS, MissionItem, to_e7
+from missionplan.mission.items import FLOAT_FIELDS, ITEM_FIELDS, MissionItem, to_e7
 from missionplan.vehicle.downloader import Download
 from missionplan.vehicle.link import Link
 from missionplan.vehicle.protocol import (

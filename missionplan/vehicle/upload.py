@@ -13,9 +13,9 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from missionplan import autopilots
 from missionplan.errors import ExitCode, MissionPlanError
-from missionplan.mission import Autopilot, Mission, MissionItem, for_autopilot
+from missionplan.mission import autopilots
+from missionplan.mission.items import Autopilot, Mission, MissionItem, for_autopilot
 from missionplan.vehicle.advice import storage_warnings
 from missionplan.vehicle.protocol import ProgressFn, TransferError, TransferSettings, UploadOutcome
 from missionplan.vehicle.session import BACKENDS, PymavlinkSession, Session, Warn, open_session

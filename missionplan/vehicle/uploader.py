@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from missionplan.mission import MissionItem
+from missionplan.mission.items import MissionItem
 from missionplan.vehicle.link import Link
 from missionplan.vehicle.opaque_id import opaque_id_of
 from missionplan.vehicle.protocol import (

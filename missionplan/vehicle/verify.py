@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from missionplan.autopilots import MAV_TYPE_QUADROTOR
-from missionplan.mission import Autopilot, MissionItem
+from missionplan.mission.autopilots import MAV_TYPE_QUADROTOR
+from missionplan.mission.items import Autopilot, MissionItem
 from missionplan.vehicle import storage
 
 

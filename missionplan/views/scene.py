@@ -20,11 +20,11 @@ import shapely
 
 from geo.frame import LocalFrame
 from geo.geojson import Buildings, City
-from geo.ground import GroundGrid
 from geo.heights import HeightRules
+from geo.terrain.ground import GroundGrid
 from geo.voxels import Region
 from missionplan.errors import BadInput
-from missionplan.terrain import load_terrain, on_the_ground
+from missionplan.planning.terrain import load_terrain, on_the_ground
 from missionplan.views.source import Rejected, height_source, rejected_near, source_features
 
 FloatArray = npt.NDArray[np.float64]

@@ -1,0 +1,130 @@
+"""``missionplan batch``: many missions over one city, on this machine or a Dask cluster.
+
+    missionplan batch --geojson CITY --requests FILE.csv|.jsonl --out DIR [planning options]
+                      [--engine local|dask] [--scheduler tcp://HOST:PORT] [--workers N] [--resume] [--quiet]
+
+The planning options are the main command's own argparse actions (same names, defaults and
+help), taken from ``missionplan.cli.args.plan_parser()``. Exit 0 when every request was planned
+within its constraints, 4 when some were not, 2 for a bad requests file, city or option.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+from missionplan.batch.engines import default_workers
+from missionplan.batch.run import run_batch_files
+from missionplan.cli.args import plan_parser
+from missionplan.cli.terminal import TerminalProgress
+from missionplan.errors import ExitCode, MissionPlanError
+from missionplan.planning.pipeline import PlanParams
+
+# the main command's options that shape a plan: PlanParams fields, plus --inertia (w_start, w_end)
+# and --end (home or rtl plans the way back: return_home); --algo and --geojson as they are there
+PLANNING_EXTRA = ("geojson", "algo", "inertia", "end", "quiet")
+ENGINES = ("local", "dask")
+
+
+def batch_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="missionplan batch",
+        description="Plan many missions over one city; writes DIR/results.jsonl (each line the --json "
+        "document plus the request's id, or its error) and DIR/summary.csv as results come in.",
+    )
+    _copy_planning_options(plan_parser(), p)
+    p.add_argument(
+        "--requests",
+        required=True,
+        metavar="FILE",
+        help="a .csv (with a header) or .jsonl file: id, and start_lat,start_lon,start_alt,goal_lat,goal_lon,goal_alt "
+        "or start,goal as 'LAT,LON,ALT'; optional algo and seed override the options for that row",
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="where results.jsonl and summary.csv go")
+    e = p.add_argument_group("engine")
+    e.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default="local",
+        help="local processes (default), or Dask distributed (pip install 'missionplan[dask]')",
+    )
+    e.add_argument(
+        "--scheduler",
+        metavar="tcp://HOST:PORT",
+        help="--engine dask: an existing cluster's scheduler (default: a local cluster of --workers)",
+    )
+    e.add_argument(
+        "--workers",
+        type=int,
+        default=default_workers(),
+        metavar="N",
+        help="processes for --engine local, or for the local Dask cluster (default: this machine's CPUs)",
+    )
+    e.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep DIR/results.jsonl and plan only the requests it lacks (without it the files start anew)",
+    )
+    return p
+
+
+def _copy_planning_options(source: argparse.ArgumentParser, target: argparse.ArgumentParser) -> None:
+    """The source's planning actions, the same Action objects (what ``parents=`` does, for a subset:
+    argparse has no public way to take only some of a parser's options). A group that is all
+    planning options (RRT*, PSO) keeps its title; the others' planning options join the main list."""
+    wanted = set(PlanParams.__dataclass_fields__) | set(PLANNING_EXTRA)
+    for group in source._action_groups:
+        actions = [a for a in group._group_actions if a.dest in wanted]
+        whole = actions and len(actions) == len(group._group_actions)
+        into: Any = target.add_argument_group(group.title, group.description) if whole else target
+        for action in actions:
+            into._add_action(action)
+
+
+def plan_params(args: argparse.Namespace) -> dict[str, Any]:
+    """PlanParams overrides from the options, exactly as the main command's ``run_plan`` builds them."""
+    params = {name: getattr(args, name) for name in PlanParams.__dataclass_fields__ if hasattr(args, name)}
+    params["w_start"], params["w_end"] = args.inertia
+    params["return_home"] = args.end in ("home", "rtl")
+    return params
+
+
+def run_batch(args: argparse.Namespace) -> int:
+    if args.workers < 1:
+        return _fail(f"--workers must be at least 1, not {args.workers}", ExitCode.BAD_INPUT)
+    if args.scheduler and args.engine != "dask":
+        return _fail("--scheduler is for --engine dask", ExitCode.BAD_INPUT)
+    progress = TerminalProgress(sys.stderr) if not args.quiet and sys.stderr.isatty() else None
+    try:
+        report = run_batch_files(
+            args.geojson, args.requests, args.out, algo=args.algo, params=plan_params(args), engine=args.engine,
+            scheduler=args.scheduler, workers=args.workers, resume=args.resume, progress=progress,
+        )  # fmt: skip
+    except MissionPlanError as exc:
+        _clear(progress)  # first, so that the message does not land on the end of the progress line
+        return _fail(str(exc), exc.exit_code)
+    except KeyboardInterrupt:
+        _clear(progress)
+        print("missionplan batch: interrupted (the results so far are in --out; --resume continues)", file=sys.stderr)
+        return ExitCode.INTERRUPTED
+    _clear(progress)
+    if not args.quiet:
+        print(f"{report.line()}; wrote {args.out}/results.jsonl and summary.csv", file=sys.stderr)
+    return report.exit_code
+
+
+def _clear(progress: Any) -> None:
+    if progress is not None:
+        progress.done()
+
+
+def _fail(message: str, code: int) -> int:
+    print(f"missionplan batch: error: {message}", file=sys.stderr)
+    return code
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m missionplan.batch ARGS``, the same as ``missionplan batch ARGS``."""
+    return run_batch(batch_parser().parse_args(argv))

@@ -1,0 +1,358 @@
+"""The planning pipeline, one direction: city → frame → voxel map → planner → waypoints → checks.
+
+``plan()`` is the Python API that the CLI and ground-station scripts share.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from geo.clearance import Clearance, path_clearance
+from geo.frame import LocalFrame
+from geo.geojson import Buildings, City, GeoJSONError, load_city
+from geo.heights import HeightRules
+from geo.terrain.dem import Terrain
+from geo.voxels import Region, build_voxel_map, choose_resolution
+from missionplan.errors import BadInput, Infeasible, NoPath
+from missionplan.planners import NoPathFound, Progress, foreign_options, make_planner
+from missionplan.planning.constraints import shorten, violations
+from missionplan.planning.endpoints import (
+    LatLonAlt,
+    check_cell_free,
+    check_end_point,
+    covered_region,
+    describe_region,
+    end_point,
+    ground_column_violations,
+    mission_region,
+    outside_data,
+)
+from missionplan.planning.metrics import Metrics, compute_metrics
+from missionplan.planning.params import PlanParams as PlanParams  # the API has it here too
+from missionplan.planning.short_legs import LegCheck, ShortLeg, map_and_clearance, merge_short_legs
+from missionplan.planning.terrain import (
+    GroundClearance,
+    agl_violations,
+    altitudes,
+    ground_at,
+    ground_clearance,
+    load_terrain,
+    on_the_ground,
+)
+from missionplan.planning.terrain import describe as describe_ground
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass
+class MapInfo:
+    resolution: float
+    resolution_chosen: bool  # True when picked automatically
+    shape: tuple[int, int, int]
+    region: Region
+    build_time_s: float
+
+
+@dataclass
+class PlanResult:
+    algorithm: str
+    params: PlanParams
+    frame: LocalFrame
+    start: FloatArray  # ENU
+    goal: FloatArray
+    waypoints: FloatArray  # (N, 3) ENU, start and goal included
+    raw_path: FloatArray  # the planner's own path, before pruning
+    metrics: Metrics
+    raw_metrics: Metrics  # of the planner's own path, before pruning (clearance not measured: NaN)
+    clearance: Clearance
+    violations: list[str]
+    planner_stats: dict[str, float | int | str]
+    map_info: MapInfo
+    city: City
+    buildings: Buildings  # the city's buildings in this plan's frame (metres)
+    stops: list[int] = field(default_factory=list)  # waypoint indices where the vehicle holds (round trip: the goal)
+    timings: dict[str, float] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)  # things the operator should know, e.g. the data's edge
+    terrain: Terrain | None = None  # the DEM's ground in this plan's frame; None: flat at home's level
+    ground_clearance: GroundClearance = field(default_factory=lambda: GroundClearance(math.inf, -1))
+    short_legs: list[ShortLeg] = field(default_factory=list)  # legs kept under params.min_leg, each with why
+    merged_legs: int = 0  # legs under params.min_leg merged away (two waypoints replaced by one)
+
+    @property
+    def ok(self) -> bool:
+        return not self.violations
+
+    @property
+    def min_clearance(self) -> float:
+        """The route's smallest distance to a building or (with a DEM) the ground."""
+        return min(self.clearance.distance, self.ground_clearance.distance)
+
+    @property
+    def waypoints_lla(self) -> FloatArray:
+        """(N, 3) lat, lon, altitude above home."""
+        return self.frame.to_lla(self.waypoints)
+
+    def to_dict(self) -> dict[str, Any]:
+        lla = self.waypoints_lla
+        start_lla, goal_lla = self.frame.to_lla(np.vstack([self.start, self.goal]))
+        building = self.clearance.building
+        amsl, agl = altitudes(self.waypoints, self.terrain)
+        ground_nearer = self.ground_clearance.distance < self.clearance.distance
+        return {
+            "algorithm": self.algorithm,
+            "params": asdict(self.params),
+            "frame": {
+                "origin": {"lat": self.frame.lat0, "lon": self.frame.lon0},
+                "horizontal": self.frame.proj_string,
+                "vertical": "metres above home's ground (MAVLink relative altitude)",
+                "axes": "e = east, n = north, u = up, metres",
+                "ground": describe_ground(self.terrain),
+            },
+            "start": _point_dict(start_lla, self.start),
+            "goal": _point_dict(goal_lla, self.goal),
+            "metrics": self.metrics.to_dict(),
+            "raw_path_metrics": self.raw_metrics.to_dict(),
+            "constraints": {"ok": self.ok, "violations": list(self.violations)},
+            "waypoints": [
+                {**_point_dict(g, e), "amsl": None if math.isnan(h) else round(float(h), 3), "agl": round(float(a), 3)}
+                for g, e, h, a in zip(lla, self.waypoints, amsl, agl, strict=False)
+            ],
+            "clearance": {
+                "min_m": round(self.min_clearance, 6),
+                "nearest": "ground" if ground_nearer else "building",
+                "nearest_building": self.city.buildings.describe(building) if building >= 0 else None,
+                "building_m": round(self.clearance.distance, 6),
+                # with a DEM: None when the route stays farther than the clearance + 10 m everywhere
+                "ground_m": None
+                if not math.isfinite(self.ground_clearance.distance)
+                else round(self.ground_clearance.distance, 6),
+                "segment": self.ground_clearance.segment if ground_nearer else self.clearance.segment,
+                "safety_distance_m": self.params.safety_distance,
+                "tracking_margin_m": self.params.tracking_margin,
+                "left_for_tracking_m": round(self.min_clearance - self.params.safety_distance, 6),
+            },
+            "stops": list(self.stops),
+            "min_leg_m": self.params.min_leg,
+            "merged_short_legs": self.merged_legs,
+            "short_legs": [leg.to_dict() for leg in self.short_legs],
+            "warnings": list(self.warnings),
+            "planner": dict(self.planner_stats),
+            "map": {
+                "resolution_m": self.map_info.resolution,
+                "resolution_chosen_automatically": self.map_info.resolution_chosen,
+                "shape": list(self.map_info.shape),
+                "voxels": int(np.prod(self.map_info.shape)),
+                "region_enu": asdict(self.map_info.region),
+                "build_time_s": round(self.map_info.build_time_s, 6),
+            },
+            "input": {"source": self.city.source, **self.city.report.to_dict()},
+            "timings_s": {k: round(v, 6) for k, v in self.timings.items()},
+        }
+
+
+def _point_dict(lla: FloatArray, enu: FloatArray) -> dict[str, float]:
+    return {
+        "lat": round(float(lla[0]), 9),
+        "lon": round(float(lla[1]), 9),
+        "alt": round(float(lla[2]), 3),
+        "e": round(float(enu[0]), 3),
+        "n": round(float(enu[1]), 3),
+        "u": round(float(enu[2]), 3),
+    }
+
+
+def load(
+    geojson: str | os.PathLike[str] | Mapping[str, Any], meters_per_level: float = 3.0, default_height: float = 10.0
+) -> City:
+    """Read a city once, to plan many missions over it (``plan(city, ...)``); errors are BadInput."""
+    try:
+        return load_city(geojson, HeightRules(meters_per_level, default_height))
+    except GeoJSONError as exc:
+        raise BadInput(str(exc)) from None
+
+
+def plan(
+    geojson: str | os.PathLike[str] | Mapping[str, Any] | City,
+    start: LatLonAlt | Any | None = None,
+    goal: LatLonAlt | None = None,
+    algo: str = "astar",
+    *,
+    params: PlanParams | None = None,
+    progress: Progress | None = None,
+    **overrides: Any,
+) -> PlanResult:
+    """Plan a verified path over a GeoJSON city (file path, parsed dict, or a City from ``load``:
+    that keeps the height rules it was read with).
+
+    ``start`` and ``goal`` are (lat, lon) or (lat, lon, alt above home), and ``start`` may be a
+    vehicle's ``Home`` (its lat/lon, at ``default_alt``); when omitted they
+    come from Point features with ``"role": "start"`` / ``"goal"``. Keyword overrides
+    set ``PlanParams`` fields, e.g. ``plan(city, s, g, resolution=2, max_range=400)``.
+    Raises ``BadInput`` (exit 2), ``NoPath`` (3) or ``Infeasible`` (4, when no path can
+    be tried at all); a path that breaks a constraint comes back with ``result.ok`` False.
+    """
+    params = _params(params, overrides)
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    city = geojson if isinstance(geojson, City) else load(geojson, params.meters_per_level, params.default_height)
+    start_lla = end_point("start", start, city, params)
+    goal_lla = end_point("goal", goal, city, params)
+    frame = LocalFrame(start_lla[0], start_lla[1])
+    buildings = city.buildings.projected(frame)
+    s, g = frame.to_enu(np.vstack([start_lla, goal_lla]))
+    covered = covered_region(city, frame)
+    # the map's region, with the range's reach; beyond the data the ground is unknown and taken as
+    # free, up to --margin from it (with a warning)
+    m = params.margin
+    reach = Region(covered.xmin - m, covered.ymin - m, covered.xmax + m, covered.ymax + m)
+    region = mission_region(s, g, params).intersection(reach).including(np.vstack([s, g])[:, :2], pad=1.0)
+    terrain = load_terrain(params.dem, frame, region, params.geoid_offset)
+    grounds = ground_at(terrain, np.vstack([s, g]))
+    if terrain is not None:  # altitudes of the start and goal are above their own ground
+        s[2], g[2] = s[2] + grounds[0], g[2] + grounds[1]
+        buildings = on_the_ground(buildings, terrain.ground)
+    timings["load_s"] = time.perf_counter() - t0
+
+    warnings: list[str] = []
+    for name, p, under in (("start", s, grounds[0]), ("goal", g, grounds[1])):
+        check_end_point(name, p, covered, buildings, params, warnings, float(under))
+    straight = float(np.linalg.norm(g - s))
+    if straight > params.max_range:
+        raise Infeasible(
+            f"range: the goal is {straight:.1f} m from the start in a straight line, "
+            f"beyond the {params.max_range:g} m flight range"
+        )
+
+    t0 = time.perf_counter()
+    ground = terrain.ground if terrain is not None else None
+    try:
+        resolution = params.resolution or choose_resolution(region, params.max_alt, params.column_budget, ground=ground)
+        space = build_voxel_map(buildings, region, resolution, params.clearance_needed, params.min_alt, params.max_alt,
+                                ground=ground)  # fmt: skip
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    map_info = MapInfo(resolution, params.resolution is None, space.shape, region, time.perf_counter() - t0)
+    timings["map_s"] = map_info.build_time_s
+    for name, p in (("start", s), ("goal", g)):
+        check_cell_free(name, p, space)
+
+    try:
+        planner = make_planner(algo, **asdict(params))
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    for name in dict.fromkeys(_FLAG.get(n, n) for n in foreign_options(algo, asdict(params))):
+        warnings.append(f"--{name.replace('_', '-')} does nothing for {algo} (another planner's option)")
+    legs = [(s, g), (g, s)] if params.return_home else [(s, g)]
+    raw_paths: list[FloatArray] = []
+    paths: list[FloatArray] = []
+    stats: dict[str, float | int | str] = {}
+    planning_time = 0.0
+    for a, b in legs:
+        t0 = time.perf_counter()
+        try:
+            output = planner.solve(space, a, b, progress)
+        except NoPathFound as exc:
+            leg = "the way back: " if a is g else ""
+            raise NoPath(f"no path: {leg}{exc} (map {describe_region(region)}; a larger --margin may help)") from None
+        planning_time += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        paths.append(shorten(output.path, space, params.min_turn_angle))
+        timings["prune_s"] = timings.get("prune_s", 0.0) + time.perf_counter() - t0
+        raw_paths.append(output.path)
+        stats = stats or dict(output.stats)
+    timings["plan_s"] = planning_time
+    # a round trip stops at the goal (it holds there), so the reversal there is not a turn
+    waypoints = np.vstack([paths[0], *(p[1:] for p in paths[1:])])
+    stops = [len(paths[0]) - 1] if len(paths) > 1 else []
+    # with a DEM the altitude limits hold above the ground all along the route (agl_violations)
+    limits = params.limits if terrain is None else replace(params.limits, min_alt_m=-math.inf, max_alt_m=math.inf)
+    t0 = time.perf_counter()
+    checks = [map_and_clearance(space, buildings, limits), *_ground_checks(terrain, params)]
+    merged = merge_short_legs(waypoints, params.min_leg, checks, limits, stops)
+    waypoints, stops = merged.waypoints, merged.stops
+    timings["prune_s"] += time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    clearance = path_clearance(waypoints, buildings)
+    on_ground = ground_clearance(waypoints, terrain, reach=params.clearance_needed + 10.0)
+    nearest = min(clearance.distance, on_ground.distance)
+    found = violations(waypoints, limits, clearance.distance, stops, round_trip=params.return_home)
+    found += agl_violations(waypoints, terrain, params.min_alt, params.max_alt)
+    if on_ground.distance < params.clearance_needed - 1e-9:
+        found.append(f"clearance: the path passes {on_ground.distance:.2f} m from the ground (the DEM), closer than "
+                     f"the {params.clearance_needed:g} m it must keep")  # fmt: skip
+    if not space.path_free(waypoints):
+        found.append("map: a waypoint leg crosses an occupied voxel")
+    found += ground_column_violations(s, g, buildings, params.safety_distance, (grounds[0], grounds[1]))
+    timings["verify_s"] = time.perf_counter() - t0
+    beyond = max(outside_data(covered, p) for p in waypoints)
+    if beyond > 0.5:
+        warnings.append(
+            f"the path runs up to {beyond:.0f} m beyond the edge of the data ({city.source} ends there); "
+            "buildings there are unknown and the map takes that ground as free"
+        )
+
+    raw = np.vstack([raw_paths[0], *(p[1:] for p in raw_paths[1:])])
+    return PlanResult(
+        algorithm=algo,
+        params=params,
+        frame=frame,
+        start=s,
+        goal=g,
+        waypoints=waypoints,
+        raw_path=raw,
+        metrics=compute_metrics(waypoints, planning_time, nearest, stops),
+        raw_metrics=compute_metrics(raw, planning_time, math.nan, [len(raw_paths[0]) - 1] if stops else []),
+        clearance=clearance,
+        violations=found,
+        planner_stats=stats,
+        map_info=map_info,
+        city=city,
+        buildings=buildings,
+        stops=stops,
+        timings=timings,
+        warnings=warnings,
+        terrain=terrain,
+        ground_clearance=on_ground,
+        short_legs=merged.kept,
+        merged_legs=merged.merged,
+    )
+
+
+def _ground_checks(terrain: Terrain | None, params: PlanParams) -> list[LegCheck]:
+    """With a DEM, a merge's new legs keep the clearance from the ground and the limits above it."""
+    if terrain is None:
+        return []
+
+    def check(legs: FloatArray) -> str | None:
+        for why in agl_violations(legs, terrain, params.min_alt, params.max_alt):
+            return "merging would break the " + why
+        near = ground_clearance(legs, terrain, reach=params.clearance_needed + 10.0)
+        if near.distance < params.clearance_needed - 1e-9:
+            return (f"merging would pass {near.distance:.2f} m from the ground (the DEM), closer than the "
+                    f"{params.clearance_needed:g} m the path keeps")  # fmt: skip
+        return None
+
+    return [check]
+
+
+_FLAG = {"w_start": "inertia", "w_end": "inertia", "informed": "no_informed"}  # options named otherwise on the CLI
+
+
+def _params(params: PlanParams | None, overrides: Mapping[str, Any]) -> PlanParams:
+    params = params or PlanParams()
+    known = set(PlanParams.__dataclass_fields__)
+    unknown = set(overrides) - known
+    if unknown:
+        raise TypeError(f"unknown plan parameter(s): {', '.join(sorted(unknown))}")
+    params = replace(params, **{k: v for k, v in overrides.items() if v is not None})
+    params.check()
+    return params
