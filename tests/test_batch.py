@@ -24,8 +24,9 @@ import missionplan
 from geo.frame import LocalFrame
 from missionplan.batch import Request, RequestError, plan_many, read_requests
 from missionplan.batch.requests import parse_row
+from missionplan.cli.args import PLANNER_DESTS
 from missionplan.cli.batch import batch_parser, main, plan_params
-from missionplan.planning.pipeline import PlanParams
+from missionplan.planning.params import GENERAL
 
 distributed = pytest.importorskip("distributed")
 
@@ -160,8 +161,8 @@ def test_the_planning_options_are_the_main_commands() -> None:
     from missionplan.cli.command import plan_parser
 
     ours = {a.dest: a for a in batch_parser()._actions}
-    theirs = [a for a in plan_parser()._actions
-              if a.dest in PlanParams.__dataclass_fields__ or a.dest in ("algo", "inertia", "end")]  # fmt: skip
+    planning = {*GENERAL, *PLANNER_DESTS, "algo", "end"}
+    theirs = [a for a in plan_parser()._actions if a.dest in planning]
     assert len(theirs) > 20
     for action in theirs:
         assert action.dest in ours, action.option_strings

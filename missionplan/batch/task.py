@@ -13,7 +13,7 @@ import os
 import threading
 from collections import OrderedDict
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +22,7 @@ from missionplan.batch.requests import Request
 from missionplan.errors import BadInput, ExitCode, MissionPlanError
 from missionplan.jsonio import json_safe
 from missionplan.planners import ALGORITHMS
+from missionplan.planning.params import with_overrides
 from missionplan.planning.pipeline import PlanParams, load, plan
 
 CACHED_CITIES = 2  # per process: a batch uses one; a second for a file replaced mid-batch
@@ -49,11 +50,8 @@ class Options:
         """Checked now, so that a bad option fails the batch before any planning (BadInput)."""
         if algo not in ALGORITHMS:
             raise BadInput(f"unknown algorithm {algo!r}; choose from {', '.join(ALGORITHMS)}")
-        unknown = set(params) - set(PlanParams.__dataclass_fields__)
-        if unknown:
-            raise TypeError(f"unknown plan parameter(s): {', '.join(sorted(unknown))}")
+        with_overrides(None, params)  # unknown names: TypeError; bad values: BadInput
         given = {k: v for k, v in params.items() if v is not None}
-        replace(PlanParams(), **given).check()
         return cls(algo, tuple(sorted(given.items())))
 
 
@@ -129,4 +127,4 @@ def error_doc(ident: str, exc: BaseException, exit_code: int = ENGINE_FAILURE) -
 
 
 def options_param(options: Options, name: str) -> Any:
-    return dict(options.params).get(name, getattr(PlanParams(), name))
+    return dict(options.params).get(name, PlanParams().value(name))

@@ -7,13 +7,16 @@ and the MAVProxy module's ``set`` agree.
 from __future__ import annotations
 
 import argparse
+import functools
 import math
+from collections.abc import Callable
+from typing import Any
 
 from missionplan import __version__
 from missionplan.mission.autopilots import OPTIONS as AUTOPILOT_OPTIONS
 from missionplan.mission.items import ALT_FRAMES, END_ACTIONS
-from missionplan.planners import ALGORITHMS
-from missionplan.planning.pipeline import PlanParams
+from missionplan.planners import ALGORITHMS, OPTIONS, PlannerOption, title_of
+from missionplan.planning.params import GENERAL, PlanParams
 from missionplan.study.citygen import DEFAULT_ORIGIN, CitySpec
 from missionplan.vehicle.protocol import TransferSettings
 from missionplan.vehicle.session import BACKENDS
@@ -45,6 +48,71 @@ def _positive(text: str) -> float:
     if not math.isfinite(value) or value < 0:
         raise argparse.ArgumentTypeError(f"{text!r} must be a non-negative number")
     return value
+
+
+_TYPES: dict[str, Callable[[str], Any]] = {"int": int, "float": _positive, "str": str}
+
+
+@functools.cache  # one parser a count, so that every parser's --inertia has the same type
+def _numbers(count: int) -> Callable[[str], tuple[float, ...]]:
+    def parse(text: str) -> tuple[float, ...]:
+        try:
+            values = tuple(float(v) for v in text.split(","))
+        except ValueError:
+            values = ()
+        if len(values) != count:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {count} numbers separated by commas")
+        return values
+
+    return parse
+
+
+def _by_flag(algo: str) -> dict[str, list[PlannerOption]]:
+    """A planner's options by CLI flag: options that share a flag are given together."""
+    found: dict[str, list[PlannerOption]] = {}
+    for o in OPTIONS.values():
+        if o.planner == algo:
+            found.setdefault(o.flag, []).append(o)
+    return found
+
+
+def _dest(flag: str, options: list[PlannerOption]) -> str:
+    return options[0].name if len(options) == 1 else flag.replace("-", "_")
+
+
+def add_planner_options(p: argparse.ArgumentParser) -> None:
+    """Every planner's options, a group a planner, as the planners declare them (planners.OPTIONS)."""
+    for algo in ALGORITHMS:
+        group = p.add_argument_group(f"{title_of(algo)} (--algo {algo})")
+        for flag, options in _by_flag(algo).items():
+            o = options[0]
+            if len(options) > 1:
+                defaults = tuple(x.default for x in options)
+                group.add_argument(f"--{flag}", dest=_dest(flag, options), type=_numbers(len(options)),
+                                   default=defaults, metavar=o.spec.metavar, help=o.spec.help)  # fmt: skip
+            elif o.kind == "bool":
+                action = "store_false" if o.default else "store_true"
+                group.add_argument(f"--{flag}", dest=o.name, action=action, help=o.spec.help)
+            else:
+                group.add_argument(f"--{flag}", dest=o.name, type=_TYPES[o.kind], default=o.default,
+                                   choices=o.spec.choices, metavar=o.spec.metavar, help=o.spec.help)  # fmt: skip
+
+
+# the parsed options' names that carry planner options (a shared flag's, for its options together)
+PLANNER_DESTS = tuple(_dest(flag, opts) for algo in ALGORITHMS for flag, opts in _by_flag(algo).items())
+
+
+def plan_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """``plan()`` keywords from parsed options: the plan's own parameters and every planner's options."""
+    params = {name: getattr(args, name) for name in GENERAL if hasattr(args, name)}
+    for algo in ALGORITHMS:
+        for flag, options in _by_flag(algo).items():
+            value = getattr(args, _dest(flag, options))
+            if len(options) == 1:
+                params[options[0].name] = value
+            else:
+                params.update(zip((o.name for o in options), value, strict=True))
+    return params
 
 
 def plan_parser() -> argparse.ArgumentParser:
@@ -101,50 +169,8 @@ def plan_parser() -> argparse.ArgumentParser:
         metavar="M",
         help="added to the DEM's heights: for an ellipsoidal DEM, minus the geoid height at home (default 0)",
     )
-    p.add_argument(
-        "--heuristic",
-        choices=("octile", "euclidean"),
-        default=d.heuristic,
-        help="A* heuristic: octile (default, fewer expansions) or euclidean (the paper's); both optimal",
-    )
-    p.add_argument(
-        "--max-expanded",
-        type=int,
-        default=d.max_expanded,
-        metavar="N",
-        help="A* expansions before it turns to weighted A* (at most 1.05x, then 1.2x the grid optimum; 0: optimal)",
-    )
     p.add_argument("--seed", type=int, help="random seed for RRT* and PSO (runs with a seed repeat exactly)")
-    r = p.add_argument_group("RRT* (--algo rrtstar)")
-    r.add_argument("--goal-bias", type=_positive, default=d.goal_bias, help="the paper's random choosing rate (0.5)")
-    r.add_argument(
-        "--step",
-        type=_positive,
-        metavar="M",
-        help="steering step (default: a tenth of the map diagonal, at least 8 voxels and 8 m)",
-    )
-    r.add_argument("--max-iter", type=int, default=d.max_iter, metavar="N")
-    r.add_argument("--time-budget", type=_positive, default=d.time_budget, metavar="S", help="default 1 s")
-    r.add_argument(
-        "--no-informed",
-        dest="informed",
-        action="store_false",
-        help="keep sampling the whole map after the first solution (plain RRT*)",
-    )
-    o = p.add_argument_group("PSO (--algo pso)")
-    o.add_argument("--particles", type=int, default=d.particles)
-    o.add_argument("--iterations", type=int, default=d.iterations)
-    o.add_argument("--c1", type=_positive, default=d.c1)
-    o.add_argument("--c2", type=_positive, default=d.c2)
-    o.add_argument(
-        "--inertia",
-        type=_pair,
-        default=(d.w_start, d.w_end),
-        metavar="W0,W1",
-        help="inertia weight, falling linearly from W0 to W1 (default 0.9,0.4)",
-    )
-    o.add_argument("--v-max", type=_positive, default=d.v_max, help="velocity limit, fraction of the map span")
-    o.add_argument("--waypoints", type=int, default=d.waypoints, help="intermediate waypoints per particle")
+    add_planner_options(p)
     p.add_argument("--json", metavar="PATH|-", help="write the result as JSON ('-' for stdout, report suppressed)")
     p.add_argument("--quiet", action="store_true", help="no report or progress, only errors")
     m = p.add_argument_group("mission and upload")

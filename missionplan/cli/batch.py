@@ -17,14 +17,14 @@ from typing import Any
 
 from missionplan.batch.engines import default_workers
 from missionplan.batch.run import run_batch_files
-from missionplan.cli.args import plan_parser
+from missionplan.cli.args import PLANNER_DESTS, plan_overrides, plan_parser
 from missionplan.cli.terminal import TerminalProgress
 from missionplan.errors import ExitCode, MissionPlanError
-from missionplan.planning.pipeline import PlanParams
+from missionplan.planning.params import GENERAL
 
-# the main command's options that shape a plan: PlanParams fields, plus --inertia (w_start, w_end)
-# and --end (home or rtl plans the way back: return_home); --algo and --geojson as they are there
-PLANNING_EXTRA = ("geojson", "algo", "inertia", "end", "quiet")
+# the main command's options that shape a plan: the plan's parameters and the planners' options, and
+# --end (home or rtl plans the way back: return_home); --algo and --geojson as they are there
+PLANNING = (*GENERAL, *PLANNER_DESTS, "geojson", "algo", "end", "quiet")
 ENGINES = ("local", "dask")
 
 
@@ -74,7 +74,7 @@ def _copy_planning_options(source: argparse.ArgumentParser, target: argparse.Arg
     """The source's planning actions, the same Action objects (what ``parents=`` does, for a subset:
     argparse has no public way to take only some of a parser's options). A group that is all
     planning options (RRT*, PSO) keeps its title; the others' planning options join the main list."""
-    wanted = set(PlanParams.__dataclass_fields__) | set(PLANNING_EXTRA)
+    wanted = set(PLANNING)
     for group in source._action_groups:
         actions = [a for a in group._group_actions if a.dest in wanted]
         whole = actions and len(actions) == len(group._group_actions)
@@ -85,8 +85,7 @@ def _copy_planning_options(source: argparse.ArgumentParser, target: argparse.Arg
 
 def plan_params(args: argparse.Namespace) -> dict[str, Any]:
     """PlanParams overrides from the options, exactly as the main command's ``run_plan`` builds them."""
-    params = {name: getattr(args, name) for name in PlanParams.__dataclass_fields__ if hasattr(args, name)}
-    params["w_start"], params["w_end"] = args.inertia
+    params = plan_overrides(args)
     params["return_home"] = args.end in ("home", "rtl")
     return params
 

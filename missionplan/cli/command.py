@@ -18,12 +18,12 @@ from pathlib import Path
 from typing import Any
 
 from missionplan import jsonio
-from missionplan.cli.args import city_parser, compare_parser, plan_parser, scenario_parser
+from missionplan.cli.args import city_parser, compare_parser, plan_overrides, plan_parser, scenario_parser
 from missionplan.cli.terminal import TerminalProgress
 from missionplan.errors import BadInput, ExitCode, MissionPlanError
 from missionplan.jsonio import dumps
 from missionplan.planners import ALGORITHMS
-from missionplan.planning.pipeline import PlanParams, PlanResult, load, plan
+from missionplan.planning.pipeline import PlanResult, load, plan
 from missionplan.study.citygen import CitySpec, add_end_points, generate_city
 from missionplan.vehicle.connection import VehicleConnection, signing_key
 from missionplan.vehicle.protocol import TransferSettings
@@ -67,8 +67,7 @@ def run_plan(args: argparse.Namespace) -> int:
     def error(message: str) -> None:
         print(f"missionplan: error: {message}", file=sys.stderr)
 
-    params = {name: getattr(args, name) for name in PlanParams.__dataclass_fields__ if hasattr(args, name)}
-    params["w_start"], params["w_end"] = args.inertia
+    params = plan_overrides(args)
     options = _mission_options(args)
     params["return_home"] = options.return_home
     if options.acceptance_radius is not None:  # no leg shorter than the radius the waypoints are flown with

@@ -1,10 +1,10 @@
 """``missionplan set``: the planner's and the mission's options, with the CLI's names and defaults.
 
-The planner's come from ``PlanParams`` (plus ``algo``), the mission's from ``MissionOptions``
-(the file outputs excepted: ``missionplan save`` writes files), and two of the module's own:
-how long ``plan`` waits for the vehicle's home and ``upload`` for the vehicle. Values are typed
-by the field they set (``none`` clears an optional one); a bad value is refused with the reason
-and changes nothing.
+The planner's come from ``PlanParams`` and the planners' own options (plus ``algo``), the
+mission's from ``MissionOptions`` (the file outputs excepted: ``missionplan save`` writes files),
+and two of the module's own: how long ``plan`` waits for the vehicle's home and ``upload`` for
+the vehicle. Values are typed by the field they set (``none`` clears an optional one); a bad
+value is refused with the reason and changes nothing.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ from missionplan.errors import BadInput
 from missionplan.mission.autopilots import OPTIONS as AUTOPILOTS
 from missionplan.mission.items import ALT_FRAMES, END_ACTIONS
 from missionplan.planners import ALGORITHMS
+from missionplan.planners import OPTIONS as PLANNER_OPTIONS
 from missionplan.planning.pipeline import PlanParams
 from missionplan.workflow.sequence import FENCES, MissionOptions
 
@@ -24,7 +25,7 @@ FILE_OPTIONS = ("plan_out", "waypoints_out", "volumes_out")  # `missionplan save
 DERIVED = ("return_home",)  # follows from `end`
 CHOICES: dict[str, tuple[str, ...]] = {
     "algo": tuple(ALGORITHMS),
-    "heuristic": ("octile", "euclidean"),
+    **{name: o.spec.choices for name, o in PLANNER_OPTIONS.items() if o.spec.choices is not None},
     "end": END_ACTIONS,
     "fence": ("none", *FENCES),
     "autopilot": tuple(AUTOPILOTS),
@@ -83,6 +84,10 @@ def _table() -> dict[str, Setting]:
     for group, cls in (("planner", PlanParams), ("mission", MissionOptions)):
         for f in fields(cls):
             if f.name in FILE_OPTIONS or f.name in DERIVED:
+                continue
+            if f.name == "planner_options":  # each planner's own, as it declares them
+                for o in PLANNER_OPTIONS.values():
+                    table[o.name] = Setting(o.name, o.kind, o.optional, o.default, group)
                 continue
             kind, optional = _kind(f.type)
             table[f.name] = Setting(f.name, kind, optional, _default(f), group)

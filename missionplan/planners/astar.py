@@ -23,20 +23,33 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
 from geo.voxels import VoxelMap
 from missionplan.planners import _astar  # type: ignore[attr-defined]
 from missionplan.planners.base import FloatArray, NoPathFound, PlannerOutput, Progress
+from missionplan.planners.options import option
 
 HEURISTICS = {"euclidean": 0, "octile": 1}
 
 
 @dataclass
 class AStar:
-    heuristic: str = "octile"
-    max_expanded: int = 4_000_000  # then weighted A* (0: optimal whatever it costs)
+    title: ClassVar[str] = "A*"  # how help and reports name it
+    heuristic: str = option(
+        "octile",
+        "A* heuristic: octile (default, fewer expansions) or euclidean (the paper's); both optimal",
+        choices=("octile", "euclidean"),
+    )
+    max_expanded: int = option(
+        4_000_000,
+        "A* expansions before it turns to weighted A* (at most 1.05x, then 1.2x the grid optimum; 0: optimal)",
+        metavar="N",
+        valid=lambda n: n >= 0,
+        rule="0 (no limit) or more",
+    )
     fallback_weights: tuple[float, ...] = (1.05, 1.2)  # each but the last also stops at max_expanded
     progress_every: int = 1 << 18
     name: str = "astar"

@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
 from geo.voxels import VoxelMap
 from missionplan.planners.base import FloatArray, NoPathFound, PlannerOutput, Progress
+from missionplan.planners.options import option
 
 COLLISION_WEIGHT = 200.0  # fitness per metre inside an obstacle: any collision outweighs a long detour
 TURN_WEIGHT = 5.0  # per degree under the turn limit
@@ -25,14 +27,17 @@ ALTITUDE_WEIGHT = 50.0  # per metre outside [min_alt, max_alt]
 
 @dataclass
 class PSO:
-    particles: int = 150
-    iterations: int = 200
-    c1: float = 1.9
-    c2: float = 1.9
-    w_start: float = 0.9
-    w_end: float = 0.4
-    v_max: float = 0.1  # fraction of the map's span per iteration
-    waypoints: int = 5
+    title: ClassVar[str] = "PSO"  # how help and reports name it
+    particles: int = option(150, "swarm size (the paper's 150)", valid=lambda n: n >= 1, rule="positive")
+    iterations: int = option(200, "iterations (the paper's 200)", valid=lambda n: n >= 0, rule="0 or more")
+    c1: float = option(1.9, "cognitive coefficient, pull to a particle's own best (the paper's 1.9)")
+    c2: float = option(1.9, "social coefficient, pull to the swarm's best (the paper's 1.9)")
+    w_start: float = option(
+        0.9, "inertia weight, falling linearly from W0 to W1 (default 0.9,0.4)", flag="inertia", metavar="W0,W1"
+    )
+    w_end: float = option(0.4, "the inertia weight at the last iteration (W1 of --inertia)", flag="inertia")
+    v_max: float = option(0.1, "velocity limit, fraction of the map span")  # per iteration
+    waypoints: int = option(5, "intermediate waypoints per particle", valid=lambda n: n >= 1, rule="positive")
     min_turn_angle: float = 30.0
     seed: int | None = None
     name: str = "pso"

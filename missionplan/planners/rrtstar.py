@@ -13,21 +13,28 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 import numpy.typing as npt
 
 from geo.voxels import VoxelMap
 from missionplan.planners.base import FloatArray, NoPathFound, PlannerOutput, Progress
+from missionplan.planners.options import option
 
 
 @dataclass
 class RRTStar:
-    goal_bias: float = 0.5
-    step: float | None = None  # metres; None: _default_step()
-    max_iter: int = 200_000
-    time_budget: float = 1.0  # seconds
-    informed: bool = True
+    title: ClassVar[str] = "RRT*"  # how help and reports name it
+    goal_bias: float = option(
+        0.5, "the paper's random choosing rate (0.5)", valid=lambda p: 0 <= p <= 1, rule="between 0 and 1"
+    )
+    step: float | None = option(  # None: _default_step()
+        None, "steering step (default: a tenth of the map diagonal, at least 8 voxels and 8 m)", metavar="M"
+    )
+    max_iter: int = option(200_000, "iterations at most", metavar="N", valid=lambda n: n >= 1, rule="positive")
+    time_budget: float = option(1.0, "seconds at most (default 1 s)", metavar="S")
+    informed: bool = option(True, "keep sampling the whole map after the first solution (plain RRT*)")
     seed: int | None = None
     name: str = "rrtstar"
 

@@ -6,11 +6,13 @@ importing the pipeline that calls them.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, replace
+from typing import Any
 
 from geo.voxels import DEFAULT_COLUMN_BUDGET
 from missionplan.errors import BadInput
-from missionplan.planners import PSO, AStar, RRTStar
+from missionplan.planners import OPTIONS
 from missionplan.planning.constraints import Limits
 
 
@@ -37,22 +39,9 @@ class PlanParams:
     column_budget: int = DEFAULT_COLUMN_BUDGET  # the map's (nx * ny): 4 bytes a column
     dem: str | None = None  # a ground elevation raster (GeoTIFF, VRT...); None: the ground is flat at home's
     geoid_offset: float = 0.0  # metres added to the DEM's heights (an ellipsoidal DEM: minus the geoid height)
-    # The planners' own options: their defaults (the paper's values) live with the planners.
-    heuristic: str = AStar.heuristic
-    max_expanded: int = AStar.max_expanded  # A* expansions before it turns to weighted A* (0: never)
-    goal_bias: float = RRTStar.goal_bias  # the paper's "random choosing rate"
-    step: float | None = RRTStar.step  # steering step, metres; None: RRT*'s default for the map
-    max_iter: int = RRTStar.max_iter
-    time_budget: float = RRTStar.time_budget  # seconds
-    informed: bool = RRTStar.informed
-    particles: int = PSO.particles
-    iterations: int = PSO.iterations
-    c1: float = PSO.c1
-    c2: float = PSO.c2
-    w_start: float = PSO.w_start
-    w_end: float = PSO.w_end
-    v_max: float = PSO.v_max  # fraction of the map's span
-    waypoints: int = PSO.waypoints  # intermediate waypoints per particle
+    # the planners' own options that were set, by name; each planner declares its options and their
+    # defaults itself (planners.OPTIONS), so a new planner's reach plan() without a line here
+    planner_options: Mapping[str, Any] = field(default_factory=dict)
 
     def check(self) -> None:
         positive = {"safety distance": self.safety_distance >= 0, "max range": self.max_range > 0}
@@ -67,16 +56,27 @@ class PlanParams:
                 raise BadInput(f"{what} must be positive")
         if not 0 <= self.min_turn_angle < 180:
             raise BadInput("min turn angle must be between 0 and 180 degrees")
-        if not 0 <= self.goal_bias <= 1:
-            raise BadInput("goal bias must be between 0 and 1")
-        if self.max_expanded < 0:
-            raise BadInput("max expanded must be 0 (no limit) or more")
-        if self.particles < 1 or self.iterations < 0 or self.waypoints < 1 or self.max_iter < 1:
-            raise BadInput("particles, iterations, waypoints and max iterations must be positive")
+        for name, value in self.planner_options.items():
+            if name not in OPTIONS:
+                raise TypeError(f"unknown plan parameter: {name}")
+            problem = OPTIONS[name].check(value)
+            if problem is not None:
+                raise BadInput(problem)
         if not 0 <= self.min_alt < self.max_alt:
             raise BadInput(
                 f"min altitude {self.min_alt:g} m must be at least 0 and below max altitude {self.max_alt:g} m"
             )
+
+    def value(self, name: str) -> Any:
+        """A parameter's value, a planner option's included (its default when it was not set)."""
+        if name in OPTIONS:
+            return self.planner_options.get(name, OPTIONS[name].default)
+        return getattr(self, name)
+
+    def as_dict(self) -> dict[str, Any]:
+        """Every parameter as used, the planners' options with theirs: the --json document's params."""
+        general = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "planner_options"}
+        return {**general, **{name: self.value(name) for name in OPTIONS}}
 
     @property
     def clearance_needed(self) -> float:
@@ -86,3 +86,21 @@ class PlanParams:
     @property
     def limits(self) -> Limits:
         return Limits(self.min_turn_angle, self.max_range, self.min_alt, self.max_alt, self.clearance_needed)
+
+
+# every keyword plan(**overrides) takes: the plan's own parameters and every planner's options
+GENERAL = tuple(f.name for f in fields(PlanParams) if f.name != "planner_options")
+PARAMETERS = (*GENERAL, *OPTIONS)
+
+
+def with_overrides(params: PlanParams | None, overrides: Mapping[str, Any]) -> PlanParams:
+    """``params`` (else the defaults) with ``overrides`` set, None meaning "leave it", checked."""
+    params = params or PlanParams()
+    unknown = set(overrides) - set(PARAMETERS)
+    if unknown:
+        raise TypeError(f"unknown plan parameter(s): {', '.join(sorted(unknown))}")
+    given = {k: v for k, v in overrides.items() if v is not None}
+    planner = {**params.planner_options, **{k: v for k, v in given.items() if k in OPTIONS}}
+    params = replace(params, **{k: v for k, v in given.items() if k not in OPTIONS}, planner_options=planner)
+    params.check()
+    return params

@@ -37,6 +37,7 @@ from missionplan.planning.endpoints import (
 )
 from missionplan.planning.metrics import Metrics, compute_metrics
 from missionplan.planning.params import PlanParams as PlanParams  # the API has it here too
+from missionplan.planning.params import with_overrides
 from missionplan.planning.short_legs import LegCheck, ShortLeg, map_and_clearance, merge_short_legs
 from missionplan.planning.terrain import (
     GroundClearance,
@@ -108,7 +109,7 @@ class PlanResult:
         ground_nearer = self.ground_clearance.distance < self.clearance.distance
         return {
             "algorithm": self.algorithm,
-            "params": asdict(self.params),
+            "params": self.params.as_dict(),
             "frame": {
                 "origin": {"lat": self.frame.lat0, "lon": self.frame.lon0},
                 "horizontal": self.frame.proj_string,
@@ -195,11 +196,12 @@ def plan(
     ``start`` and ``goal`` are (lat, lon) or (lat, lon, alt above home), and ``start`` may be a
     vehicle's ``Home`` (its lat/lon, at ``default_alt``); when omitted they
     come from Point features with ``"role": "start"`` / ``"goal"``. Keyword overrides
-    set ``PlanParams`` fields, e.g. ``plan(city, s, g, resolution=2, max_range=400)``.
+    set ``PlanParams`` fields or a planner's options (``planners.OPTIONS``), e.g.
+    ``plan(city, s, g, resolution=2, max_range=400)`` or ``plan(city, s, g, "pso", particles=60)``.
     Raises ``BadInput`` (exit 2), ``NoPath`` (3) or ``Infeasible`` (4, when no path can
     be tried at all); a path that breaks a constraint comes back with ``result.ok`` False.
     """
-    params = _params(params, overrides)
+    params = with_overrides(params, overrides)
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     city = geojson if isinstance(geojson, City) else load(geojson, params.meters_per_level, params.default_height)
@@ -245,11 +247,11 @@ def plan(
         check_cell_free(name, p, space)
 
     try:
-        planner = make_planner(algo, **asdict(params))
+        planner = make_planner(algo, **params.as_dict())
     except ValueError as exc:
         raise BadInput(str(exc)) from None
-    for name in dict.fromkeys(_FLAG.get(n, n) for n in foreign_options(algo, asdict(params))):
-        warnings.append(f"--{name.replace('_', '-')} does nothing for {algo} (another planner's option)")
+    for flag in foreign_options(algo, params.planner_options):
+        warnings.append(f"--{flag} does nothing for {algo} (another planner's option)")
     legs = [(s, g), (g, s)] if params.return_home else [(s, g)]
     raw_paths: list[FloatArray] = []
     paths: list[FloatArray] = []
@@ -342,17 +344,3 @@ def _ground_checks(terrain: Terrain | None, params: PlanParams) -> list[LegCheck
         return None
 
     return [check]
-
-
-_FLAG = {"w_start": "inertia", "w_end": "inertia", "informed": "no_informed"}  # options named otherwise on the CLI
-
-
-def _params(params: PlanParams | None, overrides: Mapping[str, Any]) -> PlanParams:
-    params = params or PlanParams()
-    known = set(PlanParams.__dataclass_fields__)
-    unknown = set(overrides) - known
-    if unknown:
-        raise TypeError(f"unknown plan parameter(s): {', '.join(sorted(unknown))}")
-    params = replace(params, **{k: v for k, v in overrides.items() if v is not None})
-    params.check()
-    return params
