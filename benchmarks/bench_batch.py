@@ -217,8 +217,10 @@ def main() -> None:
     stages = ("load_s", "map_s", "plan_s", "prune_s", "verify_s")
     per = {s: statistics.median(d["timings_s"].get(s, 0.0) for d in reference.values()) for s in stages}
     total = sum(per.values())
-    print("\none mission, median of each stage (serial run): "
-          + ", ".join(f"{s[:-2]} {1000 * v:.1f} ms ({v / total:.0%})" for s, v in per.items()))  # fmt: skip
+    print(
+        "\none mission, median of each stage (serial run): "
+        + ", ".join(f"{s[:-2]} {1000 * v:.1f} ms ({v / total:.0%})" for s, v in per.items())
+    )
     print("  load = projecting the city into the mission's frame (the city itself is loaded once a process);")
     print("  map = building the voxel map: all a map shared between same-start requests could save")
 

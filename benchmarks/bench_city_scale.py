@@ -109,8 +109,20 @@ def run(city: Path, start: list[float], goal: list[float], *extra: str) -> dict[
     """The real command in a fresh process: its JSON, wall time and peak RSS."""
     out = CACHE / "run.json"
     ends = ["--start", ",".join(map(str, start)), "--goal", ",".join(map(str, goal))]
-    cmd = [sys.executable, "-m", "missionplan.cli.command", "--geojson", str(city), "--max-range", "20000", "--quiet",
-           *ends, "--json", str(out), *extra]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "missionplan.cli.command",
+        "--geojson",
+        str(city),
+        "--max-range",
+        "20000",
+        "--quiet",
+        *ends,
+        "--json",
+        str(out),
+        *extra,
+    ]
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     _, status, usage = os.wait4(proc.pid, 0)
@@ -174,8 +186,10 @@ def main() -> None:
     args = ap.parse_args()
     CACHE.mkdir(parents=True, exist_ok=True)
     km = [float(k) for k in args.routes.split(",")]
-    cases = [("synthetic 8 km x 8 km, 55k buildings", synthetic_city(), 30.0),
-             ("Boston tiled 6 x 7, 38k real buildings", tiled_city(), 12.0)]  # fmt: skip
+    cases = [
+        ("synthetic 8 km x 8 km, 55k buildings", synthetic_city(), 30.0),
+        ("Boston tiled 6 x 7, 38k real buildings", tiled_city(), 12.0),
+    ]
     for title, city, alt in cases:
         print(f"\n{title} ({city.stat().st_size / 1e6:.1f} MB)")
         for label, start, goal in routes(city, km, alt):
@@ -193,8 +207,10 @@ def main() -> None:
                     if "metrics" in other and other["constraints"]["ok"]:
                         lengths[algo] = other["metrics"]["path_length_m"]
                 best = min(lengths.values())
-                print(f"  {'':<22} A* is {100 * (lengths['astar'] / best - 1):+.2f} % from the best planner "
-                      f"({min(lengths, key=lengths.__getitem__)}, {best:.1f} m)")  # fmt: skip
+                print(
+                    f"  {'':<22} A* is {100 * (lengths['astar'] / best - 1):+.2f} % from the best planner "
+                    f"({min(lengths, key=lengths.__getitem__)}, {best:.1f} m)"
+                )
             coarse = old_dense_resolution(doc)
             print(describe(f"{label} old budget {coarse:g} m", run(city, start, goal, "--resolution", str(coarse))))
             if label.startswith("2 km"):

@@ -40,8 +40,15 @@ from tests.test_rtl_index import brute_failsafe_rtl  # noqa: E402
 
 CITY = Path("/tmp/cities/big.geojson")
 # ENU metres from home (the city's start) toward its goal, about 7.4 km E and 7.3 km N
-LEGS = [(0, 0, 30), (1500, 400, 35), (2500, 2200, 35), (4200, 2900, 40), (5200, 4800, 35), (6600, 5600, 30),
-        (7423, 7287, 30)]  # fmt: skip
+LEGS = [
+    (0, 0, 30),
+    (1500, 400, 35),
+    (2500, 2200, 35),
+    (4200, 2900, 40),
+    (5200, 4800, 35),
+    (6600, 5600, 30),
+    (7423, 7287, 30),
+]
 SAFETY = 1.0
 
 
@@ -95,8 +102,9 @@ def main() -> None:
     print(f"\n{'check':45s} {'points':>6s} {'median s':>9s}  {'runs s':30s} result")
     medians = {name: indexed(name, path, alt, buildings, args.repeat) for name, (path, alt) in cases.items()}
     # A file without heights gives every roof the default: ties everywhere, for the exact bounds to settle.
-    flat = Buildings(buildings.footprints, buildings.bottoms, np.full(len(buildings), 20.0),
-                     buildings.feature_index, buildings.names)  # fmt: skip
+    flat = Buildings(
+        buildings.footprints, buildings.bottoms, np.full(len(buildings), 20.0), buildings.feature_index, buildings.names
+    )
     for name in ("10 km, RTL 30 m", "10 km at 95 m, RTL 95 m"):
         indexed(f"{name}, roofs 20 m", *cases[name], flat, args.repeat)
     brute = brute_force("2 km, RTL 30 m", *cases["2 km, RTL 30 m"], buildings, args.brute_repeat)
@@ -111,8 +119,10 @@ def indexed(name: str, path: np.ndarray, alt: float, buildings: Buildings, repea
     median, times, check = timed(lambda: check_failsafe_rtl(path, buildings, alt, SAFETY, "bench"), repeat)
     d = check.to_dict()  # type: ignore[attr-defined]
     runs = " ".join(f"{t:.3f}" for t in times)
-    print(f"indexed  {name:36s} {len(resampled(path, 5.0)):6d} {median:9.3f}  {runs:30s} safe={d['safe']}, "
-          f"clearance {d['worst_clearance_m']} m ({d['building']}), needed {d['needed_return_alt_m']} m")  # fmt: skip
+    print(
+        f"indexed  {name:36s} {len(resampled(path, 5.0)):6d} {median:9.3f}  {runs:30s} safe={d['safe']}, "
+        f"clearance {d['worst_clearance_m']} m ({d['building']}), needed {d['needed_return_alt_m']} m"
+    )
     return median
 
 
@@ -136,9 +146,11 @@ def other_checks(path: np.ndarray, buildings: Buildings, repeat: int) -> None:
     for name, run in (
         ("path_clearance of the route", lambda: path_clearance(path, buildings)),
         ("point_clearance of its points", lambda: point_clearance(points, buildings)),
-        ("buildings_in_the_way, RTL 30 m from its end",
-         lambda: buildings_in_the_way(rtl_path(path[-1], 30.0), buildings, SAFETY)),
-    ):  # fmt: skip
+        (
+            "buildings_in_the_way, RTL 30 m from its end",
+            lambda: buildings_in_the_way(rtl_path(path[-1], 30.0), buildings, SAFETY),
+        ),
+    ):
         median, _, _ = timed(run, repeat)
         print(f"  {name:44s} {median:8.3f} s (median)")
 

@@ -48,9 +48,14 @@ ROUTES: list[tuple[str, Path, tuple[float, ...], tuple[float, ...], dict[str, An
     ("Busan 2", BUSAN, (35.1394218, 129.1019371, 10.0), (35.1387978, 129.1032724, 20.0), {}),
     ("Boston 1", BOSTON, (42.361666, -71.0640138, 10.0), (42.3612796, -71.0656314, 20.0), {}),
     ("Boston 2", BOSTON, (42.3551396, -71.0599947, 10.0), (42.3563636, -71.0595893, 20.0), {}),
-    ("Boston 1 round trip", BOSTON, (42.361666, -71.0640138, 10.0), (42.3612796, -71.0656314, 20.0),
-     {"return_home": True, "max_range": 400}),
-]  # fmt: skip
+    (
+        "Boston 1 round trip",
+        BOSTON,
+        (42.361666, -71.0640138, 10.0),
+        (42.3612796, -71.0656314, 20.0),
+        {"return_home": True, "max_range": 400},
+    ),
+]
 BIG_START, BIG_GOAL = (47.3427093, 8.4910438, 20.0), (47.3757592, 8.5399209, 20.0)  # 5.2 km apart
 
 
@@ -66,16 +71,20 @@ def timed(run: Callable[[], Any], repeat: int) -> tuple[float, float, Any]:
 def vertex_figures(name: str, result: PlanResult, runs: int) -> None:
     px4_s, _, px4 = timed(lambda: corridor_fence(result, autopilot=Autopilot.PX4), runs)
     ap = corridor_fence(result, autopilot=Autopilot.ARDUPILOTMEGA)
-    print(f"{name:26s} {len(result.waypoints):4d} {result.metrics.path_length_m:8.0f} {px4.vertices_before:7d} "
-          f"{px4.vertices:5d} {px4.simplified_by_m:6.2f} {px4.grown_m:5.1f} {ap.vertices:5d} {ap.simplified_by_m:6.2f} "
-          f"{px4_s * 1e3:8.1f}")  # fmt: skip
+    print(
+        f"{name:26s} {len(result.waypoints):4d} {result.metrics.path_length_m:8.0f} {px4.vertices_before:7d} "
+        f"{px4.vertices:5d} {px4.simplified_by_m:6.2f} {px4.grown_m:5.1f} {ap.vertices:5d} {ap.simplified_by_m:6.2f} "
+        f"{px4_s * 1e3:8.1f}"
+    )
 
 
 def upload_figures(result: PlanResult, fence: Fence, runs: int) -> None:
     mission = build_mission(result.waypoints_lla)
     home = (result.frame.lat0, result.frame.lon0, 400.0)
-    print(f"\nmission of {len(mission)} items + fence of {fence.vertices} vertices, upload + read-back + compare, "
-          f"{runs} runs (fresh emulator each)")  # fmt: skip
+    print(
+        f"\nmission of {len(mission)} items + fence of {fence.vertices} vertices, upload + read-back + compare, "
+        f"{runs} runs (fresh emulator each)"
+    )
     print(f"{'dialect':10s} {'back end':10s} {'mission s':>10s} {'fence s':>8s} {'both s':>7s} {'max s':>6s} verified")
     for dialect in ("ardupilot", "px4"):
         for backend in ("pymavlink", "mavsdk"):
@@ -95,8 +104,10 @@ def upload_figures(result: PlanResult, fence: Fence, runs: int) -> None:
                 rows.append((t1 - t0, t2 - t1, t2 - t0))
                 ok += m.verified and f.verified
             med = [statistics.median(r[i] for r in rows) for i in range(3)]
-            print(f"{dialect:10s} {backend:10s} {med[0]:10.3f} {med[1]:8.3f} {med[2]:7.3f} "
-                  f"{max(r[2] for r in rows):6.3f} {ok}/{runs}")  # fmt: skip
+            print(
+                f"{dialect:10s} {backend:10s} {med[0]:10.3f} {med[1]:8.3f} {med[2]:7.3f} "
+                f"{max(r[2] for r in rows):6.3f} {ok}/{runs}"
+            )
 
 
 def main() -> None:
@@ -104,8 +115,10 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--city", default="/tmp/cities/big.geojson", help="the city-scale GeoJSON for the 5 km route")
     args = ap.parse_args()
-    print(f"{'route':26s} {'wps':>4s} {'length m':>8s} {'before':>7s} {'PX4':>5s} {'tol m':>6s} {'grown':>5s} "
-          f"{'AP':>5s} {'tol m':>6s} {'build ms':>8s}")  # fmt: skip
+    print(
+        f"{'route':26s} {'wps':>4s} {'length m':>8s} {'before':>7s} {'PX4':>5s} {'tol m':>6s} {'grown':>5s} "
+        f"{'AP':>5s} {'tol m':>6s} {'build ms':>8s}"
+    )
     for name, path, start, goal, kw in ROUTES:
         if path.exists():
             vertex_figures(name, missionplan.plan(path, start, goal, **kw), args.runs)

@@ -71,8 +71,10 @@ def main() -> None:
     back = missionplan.plan(BLOCK, return_home=True)
     blind = fly(BLOCK, out, "ardupilot", end="rtl-direct")
     planned = fly(BLOCK, back, "ardupilot")
-    print(f"\nblind RTL (ArduPilot, RTL_ALT 15 m) past a 30 m block: flown clearance {blind:.2f} m; "
-          f"planned way home: {planned:.2f} m")  # fmt: skip
+    print(
+        f"\nblind RTL (ArduPilot, RTL_ALT 15 m) past a 30 m block: flown clearance {blind:.2f} m; "
+        f"planned way home: {planned:.2f} m"
+    )
 
 
 if __name__ == "__main__":

@@ -52,8 +52,9 @@ def ours_rrt(space: VoxelMap, s: np.ndarray, g: np.ndarray, budget: float, seed:
     return path_length(pruned), float(out.stats["first_solution_s"]), space.path_free(pruned)
 
 
-def ompl_rrt(space: VoxelMap, s: np.ndarray, g: np.ndarray, budget: float, seed: int, step: float,
-             fine: bool = False) -> tuple[float, float, bool]:  # fmt: skip
+def ompl_rrt(
+    space: VoxelMap, s: np.ndarray, g: np.ndarray, budget: float, seed: int, step: float, fine: bool = False
+) -> tuple[float, float, bool]:
     from ompl import base as ob
     from ompl import geometric as og
     from ompl import util as ou
@@ -96,8 +97,9 @@ def ompl_rrt(space: VoxelMap, s: np.ndarray, g: np.ndarray, budget: float, seed:
     # first solution time: a separate short solve loop on a clone would change the run; instead
     # solve in slices until an exact solution exists, then spend the rest of the budget
     while time.perf_counter() - t0 < budget:
-        planner.solve(min(0.01, budget - (time.perf_counter() - t0)) if math.isnan(first) else
-                      budget - (time.perf_counter() - t0))  # fmt: skip
+        planner.solve(
+            min(0.01, budget - (time.perf_counter() - t0)) if math.isnan(first) else budget - (time.perf_counter() - t0)
+        )
         if math.isnan(first) and pdef.hasExactSolution():
             first = time.perf_counter() - t0
     if not pdef.hasExactSolution():
@@ -134,9 +136,11 @@ def pyswarms_pso(space: VoxelMap, s: np.ndarray, g: np.ndarray, seed: int) -> tu
         return out
 
     optimizer = ps.single.GlobalBestPSO(
-        n_particles=150, dimensions=3 * k, options={"c1": 1.9, "c2": 1.9, "w": 0.7},
+        n_particles=150,
+        dimensions=3 * k,
+        options={"c1": 1.9, "c2": 1.9, "w": 0.7},
         bounds=(np.tile(lo, k), np.tile(hi, k)),
-    )  # fmt: skip
+    )
     t0 = time.perf_counter()
     _, best = optimizer.optimize(cost, iters=200, verbose=False)
     elapsed = time.perf_counter() - t0
@@ -168,8 +172,10 @@ def main() -> None:
     straight = float(np.linalg.norm(g - s))
     astar = AStar().solve(space, s, g, None)
     pruned = path_length(shared_pruning(astar.path, space))
-    print(f"== 1 km x 1 km, 60 %, 2 m voxels; straight line {straight:.0f} m; "
-          f"A* grid path {astar.stats['grid_path_cost_m']:.0f} m, pruned {pruned:.0f} m")  # fmt: skip
+    print(
+        f"== 1 km x 1 km, 60 %, 2 m voxels; straight line {straight:.0f} m; "
+        f"A* grid path {astar.stats['grid_path_cost_m']:.0f} m, pruned {pruned:.0f} m"
+    )
     header = ("RRT*", "budget s", "median m", "min m", "max m", "first path s", "free")
     print("{:28s} {:>8s} {:>9s} {:>7s} {:>7s} {:>12s} {:>5s}".format(*header))
     rivals = (
@@ -185,8 +191,10 @@ def main() -> None:
             free = sum(r[2] for r in results)
             median = statistics.median(lengths) if lengths else math.nan
             first = statistics.median(firsts) if firsts else math.nan
-            print(f"{name:28s} {budget:8g} {median:9.1f} {min(lengths, default=math.nan):7.1f} "
-                  f"{max(lengths, default=math.nan):7.1f} {first:12.3f} {free:>3d}/{len(results)}")  # fmt: skip
+            print(
+                f"{name:28s} {budget:8g} {median:9.1f} {min(lengths, default=math.nan):7.1f} "
+                f"{max(lengths, default=math.nan):7.1f} {first:12.3f} {free:>3d}/{len(results)}"
+            )
 
     print(f"\n{'PSO, 150 x 200':28s} {'median s':>8s} {'collision-free':>15s} {'length m':>9s}")
 

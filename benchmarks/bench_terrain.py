@@ -90,11 +90,13 @@ def line(label: str, docs: list[dict]) -> tuple[str, float]:
     stages = {k: statistics.median(d["timings_s"].get(k, 0.0) for d in docs) for k in STAGES}
     rest = wall - sum(stages.values())
     d = docs[0]
-    text = (f"  {label:<22} wall {wall:6.2f} s  rss {statistics.median(x['_rss_mb'] for x in docs):6.0f} MB | "
-            + " ".join(f"{k.removesuffix('_s')} {v:.2f}" for k, v in stages.items())
-            + f" failsafe+rest {rest:.2f} | {d['map']['resolution_m']:g} m, {d['map']['shape'][2]} layers | "
-            f"length {d['metrics']['path_length_m']:.1f} m, clearance {d['clearance']['min_m']:.2f} m "
-            f"({d['clearance']['nearest']})")  # fmt: skip
+    text = (
+        f"  {label:<22} wall {wall:6.2f} s  rss {statistics.median(x['_rss_mb'] for x in docs):6.0f} MB | "
+        + " ".join(f"{k.removesuffix('_s')} {v:.2f}" for k, v in stages.items())
+        + f" failsafe+rest {rest:.2f} | {d['map']['resolution_m']:g} m, {d['map']['shape'][2]} layers | "
+        f"length {d['metrics']['path_length_m']:.1f} m, clearance {d['clearance']['min_m']:.2f} m "
+        f"({d['clearance']['nearest']})"
+    )
     return text, wall
 
 

@@ -161,8 +161,10 @@ def main() -> int:
         out = Path(args.out or tmp)
         out.mkdir(parents=True, exist_ok=True)
         rows = [run_case(c.strip(), out, args.repeat) for c in args.cases.split(",") if c.strip()]
-    print("| case | buildings | route | drawn | html | png | svg | pdf | page open | map script | browser run "
-          "(blank page) | errors |")  # fmt: skip
+    print(
+        "| case | buildings | route | drawn | html | png | svg | pdf | page open | map script | browser run "
+        "(blank page) | errors |"
+    )
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         if "skipped" in r:

@@ -38,8 +38,10 @@ def main() -> int:
     with VehicleEmulator(f"udpout:127.0.0.1:{port}", args.dialect, home):
         try:
             with missionplan.connect(f"udpin:127.0.0.1:{port}", backend=args.backend) as vehicle:
-                print(f"{vehicle.autopilot} system {vehicle.system_id}; home {vehicle.home.lat:.7f} "
-                      f"{vehicle.home.lon:.7f} ({vehicle.home.source})")  # fmt: skip
+                print(
+                    f"{vehicle.autopilot} system {vehicle.system_id}; home {vehicle.home.lat:.7f} "
+                    f"{vehicle.home.lon:.7f} ({vehicle.home.source})"
+                )
                 name = "RTL_ALT" if vehicle.autopilot == "ardupilot" else "RTL_RETURN_ALT"
                 print(f"{name} = {vehicle.param(name)}")
                 result = missionplan.plan(CITY, start=vehicle.home, goal=GOAL)

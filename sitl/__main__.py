@@ -49,13 +49,26 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--duration", type=float, help="exit after this many seconds")
     args = p.parse_args(argv)
     faults = Faults(
-        loss_in=args.loss, loss_out=args.loss, duplicate=args.duplicate, reorder=args.reorder, delay=args.delay,
-        reject_seq=args.reject_seq, reject_result=args.reject_result, silent_after_item=args.silent_after_item,
+        loss_in=args.loss,
+        loss_out=args.loss,
+        duplicate=args.duplicate,
+        reorder=args.reorder,
+        delay=args.delay,
+        reject_seq=args.reject_seq,
+        reject_result=args.reject_result,
+        silent_after_item=args.silent_after_item,
         seed=args.seed,
-    )  # fmt: skip
-    emulator = VehicleEmulator(args.url, args.dialect, args.home, system_id=args.system_id, faults=faults,
-                               speedup=args.speedup, vehicle=args.vehicle,
-                               storage_busy_s=args.storage_busy)  # fmt: skip
+    )
+    emulator = VehicleEmulator(
+        args.url,
+        args.dialect,
+        args.home,
+        system_id=args.system_id,
+        faults=faults,
+        speedup=args.speedup,
+        vehicle=args.vehicle,
+        storage_busy_s=args.storage_busy,
+    )
     signal.signal(signal.SIGTERM, lambda *_: emulator.stop())
     print(f"emulating a {args.dialect} vehicle on {args.url}, home {args.home}", file=sys.stderr)
     emulator.start()

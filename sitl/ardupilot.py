@@ -74,8 +74,14 @@ FLT_EPSILON = 1.1920929e-07
 LOCATION_ALT_MAX_M = 83000.0
 # AC_Fence.cpp var_info defaults (Copter) for the parameter table: disabled; max altitude, circle
 # around home and polygons configured; RTL or land on a breach
-FENCE_PARAMETERS = {"FENCE_ENABLE": 0.0, "FENCE_TYPE": 7.0, "FENCE_ACTION": 1.0, "FENCE_ALT_MAX": 100.0,
-                    "FENCE_RADIUS": 300.0, "FENCE_MARGIN": 2.0}  # fmt: skip
+FENCE_PARAMETERS = {
+    "FENCE_ENABLE": 0.0,
+    "FENCE_TYPE": 7.0,
+    "FENCE_ACTION": 1.0,
+    "FENCE_ALT_MAX": 100.0,
+    "FENCE_RADIUS": 300.0,
+    "FENCE_MARGIN": 2.0,
+}
 UPLOAD_TIMEOUT_S = 8.0  # MissionItemProtocol::upload_timeout_ms
 REREQUEST_S = 1.0  # wp_recv_timeout_ms without stream slowdown
 
@@ -86,23 +92,73 @@ def _ids(*names: str) -> frozenset[int]:
 
 # the cases of mavlink_int_to_mission_cmd's switch; anything else is UNSUPPORTED
 KNOWN_COMMANDS = _ids(
-    "NAV_WAYPOINT", "NAV_LOITER_UNLIM", "NAV_LOITER_TURNS", "NAV_LOITER_TIME", "NAV_RETURN_TO_LAUNCH",
-    "NAV_LAND", "NAV_TAKEOFF", "NAV_CONTINUE_AND_CHANGE_ALT", "NAV_LOITER_TO_ALT", "NAV_SPLINE_WAYPOINT",
-    "NAV_GUIDED_ENABLE", "NAV_DELAY", "CONDITION_DELAY", "CONDITION_DISTANCE", "CONDITION_YAW", "DO_SET_MODE",
-    "DO_JUMP", "DO_CHANGE_SPEED", "DO_SET_HOME", "DO_SET_RELAY", "DO_REPEAT_RELAY", "DO_SET_SERVO",
-    "DO_REPEAT_SERVO", "DO_LAND_START", "DO_GO_AROUND", "DO_SET_ROI", "DO_DIGICAM_CONFIGURE",
-    "DO_DIGICAM_CONTROL", "DO_MOUNT_CONTROL", "DO_SET_CAM_TRIGG_DIST", "DO_FENCE_ENABLE", "DO_PARACHUTE",
-    "DO_INVERTED_FLIGHT", "DO_GRIPPER", "DO_GUIDED_LIMITS", "DO_AUTOTUNE_ENABLE", "NAV_ALTITUDE_WAIT",
-    "NAV_VTOL_TAKEOFF", "NAV_VTOL_LAND", "DO_VTOL_TRANSITION", "DO_SET_REVERSE", "DO_ENGINE_CONTROL",
-    "NAV_PAYLOAD_PLACE", "NAV_SET_YAW_SPEED", "DO_WINCH", "DO_SET_RESUME_REPEAT_DIST",
-)  # fmt: skip
+    "NAV_WAYPOINT",
+    "NAV_LOITER_UNLIM",
+    "NAV_LOITER_TURNS",
+    "NAV_LOITER_TIME",
+    "NAV_RETURN_TO_LAUNCH",
+    "NAV_LAND",
+    "NAV_TAKEOFF",
+    "NAV_CONTINUE_AND_CHANGE_ALT",
+    "NAV_LOITER_TO_ALT",
+    "NAV_SPLINE_WAYPOINT",
+    "NAV_GUIDED_ENABLE",
+    "NAV_DELAY",
+    "CONDITION_DELAY",
+    "CONDITION_DISTANCE",
+    "CONDITION_YAW",
+    "DO_SET_MODE",
+    "DO_JUMP",
+    "DO_CHANGE_SPEED",
+    "DO_SET_HOME",
+    "DO_SET_RELAY",
+    "DO_REPEAT_RELAY",
+    "DO_SET_SERVO",
+    "DO_REPEAT_SERVO",
+    "DO_LAND_START",
+    "DO_GO_AROUND",
+    "DO_SET_ROI",
+    "DO_DIGICAM_CONFIGURE",
+    "DO_DIGICAM_CONTROL",
+    "DO_MOUNT_CONTROL",
+    "DO_SET_CAM_TRIGG_DIST",
+    "DO_FENCE_ENABLE",
+    "DO_PARACHUTE",
+    "DO_INVERTED_FLIGHT",
+    "DO_GRIPPER",
+    "DO_GUIDED_LIMITS",
+    "DO_AUTOTUNE_ENABLE",
+    "NAV_ALTITUDE_WAIT",
+    "NAV_VTOL_TAKEOFF",
+    "NAV_VTOL_LAND",
+    "DO_VTOL_TRANSITION",
+    "DO_SET_REVERSE",
+    "DO_ENGINE_CONTROL",
+    "NAV_PAYLOAD_PLACE",
+    "NAV_SET_YAW_SPEED",
+    "DO_WINCH",
+    "DO_SET_RESUME_REPEAT_DIST",
+)
 # AP_Mission::stored_in_location: these keep lat/lon/alt and a frame
 LOCATION_COMMANDS = _ids(
-    "NAV_WAYPOINT", "NAV_LOITER_UNLIM", "NAV_LOITER_TURNS", "NAV_LOITER_TIME", "NAV_LAND", "NAV_TAKEOFF",
-    "NAV_CONTINUE_AND_CHANGE_ALT", "NAV_LOITER_TO_ALT", "NAV_SPLINE_WAYPOINT", "NAV_GUIDED_ENABLE",
-    "DO_SET_HOME", "DO_LAND_START", "DO_GO_AROUND", "DO_SET_ROI", "NAV_VTOL_TAKEOFF", "NAV_VTOL_LAND",
+    "NAV_WAYPOINT",
+    "NAV_LOITER_UNLIM",
+    "NAV_LOITER_TURNS",
+    "NAV_LOITER_TIME",
+    "NAV_LAND",
+    "NAV_TAKEOFF",
+    "NAV_CONTINUE_AND_CHANGE_ALT",
+    "NAV_LOITER_TO_ALT",
+    "NAV_SPLINE_WAYPOINT",
+    "NAV_GUIDED_ENABLE",
+    "DO_SET_HOME",
+    "DO_LAND_START",
+    "DO_GO_AROUND",
+    "DO_SET_ROI",
+    "NAV_VTOL_TAKEOFF",
+    "NAV_VTOL_LAND",
     "NAV_PAYLOAD_PLACE",
-)  # fmt: skip
+)
 RAW_XY_COMMANDS = _ids("DO_DIGICAM_CONTROL", "DO_DIGICAM_CONFIGURE")  # x/y are not degrees
 ABSOLUTE_FRAMES = {mav.MAV_FRAME_MISSION, mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_INT}
 RELATIVE_FRAMES = {mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
@@ -184,8 +240,20 @@ def home_item(home: tuple[float, float, float]) -> Item:
     """What reading index 0 returns: home from the AHRS, absolute altitude in whole cm."""
     lat, lon, alt = home
     z = centimetres_to_z(round(alt * 100))
-    return Item(0, int(mav.MAV_FRAME_GLOBAL), int(mav.MAV_CMD_NAV_WAYPOINT), 0, 1, 0.0, 0.0, 0.0, 0.0,
-                round(lat * 1e7), round(lon * 1e7), z)  # fmt: skip
+    return Item(
+        0,
+        int(mav.MAV_FRAME_GLOBAL),
+        int(mav.MAV_CMD_NAV_WAYPOINT),
+        0,
+        1,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        round(lat * 1e7),
+        round(lon * 1e7),
+        z,
+    )
 
 
 def _degrees_problem(command: int, x: float, y: float) -> int | None:
@@ -216,8 +284,9 @@ class _Upload:
 class ArduPilotMissions(Missions):
     dialect = "ardupilot"
 
-    def __init__(self, radio: Any, system: tuple[int, int], home: tuple[float, float, float],
-                 vehicle: str = "copter") -> None:  # fmt: skip
+    def __init__(
+        self, radio: Any, system: tuple[int, int], home: tuple[float, float, float], vehicle: str = "copter"
+    ) -> None:
         super().__init__(radio, system, home)
         self.vehicle = vehicle
         self.uploads: dict[int, _Upload] = {}  # one MissionItemProtocol per plan type

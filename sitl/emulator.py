@@ -88,10 +88,16 @@ class VehicleEmulator:
         # takeoff, landing and RTL; waypoint corners follow each autopilot's own rule (sitl/corners.py)
         accel = max_accel if max_accel is not None else (8.0 if dialect == "ardupilot" else 10.0)
         self.flight_model = FlightModel(
-            self.radio, self.parameters, home, lambda: self.missions.mission,
-            first_item=1 if dialect == "ardupilot" else 0, cruise_speed=cruise_speed, climb_rate=climb_rate,
-            max_accel=accel, ground=ground,
-        )  # fmt: skip
+            self.radio,
+            self.parameters,
+            home,
+            lambda: self.missions.mission,
+            first_item=1 if dialect == "ardupilot" else 0,
+            cruise_speed=cruise_speed,
+            climb_rate=climb_rate,
+            max_accel=accel,
+            ground=ground,
+        )
         self.missions.mission_running = lambda: self.flight_model.state.active
         self.handlers = handler_table(self.missions, self.parameters, self._on_command)
         self._inbox: deque[Any] = deque()
@@ -271,17 +277,29 @@ class VehicleEmulator:
             return
         lat, lon, alt = self.home
         q = [1.0, 0.0, 0.0, 0.0]
-        self.radio.send(self.radio.mav.home_position_encode(round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
-                                                            0, 0, 0, q, 0, 0, 0))  # fmt: skip
+        self.radio.send(
+            self.radio.mav.home_position_encode(
+                round(lat * 1e7), round(lon * 1e7), round(alt * 1000), 0, 0, 0, q, 0, 0, 0
+            )
+        )
 
     def _send_position(self) -> None:
         f = self.flight
         lat, lon, rel = self.flight_model.frame.to_lla(f.e, f.n, f.u)
         amsl = self.home[2] + rel
-        self.radio.send(self.radio.mav.global_position_int_encode(
-            int(self.sim_time * 1000) & 0xFFFFFFFF, round(lat * 1e7), round(lon * 1e7), int(amsl * 1000),
-            int(rel * 1000), 0, 0, 0, 65535,
-        ))  # fmt: skip
+        self.radio.send(
+            self.radio.mav.global_position_int_encode(
+                int(self.sim_time * 1000) & 0xFFFFFFFF,
+                round(lat * 1e7),
+                round(lon * 1e7),
+                int(amsl * 1000),
+                int(rel * 1000),
+                0,
+                0,
+                0,
+                65535,
+            )
+        )
 
 
 __all__ = ["DIALECTS", "VEHICLES", "Faults", "VehicleEmulator"]

@@ -66,10 +66,19 @@ class Leg:
 class FlightModel:
     step_s = 0.02  # simulated seconds per integration step
 
-    def __init__(self, radio: Radio, params: Parameters, home: tuple[float, float, float],
-                 mission: Callable[[], list[Item]], *, first_item: int, cruise_speed: float,
-                 climb_rate: float, max_accel: float,
-                 ground: Callable[[float, float], float] | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        radio: Radio,
+        params: Parameters,
+        home: tuple[float, float, float],
+        mission: Callable[[], list[Item]],
+        *,
+        first_item: int,
+        cruise_speed: float,
+        climb_rate: float,
+        max_accel: float,
+        ground: Callable[[float, float], float] | None = None,
+    ) -> None:
         self.radio = radio
         self.params = params
         self.home = home
@@ -174,14 +183,26 @@ class FlightModel:
             self._track.fly_to((f.e, f.n, f.u), at, following, f.speed, self.params.waypoint_accel)
         hold_inside = self.params.dialect == "px4" and item.param1 > 0
         reached = radius if hold_inside or not stop else 0.05
-        return Leg(at, reached, stop=stop, hold=item.param1, waypoint=True, origin=origin, following=following,
-                   accept=radius, hold_inside=hold_inside)  # fmt: skip
+        return Leg(
+            at,
+            reached,
+            stop=stop,
+            hold=item.param1,
+            waypoint=True,
+            origin=origin,
+            following=following,
+            accept=radius,
+            hold_inside=hold_inside,
+        )
 
     def _rtl_legs(self) -> list[Leg]:
         f = self.state
         h = max(f.u, self.params.rtl_altitude)
-        return [Leg((f.e, f.n, h), 0.05, stop=True, vertical=True), Leg((0.0, 0.0, h), 0.05, stop=True),
-                Leg((0.0, 0.0, 0.0), 0.02, stop=True, vertical=True)]  # fmt: skip
+        return [
+            Leg((f.e, f.n, h), 0.05, stop=True, vertical=True),
+            Leg((0.0, 0.0, h), 0.05, stop=True),
+            Leg((0.0, 0.0, 0.0), 0.02, stop=True, vertical=True),
+        ]
 
     def _next_is_waypoint(self, index: int) -> bool:
         for item in self.mission()[index + 1 :]:
@@ -291,8 +312,12 @@ class FlightModel:
         item = mission[f.index]
         if item.command == mav.MAV_CMD_DO_CHANGE_SPEED:
             f.speed = item.param2 if item.param2 > 0 else f.speed
-        elif item.command in (mav.MAV_CMD_NAV_WAYPOINT, mav.MAV_CMD_NAV_TAKEOFF, mav.MAV_CMD_NAV_LAND,
-                              mav.MAV_CMD_NAV_RETURN_TO_LAUNCH):  # fmt: skip
+        elif item.command in (
+            mav.MAV_CMD_NAV_WAYPOINT,
+            mav.MAV_CMD_NAV_TAKEOFF,
+            mav.MAV_CMD_NAV_LAND,
+            mav.MAV_CMD_NAV_RETURN_TO_LAUNCH,
+        ):
             self.reached.append(item.seq)
             self.radio.send(self.radio.mav.mission_item_reached_encode(item.seq))
         f.index += 1

@@ -16,8 +16,9 @@ class EnuFrame:
 
     def __init__(self, lat0: float, lon0: float) -> None:
         self.lat0, self.lon0 = float(lat0), float(lon0)
-        local = CRS.from_proj4(f"+proj=aeqd +lat_0={self.lat0!r} +lon_0={self.lon0!r} +x_0=0 +y_0=0 "
-                               "+ellps=WGS84 +units=m")  # fmt: skip
+        local = CRS.from_proj4(
+            f"+proj=aeqd +lat_0={self.lat0!r} +lon_0={self.lon0!r} +x_0=0 +y_0=0 +ellps=WGS84 +units=m"
+        )
         geographic = CRS.from_epsg(4326)
         self._forward = Transformer.from_crs(geographic, local, always_xy=True)
         self._inverse = Transformer.from_crs(local, geographic, always_xy=True)

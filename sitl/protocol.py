@@ -135,9 +135,17 @@ class Missions:
 
 
 MISSION_MESSAGES = frozenset(
-    {"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_LIST", "MISSION_REQUEST_INT",
-     "MISSION_REQUEST", "MISSION_CLEAR_ALL", "MISSION_ACK"}
-)  # fmt: skip
+    {
+        "MISSION_COUNT",
+        "MISSION_ITEM_INT",
+        "MISSION_ITEM",
+        "MISSION_REQUEST_LIST",
+        "MISSION_REQUEST_INT",
+        "MISSION_REQUEST",
+        "MISSION_CLEAR_ALL",
+        "MISSION_ACK",
+    }
+)
 
 
 def handler_table(missions: Missions, params: Any, command: Handler) -> dict[str, Handler]:
@@ -169,12 +177,23 @@ HOME_CIRCLE = int(getattr(mav, "MAV_CMD_NAV_FENCE_HOME_CIRCLE_INCLUSION", 5005))
 POLYGONS = (POLYGON_INCLUSION, POLYGON_EXCLUSION)
 CIRCLES = (CIRCLE_INCLUSION, CIRCLE_EXCLUSION, HOME_CIRCLE)
 # AC_PolyFenceType, as validate_fence's messages print them
-AP_FENCE_TYPE = {POLYGON_INCLUSION: 98, POLYGON_EXCLUSION: 97, CIRCLE_EXCLUSION: 96, RETURN_POINT: 95,
-                 CIRCLE_INCLUSION: 94, HOME_CIRCLE: 93}  # fmt: skip
+AP_FENCE_TYPE = {
+    POLYGON_INCLUSION: 98,
+    POLYGON_EXCLUSION: 97,
+    CIRCLE_EXCLUSION: 96,
+    RETURN_POINT: 95,
+    CIRCLE_INCLUSION: 94,
+    HOME_CIRCLE: 93,
+}
 AP_FENCE_BYTES = {"copter": 48 + 256 + 256, "plane": 160 + 256 + 256}
-AP_FENCE_FRAMES = {mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_INT, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                   mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mav.MAV_FRAME_GLOBAL_TERRAIN_ALT,
-                   mav.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT}  # fmt: skip
+AP_FENCE_FRAMES = {
+    mav.MAV_FRAME_GLOBAL,
+    mav.MAV_FRAME_GLOBAL_INT,
+    mav.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    mav.MAV_FRAME_GLOBAL_TERRAIN_ALT,
+    mav.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
+}
 PX4_FENCE_MAX = 64
 
 
@@ -260,10 +279,24 @@ def px4_fence_point(item: Item) -> Item | int:
 def px4_fence_read_back(stored: Item, seq: int, current: bool, int_mode: bool) -> Item:
     """A fence point through send_mission_item: no relative flag, so an absolute frame."""
     frame = int(mav.MAV_FRAME_GLOBAL_INT if int_mode else mav.MAV_FRAME_GLOBAL)
-    return Item(seq, frame, stored.command, int(current), 0, stored.param1, 0.0, 0.0, 0.0, stored.x, stored.y,
-                stored.z, FENCE)  # fmt: skip
+    return Item(
+        seq, frame, stored.command, int(current), 0, stored.param1, 0.0, 0.0, 0.0, stored.x, stored.y, stored.z, FENCE
+    )
 
 
-__all__ = ["FENCE", "MISSION", "MISSION_MESSAGES", "PLAN_TYPES", "RALLY", "Handler", "Missions",
-           "ardupilot_fence_item", "ardupilot_fence_problem", "handler_table", "mav", "mission_type",
-           "px4_fence_point", "px4_fence_read_back"]  # fmt: skip
+__all__ = [
+    "FENCE",
+    "MISSION",
+    "MISSION_MESSAGES",
+    "PLAN_TYPES",
+    "RALLY",
+    "Handler",
+    "Missions",
+    "ardupilot_fence_item",
+    "ardupilot_fence_problem",
+    "handler_table",
+    "mav",
+    "mission_type",
+    "px4_fence_point",
+    "px4_fence_read_back",
+]

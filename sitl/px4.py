@@ -79,24 +79,67 @@ def _ids(*names: str) -> frozenset[int]:
 
 
 POSITION_COMMANDS = _ids(
-    "NAV_WAYPOINT", "NAV_LOITER_UNLIM", "NAV_LOITER_TIME", "NAV_LAND", "NAV_TAKEOFF", "NAV_LOITER_TO_ALT",
-    "NAV_ROI", "DO_SET_ROI", "DO_SET_ROI_LOCATION", "NAV_VTOL_TAKEOFF", "NAV_VTOL_LAND", "CONDITION_GATE",
-    "NAV_FENCE_RETURN_POINT", "NAV_FENCE_POLYGON_VERTEX_INCLUSION", "NAV_FENCE_POLYGON_VERTEX_EXCLUSION",
-    "NAV_FENCE_CIRCLE_INCLUSION", "NAV_FENCE_CIRCLE_EXCLUSION", "NAV_RALLY_POINT",
-)  # fmt: skip
+    "NAV_WAYPOINT",
+    "NAV_LOITER_UNLIM",
+    "NAV_LOITER_TIME",
+    "NAV_LAND",
+    "NAV_TAKEOFF",
+    "NAV_LOITER_TO_ALT",
+    "NAV_ROI",
+    "DO_SET_ROI",
+    "DO_SET_ROI_LOCATION",
+    "NAV_VTOL_TAKEOFF",
+    "NAV_VTOL_LAND",
+    "CONDITION_GATE",
+    "NAV_FENCE_RETURN_POINT",
+    "NAV_FENCE_POLYGON_VERTEX_INCLUSION",
+    "NAV_FENCE_POLYGON_VERTEX_EXCLUSION",
+    "NAV_FENCE_CIRCLE_INCLUSION",
+    "NAV_FENCE_CIRCLE_EXCLUSION",
+    "NAV_RALLY_POINT",
+)
 MISSION_FRAME_COMMANDS = _ids(
-    "DO_JUMP", "NAV_ROI", "DO_SET_ROI", "DO_WINCH", "DO_GRIPPER", "DO_CHANGE_SPEED", "DO_SET_HOME",
-    "DO_LAND_START", "DO_TRIGGER_CONTROL", "DO_DIGICAM_CONTROL", "DO_MOUNT_CONFIGURE", "DO_MOUNT_CONTROL",
-    "DO_GIMBAL_MANAGER_PITCHYAW", "SET_CAMERA_FOCUS", "DO_GIMBAL_MANAGER_CONFIGURE", "IMAGE_START_CAPTURE",
-    "IMAGE_STOP_CAPTURE", "VIDEO_START_CAPTURE", "VIDEO_STOP_CAPTURE", "DO_CONTROL_VIDEO", "DO_SET_CAM_TRIGG_DIST",
-    "OBLIQUE_SURVEY", "DO_SET_CAM_TRIGG_INTERVAL", "SET_CAMERA_MODE", "SET_CAMERA_SOURCE", "DO_VTOL_TRANSITION",
-    "NAV_DELAY", "NAV_RETURN_TO_LAUNCH", "DO_SET_ROI_WPNEXT_OFFSET", "DO_SET_ROI_NONE", "CONDITION_DELAY",
-    "CONDITION_DISTANCE", "DO_SET_ACTUATOR",
-)  # fmt: skip
+    "DO_JUMP",
+    "NAV_ROI",
+    "DO_SET_ROI",
+    "DO_WINCH",
+    "DO_GRIPPER",
+    "DO_CHANGE_SPEED",
+    "DO_SET_HOME",
+    "DO_LAND_START",
+    "DO_TRIGGER_CONTROL",
+    "DO_DIGICAM_CONTROL",
+    "DO_MOUNT_CONFIGURE",
+    "DO_MOUNT_CONTROL",
+    "DO_GIMBAL_MANAGER_PITCHYAW",
+    "SET_CAMERA_FOCUS",
+    "DO_GIMBAL_MANAGER_CONFIGURE",
+    "IMAGE_START_CAPTURE",
+    "IMAGE_STOP_CAPTURE",
+    "VIDEO_START_CAPTURE",
+    "VIDEO_STOP_CAPTURE",
+    "DO_CONTROL_VIDEO",
+    "DO_SET_CAM_TRIGG_DIST",
+    "OBLIQUE_SURVEY",
+    "DO_SET_CAM_TRIGG_INTERVAL",
+    "SET_CAMERA_MODE",
+    "SET_CAMERA_SOURCE",
+    "DO_VTOL_TRANSITION",
+    "NAV_DELAY",
+    "NAV_RETURN_TO_LAUNCH",
+    "DO_SET_ROI_WPNEXT_OFFSET",
+    "DO_SET_ROI_NONE",
+    "CONDITION_DELAY",
+    "CONDITION_DISTANCE",
+    "DO_SET_ACTUATOR",
+)
 PLAN_COMMANDS = _ids(  # refused in a mission upload (check_failed)
-    "NAV_FENCE_POLYGON_VERTEX_INCLUSION", "NAV_FENCE_POLYGON_VERTEX_EXCLUSION", "NAV_FENCE_CIRCLE_INCLUSION",
-    "NAV_FENCE_CIRCLE_EXCLUSION", "NAV_RALLY_POINT",
-)  # fmt: skip
+    "NAV_FENCE_POLYGON_VERTEX_INCLUSION",
+    "NAV_FENCE_POLYGON_VERTEX_EXCLUSION",
+    "NAV_FENCE_CIRCLE_INCLUSION",
+    "NAV_FENCE_CIRCLE_EXCLUSION",
+    "NAV_RALLY_POINT",
+)
 RELATIVE = {mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
 INT_FRAMES = {mav.MAV_FRAME_GLOBAL_INT, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
 _F = np.float32
@@ -134,16 +177,16 @@ def parse(item: Item, int_mode: bool) -> Item | int:
         elif cmd == mav.MAV_CMD_NAV_LAND:  # land_precision, yaw; "TODO: abort alt param1"
             p1, p2, p3, p4 = 0.0, p2, 0.0, yaw_round_trip(p4)
         # the frame is stored as sent; read-back rebuilds it from relative/absolute
-        return Item(item.seq, frame, cmd, 0, item.autocontinue, p1, p2, p3, p4, item.x, item.y, f32(item.z),
-                    item.mission_type)  # fmt: skip
+        return Item(
+            item.seq, frame, cmd, 0, item.autocontinue, p1, p2, p3, p4, item.x, item.y, f32(item.z), item.mission_type
+        )
     if frame == mav.MAV_FRAME_MISSION:
         if cmd not in MISSION_FRAME_COMMANDS:
             return int(mav.MAV_MISSION_UNSUPPORTED)
         if cmd in (mav.MAV_CMD_NAV_ROI, mav.MAV_CMD_DO_SET_ROI) and _roi_mode(p1) not in (0, 1, 2):
             return int(mav.MAV_MISSION_INVALID_PARAM1)
         x, y = round(f32(item.x)), round(f32(item.y))  # params[4..5] are floats
-        return Item(item.seq, frame, cmd, 0, item.autocontinue, p1, p2, p3, p4, x, y, f32(item.z),
-                    item.mission_type)  # fmt: skip
+        return Item(item.seq, frame, cmd, 0, item.autocontinue, p1, p2, p3, p4, x, y, f32(item.z), item.mission_type)
     return int(mav.MAV_MISSION_UNSUPPORTED_FRAME)
 
 
@@ -156,16 +199,25 @@ def read_back_frame(item: Item, int_mode: bool) -> int:
 
 
 def item_crc(item: Item, previous: int) -> int:
-    raw = struct.pack("<BHB7f", item.frame & 0xFF, item.command & 0xFFFF, item.autocontinue & 0xFF,
-                      *item.params, float(item.x), float(item.y), item.z)  # fmt: skip
+    raw = struct.pack(
+        "<BHB7f",
+        item.frame & 0xFF,
+        item.command & 0xFFFF,
+        item.autocontinue & 0xFF,
+        *item.params,
+        float(item.x),
+        float(item.y),
+        item.z,
+    )
     return zlib.crc32(raw, previous)
 
 
 class Px4Missions(Missions):
     dialect = "px4"
 
-    def __init__(self, radio: Any, system: tuple[int, int], home: tuple[float, float, float],
-                 storage_busy_s: float = 0.1) -> None:  # fmt: skip
+    def __init__(
+        self, radio: Any, system: tuple[int, int], home: tuple[float, float, float], storage_busy_s: float = 0.1
+    ) -> None:
         super().__init__(radio, system, home)
         self.storage_busy_s = storage_busy_s
         self.state = IDLE
@@ -187,8 +239,7 @@ class Px4Missions(Missions):
 
     def addressed_to_us(self, msg: Any) -> bool:  # CHECK_SYSID_COMPID_MISSION
         component = getattr(msg, "target_component", 0)
-        return bool(getattr(msg, "target_system", 0) == self.system[0]
-                    and component in (self.system[1], 190, 0))  # fmt: skip
+        return bool(getattr(msg, "target_system", 0) == self.system[0] and component in (self.system[1], 190, 0))
 
     def stall_until(self, msg: Any, now: float) -> float:
         if now >= self.busy_until:
@@ -352,8 +403,18 @@ class Px4Missions(Missions):
         if self.plan_type == FENCE:
             item = px4_fence_read_back(stored, seq, seq == self.current_seq, self.int_mode)
         else:
-            item = Item(seq, read_back_frame(stored, self.int_mode), stored.command, int(seq == self.current_seq),
-                        stored.autocontinue, *stored.params, stored.x, stored.y, stored.z, self.plan_type)  # fmt: skip
+            item = Item(
+                seq,
+                read_back_frame(stored, self.int_mode),
+                stored.command,
+                int(seq == self.current_seq),
+                stored.autocontinue,
+                *stored.params,
+                stored.x,
+                stored.y,
+                stored.z,
+                self.plan_type,
+            )
         if self.int_mode:
             self.radio.send(encode(self.radio.mav, self.partner, item))
         elif stored.frame == mav.MAV_FRAME_MISSION:

@@ -86,8 +86,17 @@ def decode(msg: Any, degrees_to_e7: Callable[[float], int]) -> Item:
 
 def encode(conn_mav: Any, target: tuple[int, int], item: Item, x: float | None = None, y: float | None = None) -> Any:
     """MISSION_ITEM_INT of the item, or a float MISSION_ITEM when its x/y (degrees) are given."""
-    fields = (item.seq, item.frame, item.command, item.current, item.autocontinue,
-              item.param1, item.param2, item.param3, item.param4)  # fmt: skip
+    fields = (
+        item.seq,
+        item.frame,
+        item.command,
+        item.current,
+        item.autocontinue,
+        item.param1,
+        item.param2,
+        item.param3,
+        item.param4,
+    )
     if x is None or y is None:
         return conn_mav.mission_item_int_encode(*target, *fields, item.x, item.y, item.z, item.mission_type)
     return conn_mav.mission_item_encode(*target, *fields, x, y, item.z, item.mission_type)

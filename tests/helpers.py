@@ -54,8 +54,7 @@ def run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
     """``missionplan ARGS`` in a fresh interpreter, as a user runs it; a ``--json`` document it
     writes (or batch's results.jsonl) is checked against the schema, as conftest checks those
     written in this process."""
-    proc = subprocess.run([sys.executable, "-m", "missionplan", *args], capture_output=True, text=True,
-                          timeout=timeout)  # fmt: skip
+    proc = subprocess.run([sys.executable, "-m", "missionplan", *args], capture_output=True, text=True, timeout=timeout)
     check_documents_written(args, proc.stdout)
     return proc
 
@@ -275,8 +274,12 @@ def clamped_bilinear(z: np.ndarray, x0: float, y0: float, step: float, x: np.nda
     i = np.minimum(fx.astype(int), z.shape[0] - 2)
     j = np.minimum(fy.astype(int), z.shape[1] - 2)
     tx, ty = fx - i, fy - j
-    return (z[i, j] * (1 - tx) * (1 - ty) + z[i + 1, j] * tx * (1 - ty) + z[i, j + 1] * (1 - tx) * ty
-            + z[i + 1, j + 1] * tx * ty)  # fmt: skip
+    return (
+        z[i, j] * (1 - tx) * (1 - ty)
+        + z[i + 1, j] * tx * (1 - ty)
+        + z[i, j + 1] * (1 - tx) * ty
+        + z[i + 1, j + 1] * tx * ty
+    )
 
 
 @functools.lru_cache(maxsize=16)
@@ -330,10 +333,23 @@ class Mavproxy:
     def __init__(self, url: str, commands: list[str], cwd: Path, outputs: tuple[str, ...] = ()) -> None:
         env = {**os.environ, "PYTHONUNBUFFERED": "1", "PYTHONPATH": str(ROOT)}
         self.proc = subprocess.Popen(
-            [sys.executable, str(MAVPROXY), f"--master={url}", *(f"--out={o}" for o in outputs), "--non-interactive",
-             "--nowait", f"--state-basedir={cwd}", "--cmd", "; ".join(commands)],
-            cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
-        )  # fmt: skip
+            [
+                sys.executable,
+                str(MAVPROXY),
+                f"--master={url}",
+                *(f"--out={o}" for o in outputs),
+                "--non-interactive",
+                "--nowait",
+                f"--state-basedir={cwd}",
+                "--cmd",
+                "; ".join(commands),
+            ],
+            cwd=cwd,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            env=env,
+        )
         self.lines: list[str] = []
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()

@@ -21,33 +21,69 @@ PACKAGES = ("geo", "missionplan", "sitl")
 PLANNING = ("missionplan.planning", "missionplan.planners", "missionplan.safety", "missionplan.mission")
 NEUTRAL = ("missionplan.errors", "missionplan.jsonio")
 # what drives the layers: the workflow and every way in (commands, MAVProxy, batch, views, scripting)
-FRONT_ENDS = ("missionplan.workflow", "missionplan.cli", "missionplan.mavproxy", "missionplan.batch",
-              "missionplan.views", "missionplan.scripting", "missionplan.study")  # fmt: skip
+FRONT_ENDS = (
+    "missionplan.workflow",
+    "missionplan.cli",
+    "missionplan.mavproxy",
+    "missionplan.batch",
+    "missionplan.views",
+    "missionplan.scripting",
+    "missionplan.study",
+)
 SIDE_BY_SIDE = ("missionplan.cli", "missionplan.mavproxy", "missionplan.views", "missionplan.scripting")
 
 # (who, what it must not import, even through another module; why)
 RULES: list[tuple[tuple[str, ...], tuple[str, ...], str]] = [
     (("geo",), ("missionplan", "sitl"), "geo knows nothing of planners or MAVLink"),
     (("sitl",), ("missionplan", "geo"), "the emulator is an independent second opinion: it shares no code"),
-    (NEUTRAL, ("geo", "missionplan.planning", "missionplan.planners", "missionplan.safety",
-               "missionplan.mission", "missionplan.vehicle", *FRONT_ENDS),
-     "the neutral modules are read by both sides and import neither"),
-    (("missionplan.planners",), ("missionplan.planning", "missionplan.safety", "missionplan.vehicle",
-                                 "missionplan.mission", *FRONT_ENDS),
-     "planners see a map, never the pipeline, missions, vehicles or front ends"),
-    (("missionplan.mission",), ("geo", "missionplan.planning", "missionplan.planners", "missionplan.safety",
-                                "missionplan.vehicle", *FRONT_ENDS),
-     "mission items are plain MAVLink data, made from points, not from maps or plans"),
-    (("missionplan.vehicle",), ("geo", "missionplan.planning", "missionplan.planners", "missionplan.safety",
-                                *FRONT_ENDS),
-     "the vehicle layer takes mission items, never geometry, plans or front ends"),
+    (
+        NEUTRAL,
+        (
+            "geo",
+            "missionplan.planning",
+            "missionplan.planners",
+            "missionplan.safety",
+            "missionplan.mission",
+            "missionplan.vehicle",
+            *FRONT_ENDS,
+        ),
+        "the neutral modules are read by both sides and import neither",
+    ),
+    (
+        ("missionplan.planners",),
+        ("missionplan.planning", "missionplan.safety", "missionplan.vehicle", "missionplan.mission", *FRONT_ENDS),
+        "planners see a map, never the pipeline, missions, vehicles or front ends",
+    ),
+    (
+        ("missionplan.mission",),
+        (
+            "geo",
+            "missionplan.planning",
+            "missionplan.planners",
+            "missionplan.safety",
+            "missionplan.vehicle",
+            *FRONT_ENDS,
+        ),
+        "mission items are plain MAVLink data, made from points, not from maps or plans",
+    ),
+    (
+        ("missionplan.vehicle",),
+        ("geo", "missionplan.planning", "missionplan.planners", "missionplan.safety", *FRONT_ENDS),
+        "the vehicle layer takes mission items, never geometry, plans or front ends",
+    ),
     (PLANNING, ("missionplan.vehicle", *FRONT_ENDS), "the planning side never imports the vehicle link or a front end"),
     (("missionplan.workflow",), SIDE_BY_SIDE, "the workflow is shared by every front end, so imports none"),
-    (("missionplan.batch", "missionplan.study"), ("missionplan.workflow", *SIDE_BY_SIDE),
-     "batch planning and the study plan, they do not fly, and no front end sits under them"),
-    (("missionplan.mavproxy", "missionplan.scripting", "missionplan.views"), ("missionplan.cli",),
-     "the front ends stand side by side: none is built on the command line's"),
-]  # fmt: skip
+    (
+        ("missionplan.batch", "missionplan.study"),
+        ("missionplan.workflow", *SIDE_BY_SIDE),
+        "batch planning and the study plan, they do not fly, and no front end sits under them",
+    ),
+    (
+        ("missionplan.mavproxy", "missionplan.scripting", "missionplan.views"),
+        ("missionplan.cli",),
+        "the front ends stand side by side: none is built on the command line's",
+    ),
+]
 ACYCLIC = "missionplan"  # no import cycle among its modules
 
 
@@ -191,8 +227,13 @@ def test_the_check_sees_every_kind_of_import(tmp_path: Path) -> None:
     known = modules()
     assert "missionplan.planners._astar" in known
     found = set(imports_of("missionplan.planning.fake", source, known))
-    assert found == {"missionplan.errors", "missionplan.planning.metrics", "missionplan.planners._astar",
-                     "missionplan.planning.pipeline", "missionplan.cli.command"}  # fmt: skip
+    assert found == {
+        "missionplan.errors",
+        "missionplan.planning.metrics",
+        "missionplan.planners._astar",
+        "missionplan.planning.pipeline",
+        "missionplan.cli.command",
+    }
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
     assert chain_to({"a": {"b"}, "b": {"c"}, "c": set()}, "a", ("c",)) == ["a", "b", "c"]
 
@@ -220,3 +261,14 @@ def test_every_exit_code_comes_from_the_one_table() -> None:
         int(line.split("|")[1]) for line in readme.splitlines() if line.startswith("| ") and line[2].isdigit()
     }
     assert documented == {int(code) for code in ExitCode} - {ExitCode.FAILURE}, "docs/planning.md's exit-code table"
+
+
+def test_the_formatter_is_not_switched_off_anywhere() -> None:
+    """ruff format's layout everywhere: tables it would lay out otherwise are written its way."""
+    off = []
+    for package in (*PACKAGES, "tests", "benchmarks", "tools", "examples"):
+        for path in sorted((ROOT / package).rglob("*.py")):
+            for number, line in enumerate(path.read_text().splitlines(), 1):
+                if "fmt: " + "skip" in line or "fmt: " + "off" in line:
+                    off.append(f"{path.relative_to(ROOT)}:{number}")
+    assert not off, "the formatter is switched off at:\n  " + "\n  ".join(off)

@@ -53,8 +53,9 @@ def street_requests(
         i, j = rng.integers(len(free), size=2)
         if apart[0] < np.linalg.norm(free[i] - free[j]) < apart[1]:
             (la, lo, _), (lb, lob, _) = frame.to_lla(np.array([[*free[i], 0.0], [*free[j], 0.0]]))
-            out.append({"id": f"r{len(out):03d}", "start": f"{la:.7f},{lo:.7f},{alt:g}",
-                        "goal": f"{lb:.7f},{lob:.7f},{alt:g}"})  # fmt: skip
+            out.append(
+                {"id": f"r{len(out):03d}", "start": f"{la:.7f},{lo:.7f},{alt:g}", "goal": f"{lb:.7f},{lob:.7f},{alt:g}"}
+            )
     return out
 
 
@@ -107,10 +108,13 @@ def test_both_row_forms_and_overrides_give_the_same_request(tmp_path: Path) -> N
         "a,47.3754,8.5395,12,47.3762,8.5410,15,,\n"
         "b,47.3754,8.5395,,47.3762,8.5410,15,pso,7\n"
     )
-    jsonl = write_jsonl(tmp_path / "r.jsonl", [
-        {"id": "a", "start": "47.3754,8.5395,12", "goal": [47.3762, 8.5410, 15]},
-        {"id": "b", "start": "47.3754,8.5395", "goal": "47.3762,8.5410,15", "algo": "pso", "seed": 7},
-    ])  # fmt: skip
+    jsonl = write_jsonl(
+        tmp_path / "r.jsonl",
+        [
+            {"id": "a", "start": "47.3754,8.5395,12", "goal": [47.3762, 8.5410, 15]},
+            {"id": "b", "start": "47.3754,8.5395", "goal": "47.3762,8.5410,15", "algo": "pso", "seed": 7},
+        ],
+    )
     from_csv, from_jsonl = read_requests(csv_file), read_requests(jsonl)
     assert [(r.id, r.start, r.goal, r.algo, r.seed) for r in from_csv] == [
         (r.id, r.start, r.goal, r.algo, r.seed) for r in from_jsonl
@@ -120,21 +124,37 @@ def test_both_row_forms_and_overrides_give_the_same_request(tmp_path: Path) -> N
 
 
 BAD_ROWS = [
-    ("r.csv", "id,start,goal\na,\"47.1,8.5,12\",\"47.2,8.5,12\"\nb,\"47.1,x,12\",\"47.2,8.5,12\"\n",
-     "line 3", "start 'x' is not a number"),
-    ("r.csv", "id,start_lat,start_lon,start_alt,goal_lat,goal_lon,goal_alt\na,47.1,8.5,12,47.2,8.5,12\n"
-     "b,47.1,8.5,12,,8.5,12\n", "line 3", "goal_lat missing"),
-    ("r.csv", "id,start,goal\na,\"47.1,8.5\",\"47.2,8.5\"\nb,\"47.1,8.5\",\"47.2,8.5\"\na,\"47.1,8.5\",\"47.2,8.5\"\n",
-     "line 4", "id 'a' repeats line 2"),
-    ("r.csv", "id,start,goal,speed\na,\"47.1,8.5\",\"47.2,8.5\",3\n", "line 2", "unknown column(s) 'speed'"),
-    ("r.csv", "id,start,goal\na,\"97.1,8.5\",\"47.2,8.5\"\n", "line 2", "not a latitude,longitude"),
-    ("r.jsonl", '{"id": "a", "start": "47.1,8.5", "goal": "47.2,8.5"}\n{"id": "b", "start": \n',
-     "line 2", "not JSON"),
-    ("r.jsonl", '{"id": "a", "start": "47.1,8.5", "goal": "47.2,8.5", "algo": "dijkstra"}\n',
-     "line 1", "algo 'dijkstra' is not one of"),
+    (
+        "r.csv",
+        'id,start,goal\na,"47.1,8.5,12","47.2,8.5,12"\nb,"47.1,x,12","47.2,8.5,12"\n',
+        "line 3",
+        "start 'x' is not a number",
+    ),
+    (
+        "r.csv",
+        "id,start_lat,start_lon,start_alt,goal_lat,goal_lon,goal_alt\na,47.1,8.5,12,47.2,8.5,12\n"
+        "b,47.1,8.5,12,,8.5,12\n",
+        "line 3",
+        "goal_lat missing",
+    ),
+    (
+        "r.csv",
+        'id,start,goal\na,"47.1,8.5","47.2,8.5"\nb,"47.1,8.5","47.2,8.5"\na,"47.1,8.5","47.2,8.5"\n',
+        "line 4",
+        "id 'a' repeats line 2",
+    ),
+    ("r.csv", 'id,start,goal,speed\na,"47.1,8.5","47.2,8.5",3\n', "line 2", "unknown column(s) 'speed'"),
+    ("r.csv", 'id,start,goal\na,"97.1,8.5","47.2,8.5"\n', "line 2", "not a latitude,longitude"),
+    ("r.jsonl", '{"id": "a", "start": "47.1,8.5", "goal": "47.2,8.5"}\n{"id": "b", "start": \n', "line 2", "not JSON"),
+    (
+        "r.jsonl",
+        '{"id": "a", "start": "47.1,8.5", "goal": "47.2,8.5", "algo": "dijkstra"}\n',
+        "line 1",
+        "algo 'dijkstra' is not one of",
+    ),
     ("r.jsonl", '{"id": "a", "start": "47.1,8.5", "goal": "47.2,8.5", "seed": 1.5}\n', "line 1", "not an integer"),
     ("r.jsonl", '\n{"start": "47.1,8.5", "goal": "47.2,8.5"}\n', "line 2", "no id"),
-]  # fmt: skip
+]
 
 
 @pytest.mark.parametrize(("name", "text", "where", "what"), BAD_ROWS)
@@ -168,12 +188,37 @@ def test_the_planning_options_are_the_main_commands() -> None:
         assert action.dest in ours, action.option_strings
         mine = ours[action.dest]
         assert (mine.option_strings, mine.default, mine.choices, mine.type) == (
-            action.option_strings, action.default, action.choices, action.type)  # fmt: skip
-    args = batch_parser().parse_args(["--geojson", "c", "--requests", "r.csv", "--out", "o", "--resolution", "2",
-                                      "--inertia", "0.8,0.3", "--end", "home", "--seed", "5"])  # fmt: skip
+            action.option_strings,
+            action.default,
+            action.choices,
+            action.type,
+        )
+    args = batch_parser().parse_args(
+        [
+            "--geojson",
+            "c",
+            "--requests",
+            "r.csv",
+            "--out",
+            "o",
+            "--resolution",
+            "2",
+            "--inertia",
+            "0.8,0.3",
+            "--end",
+            "home",
+            "--seed",
+            "5",
+        ]
+    )
     params = plan_params(args)
     assert (params["resolution"], params["w_start"], params["w_end"], params["return_home"], params["seed"]) == (
-        2.0, 0.8, 0.3, True, 5)  # fmt: skip
+        2.0,
+        0.8,
+        0.3,
+        True,
+        5,
+    )
 
 
 # --- the local engine and the API ---------------------------------------------------------------
@@ -331,11 +376,25 @@ class Cluster:
         self.logs = logs
         self.address = f"tcp://127.0.0.1:{free_tcp_port()}"
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
-        self._spawn("scheduler", "scheduler", "--host", "127.0.0.1", "--port", self.address.rsplit(":", 1)[1],
-                    "--no-dashboard")  # fmt: skip
+        self._spawn(
+            "scheduler", "scheduler", "--host", "127.0.0.1", "--port", self.address.rsplit(":", 1)[1], "--no-dashboard"
+        )
         for name in ("w1", "w2"):
-            self._spawn(name, "worker", self.address, "--host", "127.0.0.1", "--nthreads", "1", "--no-nanny",
-                        "--no-dashboard", "--name", name, "--death-timeout", str(WAIT_S))  # fmt: skip
+            self._spawn(
+                name,
+                "worker",
+                self.address,
+                "--host",
+                "127.0.0.1",
+                "--nthreads",
+                "1",
+                "--no-nanny",
+                "--no-dashboard",
+                "--name",
+                name,
+                "--death-timeout",
+                str(WAIT_S),
+            )
         self.client = distributed.Client(self.address, timeout=WAIT_S)
         self.client.wait_for_workers(2, timeout=WAIT_S)
 
@@ -403,8 +462,22 @@ def test_a_worker_killed_mid_batch_loses_nothing(
     cluster: Cluster, forty: Path, local_forty: dict[str, dict[str, Any]], tmp_path: Path
 ) -> None:
     out = tmp_path / "dask"
-    command = [sys.executable, "-m", "missionplan.batch", "--geojson", CITY, "--requests", str(forty),
-               "--out", str(out), "--engine", "dask", "--scheduler", cluster.address, "--quiet"]  # fmt: skip
+    command = [
+        sys.executable,
+        "-m",
+        "missionplan.batch",
+        "--geojson",
+        CITY,
+        "--requests",
+        str(forty),
+        "--out",
+        str(out),
+        "--engine",
+        "dask",
+        "--scheduler",
+        cluster.address,
+        "--quiet",
+    ]
     batch_run = subprocess.Popen(command, stderr=subprocess.PIPE, text=True)
     try:
         victim = cluster.worker("w1")
@@ -439,8 +512,9 @@ def test_compare_on_dask_gives_the_local_study(shared_cluster: Cluster, tmp_path
 
     args: dict[str, Any] = {"overrides": {"iterations": 20, "particles": 20}, "workers": 2}
     local = run_study(["a"], ["astar", "pso"], 2, tmp_path / "local", **args)["rows"]
-    dask = run_study(["a"], ["astar", "pso"], 2, tmp_path / "dask", engine="dask", scheduler=cluster.address,
-                     **args)["rows"]  # fmt: skip
+    dask = run_study(["a"], ["astar", "pso"], 2, tmp_path / "dask", engine="dask", scheduler=cluster.address, **args)[
+        "rows"
+    ]
 
     def timeless(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         return [{k: v for k, v in r.items() if "time" not in k and k != "wall_s"} for r in rows]

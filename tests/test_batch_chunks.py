@@ -138,7 +138,7 @@ def two_workers() -> Iterator[Any]:
     with (
         distributed.LocalCluster(
             n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
-        ) as cluster,  # fmt: skip
+        ) as cluster,
         distributed.Client(cluster) as client,
     ):
         client.wait_for_workers(2, timeout=WAIT_S)
@@ -184,7 +184,7 @@ def test_a_request_that_kills_workers_is_isolated_to_one_error_line(tmp_path: An
         dask.config.set({"distributed.scheduler.allowed-failures": 1}),
         distributed.LocalCluster(
             n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
-        ) as cluster,  # fmt: skip
+        ) as cluster,
         distributed.Client(cluster) as client,
     ):
         client.wait_for_workers(1, timeout=WAIT_S)

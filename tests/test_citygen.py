@@ -12,8 +12,9 @@ def test_same_seed_same_city_other_seed_other_city() -> None:
 
 def test_coverage_and_heights_follow_the_spec() -> None:
     for coverage in (0.1, 0.35, 0.6):
-        spec = CitySpec(width_m=800, height_m=800, coverage=coverage, min_height_m=10, max_height_m=120, seed=3,
-                        mixed_tags=False)  # fmt: skip
+        spec = CitySpec(
+            width_m=800, height_m=800, coverage=coverage, min_height_m=10, max_height_m=120, seed=3, mixed_tags=False
+        )
         city = load_city(generate_city(spec))
         assert not city.report.rejected and not city.report.repaired
         footprints = city.buildings.projected(LocalFrame(*spec.origin)).footprints

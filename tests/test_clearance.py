@@ -251,10 +251,12 @@ def test_the_kernel_floor_never_exceeds_the_kernel_and_is_it_where_exact(seed: i
     b = rng.integers(len(city), size=n)
     planar = shapely.distance(_flat_geometries(a, c), city.footprints[b])
     floor, exact = kernel_floor(a, c, planar, city.bottoms[b], city.tops[b])
-    kernel = np.array([
-        segment_prism_distance(a[k], c[k], city.footprints[b[k]], float(city.bottoms[b[k]]), float(city.tops[b[k]]))
-        for k in range(n)
-    ])  # fmt: skip
+    kernel = np.array(
+        [
+            segment_prism_distance(a[k], c[k], city.footprints[b[k]], float(city.bottoms[b[k]]), float(city.tops[b[k]]))
+            for k in range(n)
+        ]
+    )
     assert (floor <= kernel).all()
     assert np.array_equal(floor[exact], kernel[exact]) and exact.sum() > 50
     assert (floor > 0).sum() > 100, "the floor says something"

@@ -36,9 +36,15 @@ def test_report_and_json_file(example_city: Path, tmp_path: Path) -> None:
     doc = json.loads(out.read_text())
     assert set(doc) >= {"algorithm", "params", "frame", "start", "goal", "metrics", "constraints", "waypoints"}
     assert set(doc["metrics"]) == {
-        "path_length_m", "turn_sum_rad", "turn_count", "min_interior_angle_deg",
-        "planning_time_s", "min_clearance_m", "waypoint_count", "max_altitude_m",
-    }  # fmt: skip
+        "path_length_m",
+        "turn_sum_rad",
+        "turn_count",
+        "min_interior_angle_deg",
+        "planning_time_s",
+        "min_clearance_m",
+        "waypoint_count",
+        "max_altitude_m",
+    }
     assert doc["constraints"] == {"ok": True, "violations": []}
     assert set(doc["frame"]["origin"]) == {"lat", "lon"}
     assert len(doc["waypoints"]) == doc["metrics"]["waypoint_count"]
@@ -59,8 +65,16 @@ def test_json_to_stdout_is_only_json_and_quiet_is_silent(example_city: Path) -> 
 def test_start_and_goal_options_override_the_file(example_city: Path) -> None:
     doc = json.loads(cli("--geojson", str(example_city), "--json", "-").stdout)
     s, g = doc["start"], doc["goal"]
-    proc = cli("--geojson", str(example_city), "--start", f"{g['lat']},{g['lon']},15",
-               "--goal", f"{s['lat']},{s['lon']}", "--json", "-")  # fmt: skip
+    proc = cli(
+        "--geojson",
+        str(example_city),
+        "--start",
+        f"{g['lat']},{g['lon']},15",
+        "--goal",
+        f"{s['lat']},{s['lon']}",
+        "--json",
+        "-",
+    )
     back = json.loads(proc.stdout)
     assert proc.returncode == 0
     assert back["start"]["lat"] == pytest.approx(g["lat"]) and back["start"]["alt"] == 15
@@ -182,8 +196,11 @@ def test_city_command_writes_a_plannable_city(tmp_path: Path) -> None:
     )
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(out.read_text())
-    points = {f["properties"].get("role"): f["geometry"]["coordinates"] for f in doc["features"]
-              if f["geometry"]["type"] == "Point"}  # fmt: skip
+    points = {
+        f["properties"].get("role"): f["geometry"]["coordinates"]
+        for f in doc["features"]
+        if f["geometry"]["type"] == "Point"
+    }
     assert list(points) == ["start", "goal"]
     planned = cli("--geojson", str(out), "--json", "-")
     assert planned.returncode == 0, planned.stderr  # a path found, and it meets every constraint

@@ -130,9 +130,15 @@ def emulator_at_start(example_city: Path, dialect: str) -> Iterator[tuple[Vehicl
 
 
 ISSUE_SEQUENCE = [  # the issue's eight consecutive uploads, in its order
-    [], ["--acceptance-radius", "2.5"], ["--end", "rtl-direct", "--force"], [], ["--speed", "9"], ["--end", "home"],
-    ["--acceptance-radius", "2.5"], ["--backend", "mavsdk", "--speed", "8"],
-]  # fmt: skip
+    [],
+    ["--acceptance-radius", "2.5"],
+    ["--end", "rtl-direct", "--force"],
+    [],
+    ["--speed", "9"],
+    ["--end", "home"],
+    ["--acceptance-radius", "2.5"],
+    ["--backend", "mavsdk", "--speed", "8"],
+]
 
 
 @pytest.mark.parametrize("dialect", ["px4", "ardupilot"])

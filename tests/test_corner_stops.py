@@ -36,12 +36,20 @@ def _city(boxes: list[tuple[float, float, float, float]], goal: tuple[float, flo
     features = [{"type": "Feature", "geometry": _box(*b), "properties": {"height": 150.0}} for b in boxes]
     for role, (x, y) in (("start", (0.0, 0.0)), ("goal", goal)):
         lon, lat = FRAME.en_to_lonlat(x, y)
-        features.append({"type": "Feature", "geometry": {"type": "Point", "coordinates": [float(lon), float(lat)]},
-                         "properties": {"role": role, "alt": 10}})  # fmt: skip
+        features.append(
+            {
+                "type": "Feature",
+                "geometry": {"type": "Point", "coordinates": [float(lon), float(lat)]},
+                "properties": {"role": role, "alt": 10},
+            }
+        )
     lon0, lat0 = FRAME.en_to_lonlat(-80.0, -60.0)
     lon1, lat1 = FRAME.en_to_lonlat(120.0, 120.0)
-    return {"type": "FeatureCollection", "bbox": [float(lon0), float(lat0), float(lon1), float(lat1)],
-            "features": features}  # fmt: skip
+    return {
+        "type": "FeatureCollection",
+        "bbox": [float(lon0), float(lat0), float(lon1), float(lat1)],
+        "features": features,
+    }
 
 
 # a tall block to round (one corner), and two walls to weave between (an S-bend)
@@ -81,8 +89,9 @@ def plans() -> dict[int, missionplan.PlanResult]:
 SPEEDUP = 500.0
 
 
-def _fly(city: dict, result: missionplan.PlanResult, dialect: str, radius: float, speed: float, *,
-         stops: bool = True) -> tuple[float, dict]:  # fmt: skip
+def _fly(
+    city: dict, result: missionplan.PlanResult, dialect: str, radius: float, speed: float, *, stops: bool = True
+) -> tuple[float, dict]:
     port = free_udp_port()
     with VehicleEmulator(f"udpout:127.0.0.1:{port}", dialect, HOME, speedup=SPEEDUP) as emulator:
         session = open_session(f"udpin:127.0.0.1:{port}", connect_timeout=5)

@@ -43,16 +43,30 @@ def utm_plane(e: np.ndarray, n: np.ndarray) -> np.ndarray:
 
 
 def write_tif(
-    path: Path, west: float, north: float, res: float, shape: tuple[int, int], crs: str | None, plane: object,
-    nodata: float | None = -9999.0, dtype: str = "float64",
-) -> np.ndarray:  # fmt: skip
+    path: Path,
+    west: float,
+    north: float,
+    res: float,
+    shape: tuple[int, int],
+    crs: str | None,
+    plane: object,
+    nodata: float | None = -9999.0,
+    dtype: str = "float64",
+) -> np.ndarray:
     """A GeoTIFF whose pixel centres hold plane(u, v); returns the written array."""
     rows, cols = shape
     u = west + (np.arange(cols) + 0.5) * res
     v = north - (np.arange(rows) + 0.5) * res
     z = plane(*np.meshgrid(u, v)) if callable(plane) else np.full(shape, float(plane))  # type: ignore[arg-type]
-    profile = {"driver": "GTiff", "width": cols, "height": rows, "count": 1, "dtype": dtype,
-               "transform": from_origin(west, north, res, res), "nodata": nodata}  # fmt: skip
+    profile = {
+        "driver": "GTiff",
+        "width": cols,
+        "height": rows,
+        "count": 1,
+        "dtype": dtype,
+        "transform": from_origin(west, north, res, res),
+        "nodata": nodata,
+    }
     if crs is not None:
         profile["crs"] = crs
     with rasterio.open(path, "w", **profile) as ds:

@@ -40,12 +40,20 @@ def _odd_city(tmp_path: Path) -> str:
     """A city whose input report has something in each list: a height that cannot be read, a
     multi-valued tag, a repaired ring, a line (skipped) and a GeometryCollection's point."""
     lon, lat = START[1], START[0]
-    bowtie = [[lon + 0.0010, lat + 0.0003], [lon + 0.0012, lat + 0.0005], [lon + 0.0012, lat + 0.0003],
-              [lon + 0.0010, lat + 0.0005], [lon + 0.0010, lat + 0.0003]]  # fmt: skip
-    collected = {"type": "GeometryCollection", "geometries": [
-        {"type": "Polygon", "coordinates": [square(lon - 0.0006, lat + 0.0006)]},
-        {"type": "Point", "coordinates": [lon, lat]},
-    ]}  # fmt: skip
+    bowtie = [
+        [lon + 0.0010, lat + 0.0003],
+        [lon + 0.0012, lat + 0.0005],
+        [lon + 0.0012, lat + 0.0003],
+        [lon + 0.0010, lat + 0.0005],
+        [lon + 0.0010, lat + 0.0003],
+    ]
+    collected = {
+        "type": "GeometryCollection",
+        "geometries": [
+            {"type": "Polygon", "coordinates": [square(lon - 0.0006, lat + 0.0006)]},
+            {"type": "Point", "coordinates": [lon, lat]},
+        ],
+    }
     features = [
         feature({"type": "Polygon", "coordinates": [square(lon + 0.0004, lat + 0.0002)]}, height="tall"),
         feature({"type": "Polygon", "coordinates": [square(lon + 0.0008, lat - 0.0004)]}, **{"building:levels": "2;4"}),
@@ -68,8 +76,16 @@ def documents(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, A
     docs: dict[str, dict[str, Any]] = {}
     docs["plain"] = _json("--geojson", city)
     docs["round trip"] = _json("--geojson", city, "--end", "home", "--max-range", "400")
-    docs["fence and files"] = _json("--geojson", city, "--fence", "corridor", "--volumes-out", str(tmp / "v.geojson"),
-                                    "--plan-out", str(tmp / "m.plan"))  # fmt: skip
+    docs["fence and files"] = _json(
+        "--geojson",
+        city,
+        "--fence",
+        "corridor",
+        "--volumes-out",
+        str(tmp / "v.geojson"),
+        "--plan-out",
+        str(tmp / "m.plan"),
+    )
     vehicle = ["--upload", "sitl", "--rtl-alt", "5", "--set-rtl-alt", "--acceptance-radius", "2.5", "--set-wp-radius"]
     docs["upload"] = _json("--geojson", city, *vehicle, "--fence", "corridor", "--fence-enable")
     docs["rrtstar"] = _json("--geojson", city, "--algo", "rrtstar", "--seed", "1", "--time-budget", "0.3")
@@ -77,8 +93,18 @@ def documents(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, A
     dem = write_dem(tmp / "hill.tif", HILL)
     hill = tmp / "hill.geojson"
     hill.write_text(json.dumps(OPEN))
-    docs["dem"] = _json("--geojson", str(hill), "--dem", str(dem), "--max-range", "1000", "--alt-frame", "amsl",
-                        "--plan-out", str(tmp / "hill.plan"))  # fmt: skip
+    docs["dem"] = _json(
+        "--geojson",
+        str(hill),
+        "--dem",
+        str(dem),
+        "--max-range",
+        "1000",
+        "--alt-frame",
+        "amsl",
+        "--plan-out",
+        str(tmp / "hill.plan"),
+    )
     docs["odd input"] = _json("--geojson", _odd_city(tmp))
     docs["bad input"] = _json("--geojson", str(tmp / "missing.geojson"), code=2)
     tight = str(docs["plain"]["metrics"]["path_length_m"] - 1)  # the straight line fits, the path does not
@@ -88,9 +114,11 @@ def documents(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, A
     with VehicleEmulator(f"udpout:127.0.0.1:{port}", "ardupilot", (*START, 420.0), faults=faults):
         docs["failed upload"] = _json("--geojson", city, "--upload", f"udpin:127.0.0.1:{port}", code=6)
     requests = tmp / "requests.csv"
-    requests.write_text("id,start,goal\n"
-                        f"near,\"{START[0]},{START[1]},12\",\"{GOAL[0]},{GOAL[1]},12\"\n"
-                        f"far,\"{START[0]},{START[1]},12\",\"{START[0] + 0.01},{START[1]},12\"\n")  # fmt: skip
+    requests.write_text(
+        "id,start,goal\n"
+        f'near,"{START[0]},{START[1]},12","{GOAL[0]},{GOAL[1]},12"\n'
+        f'far,"{START[0]},{START[1]},12","{START[0] + 0.01},{START[1]},12"\n'
+    )
     batch = cli("batch", "--geojson", city, "--requests", str(requests), "--out", str(tmp / "batch"), "--workers", "1")
     assert batch.returncode == 4, batch.stderr[-800:]
     lines = {line["id"]: line for line in check_written(tmp / "batch" / "results.jsonl")}
@@ -146,8 +174,9 @@ def _valid_plan(documents: dict[str, dict[str, Any]]) -> dict[str, Any]:
         (lambda d: d["mission"].update(end="crash"), "mission/end"),
     ],
 )
-def test_the_schema_refuses_what_it_does_not_describe(documents: dict[str, dict[str, Any]], change: Any,
-                                                       where: str) -> None:  # fmt: skip
+def test_the_schema_refuses_what_it_does_not_describe(
+    documents: dict[str, dict[str, Any]], change: Any, where: str
+) -> None:
     doc = _valid_plan(documents)
     assert problems(doc) == []
     change(doc)
@@ -164,11 +193,17 @@ def test_an_error_document_is_closed_too() -> None:
 
 def test_every_writer_reaches_the_document_through_the_one_hook() -> None:
     """conftest wraps ``jsonio.document_dumps``; a module importing it by name would escape the check."""
-    by_name = [str(p.relative_to(ROOT)) for p in (ROOT / "missionplan").rglob("*.py")
-               if re.search(r"from missionplan\.jsonio import[^\n]*\bdocument_dumps\b", p.read_text())]  # fmt: skip
+    by_name = [
+        str(p.relative_to(ROOT))
+        for p in (ROOT / "missionplan").rglob("*.py")
+        if re.search(r"from missionplan\.jsonio import[^\n]*\bdocument_dumps\b", p.read_text())
+    ]
     assert by_name == []
-    callers = {p.relative_to(ROOT).as_posix() for p in (ROOT / "missionplan").rglob("*.py")
-               if "jsonio.document_dumps(" in p.read_text()}  # fmt: skip
+    callers = {
+        p.relative_to(ROOT).as_posix()
+        for p in (ROOT / "missionplan").rglob("*.py")
+        if "jsonio.document_dumps(" in p.read_text()
+    }
     assert callers == {"missionplan/cli/command.py", "missionplan/batch/run.py", "missionplan/mavproxy/plugin.py"}
     assert jsonio.document_dumps.__name__ == "checked", "the autouse fixture is in place"
 

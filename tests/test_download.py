@@ -30,8 +30,14 @@ class ScriptedPx4:
     end the first (or every) transfer after that many items with MISSION_ACK(ERROR), or silently.
     """
 
-    def __init__(self, items: list[MissionItem], busy_s: float = 0.0, end_after: int | None = None,
-                 every_transfer: bool = False, ack_the_end: bool = True) -> None:  # fmt: skip
+    def __init__(
+        self,
+        items: list[MissionItem],
+        busy_s: float = 0.0,
+        end_after: int | None = None,
+        every_transfer: bool = False,
+        ack_the_end: bool = True,
+    ) -> None:
         self.items, self.busy_until = items, busy_s
         self.end_after, self.every_transfer, self.ack_the_end = end_after, every_transfer, ack_the_end
         self.enc = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)

@@ -30,8 +30,9 @@ WP, RTL, LAND, TAKEOFF, SPEED = 16, 20, 21, 22, 178
 F_GLOBAL, F_MISSION, F_REL, F_REL_INT, F_GLOBAL_INT, F_TERRAIN_INT = 0, 2, 3, 6, 5, 11
 
 
-def item(seq: int, frame: int, command: int, *params: float, x: int = LAT, y: int = LON, z: float = 10.0,
-         current: int = 0) -> Any:  # fmt: skip
+def item(
+    seq: int, frame: int, command: int, *params: float, x: int = LAT, y: int = LON, z: float = 10.0, current: int = 0
+) -> Any:
     p = [*params, 0.0, 0.0, 0.0, 0.0][:4]
     return mav.MAVLink_mission_item_int_message(1, 1, seq, frame, command, current, 1, *p, x, y, z, 0)
 
@@ -48,8 +49,7 @@ class Gcs:
     """A ground station in a few lines of pymavlink."""
 
     def __init__(self, port: int) -> None:
-        self.conn: Any = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255,
-                                                    source_component=190)  # fmt: skip
+        self.conn: Any = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190)
         assert self.recv(["HEARTBEAT"], 10) is not None, "the emulator never sent a heartbeat"
 
     def send(self, msg: Any) -> None:
@@ -114,9 +114,15 @@ def home_item() -> Any:
 
 def test_ardupilot_returns_non_location_commands_in_frame_0() -> None:
     """mission_cmd_to_mavlink_int sets no frame for commands not stored_in_location."""
-    sent = [home_item(), item(1, F_REL_INT, TAKEOFF, z=12.0), item(2, F_MISSION, SPEED, 1, 5.5, -1, x=0, y=0, z=0),
-            item(3, F_REL_INT, SPEED, 1, 7.0, -1, x=0, y=0, z=0), item(4, F_REL_INT, WP, z=15.0),
-            item(5, F_MISSION, RTL, x=0, y=0, z=0), item(6, F_GLOBAL_INT, WP, z=500.0)]  # fmt: skip
+    sent = [
+        home_item(),
+        item(1, F_REL_INT, TAKEOFF, z=12.0),
+        item(2, F_MISSION, SPEED, 1, 5.5, -1, x=0, y=0, z=0),
+        item(3, F_REL_INT, SPEED, 1, 7.0, -1, x=0, y=0, z=0),
+        item(4, F_REL_INT, WP, z=15.0),
+        item(5, F_MISSION, RTL, x=0, y=0, z=0),
+        item(6, F_GLOBAL_INT, WP, z=500.0),
+    ]
     with vehicle("ardupilot") as (_, gcs):
         assert gcs.upload(sent).type == mav.MAV_MISSION_ACCEPTED
         held = gcs.download()
@@ -129,8 +135,11 @@ def test_ardupilot_returns_non_location_commands_in_frame_0() -> None:
 
 
 def test_copter_keeps_whole_hold_seconds_and_no_acceptance_radius() -> None:
-    sent = [home_item(), item(1, F_REL_INT, WP, 2.7, 2.5, 1.0, 45.0, z=12.349),
-            item(2, F_REL_INT, WP, 300.0, 0, 0, NAN, z=-1.009)]  # fmt: skip
+    sent = [
+        home_item(),
+        item(1, F_REL_INT, WP, 2.7, 2.5, 1.0, 45.0, z=12.349),
+        item(2, F_REL_INT, WP, 300.0, 0, 0, NAN, z=-1.009),
+    ]
     with vehicle("ardupilot") as (emulator, gcs):
         assert gcs.upload(sent).type == mav.MAV_MISSION_ACCEPTED
         held = gcs.download()
@@ -224,12 +233,14 @@ def test_ardupilot_upload_is_not_atomic_and_a_second_uploader_is_denied() -> Non
 
 
 def px4_mission() -> list[Any]:
-    return [item(0, F_REL_INT, TAKEOFF, 0, 0, 0, NAN, x=473769000, y=85417000, z=10.0, current=1),
-            item(1, F_MISSION, SPEED, 1, 6.5, -1, x=0, y=0, z=0),
-            item(2, F_REL_INT, WP, 2.5, 1.5, 3.0, -90.0, z=12.0),
-            item(3, F_REL, WP, 0, 0, 0, NAN, z=13.0),
-            item(4, F_REL_INT, LAND, 7.0, 0, 0, NAN, z=0.0),
-            item(5, F_MISSION, RTL, x=0, y=0, z=0)]  # fmt: skip
+    return [
+        item(0, F_REL_INT, TAKEOFF, 0, 0, 0, NAN, x=473769000, y=85417000, z=10.0, current=1),
+        item(1, F_MISSION, SPEED, 1, 6.5, -1, x=0, y=0, z=0),
+        item(2, F_REL_INT, WP, 2.5, 1.5, 3.0, -90.0, z=12.0),
+        item(3, F_REL, WP, 0, 0, 0, NAN, z=13.0),
+        item(4, F_REL_INT, LAND, 7.0, 0, 0, NAN, z=0.0),
+        item(5, F_MISSION, RTL, x=0, y=0, z=0),
+    ]
 
 
 def test_px4_frames_come_back_as_sent_and_params_per_command() -> None:
@@ -322,9 +333,11 @@ def test_px4_busy_after_upload_ends_an_eager_download_then_a_new_list_recovers()
             again.append(gcs.recv(["MISSION_ITEM_INT"]))
     assert early is None, "no item while PX4 stores the mission"
     assert [(m.get_type(), m.seq if m.get_type() != "MISSION_ACK" else m.type) for m in answered] == [
-        ("MISSION_ITEM_INT", 0), ("MISSION_ITEM_INT", 1), ("MISSION_ITEM_INT", 2),
+        ("MISSION_ITEM_INT", 0),
+        ("MISSION_ITEM_INT", 1),
+        ("MISSION_ITEM_INT", 2),
         ("MISSION_ACK", mav.MAV_MISSION_ERROR),
-    ], "the queued requests in order: 0-2 answered, the resent 0 is unexpected"  # fmt: skip
+    ], "the queued requests in order: 0-2 answered, the resent 0 is unexpected"
     assert "Req. WP was unexpected" in text.text
     assert listed.get_type() == "MISSION_COUNT", "the request for 3 got no answer: PX4 was idle"
     assert listed.count == 6 and [m.seq for m in again if m is not None] == list(range(6)), "a new list starts afresh"
@@ -374,16 +387,29 @@ def test_faults_a_refused_item_and_a_storage_that_changes_a_value() -> None:
 
 
 def test_the_emulator_imports_nothing_from_the_product() -> None:
-    code = ("import sys, sitl, sitl.launch, sitl.__main__; "
-            "print([m for m in sys.modules if m.split('.')[0] == 'missionplan'])")  # fmt: skip
+    code = (
+        "import sys, sitl, sitl.launch, sitl.__main__; "
+        "print([m for m in sys.modules if m.split('.')[0] == 'missionplan'])"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
 
 
 def test_python_m_sitl_serves_a_vehicle_of_the_dialect_asked_for() -> None:
     port = free_udp_port()
-    command = [sys.executable, "-m", "sitl", "--dialect", "ardupilot", "--vehicle", "plane", "--url",
-               f"udpout:127.0.0.1:{port}", "--duration", "20"]  # fmt: skip
+    command = [
+        sys.executable,
+        "-m",
+        "sitl",
+        "--dialect",
+        "ardupilot",
+        "--vehicle",
+        "plane",
+        "--url",
+        f"udpout:127.0.0.1:{port}",
+        "--duration",
+        "20",
+    ]
     with subprocess.Popen(command, stderr=subprocess.PIPE) as process:
         try:
             gcs = Gcs(port)

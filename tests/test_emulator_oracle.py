@@ -84,9 +84,11 @@ def test_a_decoder_that_swaps_param1_and_param2_fails_the_upload(dialect: str, m
 @pytest.mark.parametrize("dialect", DIALECTS)
 @pytest.mark.parametrize(
     ("what", "field", "item"),
-    [("a hold time", "param1", lambda it: it.command == Cmd.NAV_WAYPOINT and it.param1 > 0),
-     ("a speed", "param2", lambda it: it.command == Cmd.DO_CHANGE_SPEED)],
-)  # fmt: skip
+    [
+        ("a hold time", "param1", lambda it: it.command == Cmd.NAV_WAYPOINT and it.param1 > 0),
+        ("a speed", "param2", lambda it: it.command == Cmd.DO_CHANGE_SPEED),
+    ],
+)
 def test_a_compare_that_ignores_params_misses_a_vehicle_that_changed_one(
     dialect: str, what: str, field: str, item: Callable[[MissionItem], bool], monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -99,8 +101,10 @@ def test_a_compare_that_ignores_params_misses_a_vehicle_that_changed_one(
     def ignoring_params(sent: Sequence[MissionItem], held: Sequence[MissionItem], *args: Any) -> list[str]:
         if len(sent) != len(held):
             return real(sent, held, *args)
-        same = [replace(b, param1=a.param1, param2=a.param2, param3=a.param3, param4=a.param4)
-                for a, b in zip(sent, held, strict=True)]  # fmt: skip
+        same = [
+            replace(b, param1=a.param1, param2=a.param2, param3=a.param3, param4=a.param4)
+            for a, b in zip(sent, held, strict=True)
+        ]
         return real(sent, same, *args)
 
     plant(monkeypatch, real, ignoring_params)

@@ -53,10 +53,14 @@ from sitl.protocol import ardupilot_fence_item, px4_fence_point, px4_fence_read_
 from sitl.wire import Item
 from tests.conftest import free_udp_port
 
-BUSAN = [((35.1364934, 129.101345, 10.0), (35.1376841, 129.1018536, 20.0)),
-         ((35.1394218, 129.1019371, 10.0), (35.1387978, 129.1032724, 20.0))]  # fmt: skip
-BOSTON = [((42.361666, -71.0640138, 10.0), (42.3612796, -71.0656314, 20.0)),
-          ((42.3551396, -71.0599947, 10.0), (42.3563636, -71.0595893, 20.0))]  # fmt: skip
+BUSAN = [
+    ((35.1364934, 129.101345, 10.0), (35.1376841, 129.1018536, 20.0)),
+    ((35.1394218, 129.1019371, 10.0), (35.1387978, 129.1032724, 20.0)),
+]
+BOSTON = [
+    ((42.361666, -71.0640138, 10.0), (42.3612796, -71.0656314, 20.0)),
+    ((42.3551396, -71.0599947, 10.0), (42.3563636, -71.0595893, 20.0)),
+]
 DIALECT = {"ardupilot": Autopilot.ARDUPILOTMEGA, "px4": Autopilot.PX4}
 
 
@@ -161,8 +165,11 @@ def test_a_tight_limit_widens_rather_than_cutting_into_the_route(example: PlanRe
 
 def test_a_loop_route_fills_its_hole_and_says_so(example: PlanResult) -> None:
     side = 80.0
-    loop = replace(example, waypoints=np.array([[0, 0, 20], [side, 0, 20], [side, side, 20], [0, side, 20],
-                                                [0, 3.0, 20]], float), stops=[])  # fmt: skip
+    loop = replace(
+        example,
+        waypoints=np.array([[0, 0, 20], [side, 0, 20], [side, side, 20], [0, side, 20], [0, 3.0, 20]], float),
+        stops=[],
+    )
     fence = corridor_fence(loop)
     polygon = check_fence(fence, loop)
     assert polygon.covers(Point(side / 2, side / 2)), "the enclosed area is part of the fence"
@@ -205,8 +212,9 @@ def test_the_straight_return_is_fenced_only_when_asked(example: PlanResult) -> N
     assert not plain.polygon_enu(example.frame).covers(home_leg)
     assert direct.polygon_enu(example.frame).covers(home_leg)
     assert fence_violations(direct, example) == []
-    assert any("straight return" in v for v in fence_violations(replace(direct, polygon_lla=plain.polygon_lla),
-                                                                  example))  # fmt: skip
+    assert any(
+        "straight return" in v for v in fence_violations(replace(direct, polygon_lla=plain.polygon_lla), example)
+    )
 
 
 # ---- items, .plan ------------------------------------------------------------------------------
@@ -281,8 +289,9 @@ def test_a_fence_over_the_storage_is_refused_whole(vehicle: Emulated, session: S
     assert upload_fence(session, fence_items(small_fence(8), vehicle.autopilot)).verified
     with pytest.raises(FenceUploadFailed) as failed:
         upload_fence(session, fence_items(small_fence(80), vehicle.autopilot))
-    assert failed.value.report.vehicle_holds == ("The vehicle kept its previous fence of 8 items (a fence is replaced "
-                                                 "only by a complete, valid upload).")  # fmt: skip
+    assert failed.value.report.vehicle_holds == (
+        "The vehicle kept its previous fence of 8 items (a fence is replaced only by a complete, valid upload)."
+    )
     assert len(vehicle.emulator.missions.fence) == 8
 
 
@@ -442,8 +451,11 @@ def test_volumes_are_valid_geojson_covering_each_leg(round_trip: PlanResult, sta
         assert footprint.covers(leg) and footprint.exterior.distance(leg) > 0.99 * width
         low = 0.0 if p["kind"] != "cruise" else min(a[2], b[2])
         assert p["min_alt_m"] <= low and max(a[2], b[2]) <= p["max_alt_m"]
-        t0, t1 = (p["time_start"], p["time_end"]) if start is None else (
-            (datetime.fromisoformat(p[k]) - start).total_seconds() for k in ("time_start", "time_end"))  # fmt: skip
+        t0, t1 = (
+            (p["time_start"], p["time_end"])
+            if start is None
+            else ((datetime.fromisoformat(p[k]) - start).total_seconds() for k in ("time_start", "time_end"))
+        )
         assert t1 > t0 and p["duration_s"] == pytest.approx(t1 - t0, abs=2e-3)
         ends.append((t0, t1))
     assert ends[0][0] == 0 and all(b[0] == pytest.approx(a[1], abs=2e-3) for a, b in itertools.pairwise(ends))

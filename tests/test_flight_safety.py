@@ -65,8 +65,9 @@ def corner_plans() -> tuple[missionplan.PlanResult, missionplan.PlanResult]:
     return missionplan.plan(CORNER, tracking_margin=0.0, resolution=0.5), missionplan.plan(CORNER, resolution=0.5)
 
 
-def flown_clearance(mission_city: dict, result: missionplan.PlanResult, dialect: str, rtl_now: bool = False,
-                    end: str = "land") -> float:  # fmt: skip
+def flown_clearance(
+    mission_city: dict, result: missionplan.PlanResult, dialect: str, rtl_now: bool = False, end: str = "land"
+) -> float:
     """How near the buildings the emulator flew the mission: its own track, every integration step
     (FlightModel.step_s) as segments, so a fast clock (speedup) loses nothing of it."""
     port = free_udp_port()
@@ -74,8 +75,9 @@ def flown_clearance(mission_city: dict, result: missionplan.PlanResult, dialect:
         session = open_session(f"udpin:127.0.0.1:{port}", connect_timeout=5)
         try:
             holds = {i: 2.0 for i in result.stops}
-            assert upload_mission(session, build_mission(result.waypoints_lla, end=end, holds=holds),
-                                  home_alt_amsl=HOME[2]).verified  # fmt: skip
+            assert upload_mission(
+                session, build_mission(result.waypoints_lla, end=end, holds=holds), home_alt_amsl=HOME[2]
+            ).verified
             fly_and_record(session, timeout=60, settle=0.0)
         finally:
             session.close()
@@ -148,8 +150,16 @@ def test_cli_reads_and_raises_the_vehicle_return_altitude(tmp_path: Path) -> Non
 
 
 def test_rtl_direct_warns_with_the_buildings_it_would_cross(tmp_path: Path) -> None:
-    proc = cli("--geojson", city_file(tmp_path, BLOCK), "--end", "rtl-direct", "--autopilot", "ardupilot",
-               "--plan-out", str(tmp_path / "m.plan"))  # fmt: skip
+    proc = cli(
+        "--geojson",
+        city_file(tmp_path, BLOCK),
+        "--end",
+        "rtl-direct",
+        "--autopilot",
+        "ardupilot",
+        "--plan-out",
+        str(tmp_path / "m.plan"),
+    )
     assert proc.returncode == 0, proc.stderr
     assert "blind RTL" in proc.stderr and "through building #0, 30 m tall" in proc.stderr
     items = json.loads((tmp_path / "m.plan").read_text())["mission"]["items"]
@@ -157,8 +167,9 @@ def test_rtl_direct_warns_with_the_buildings_it_would_cross(tmp_path: Path) -> N
 
 
 def test_home_end_plans_the_way_back_and_lands_at_home(tmp_path: Path) -> None:
-    proc = cli("--geojson", city_file(tmp_path, BLOCK), "--end", "home", "--json", "-", "--plan-out",
-               str(tmp_path / "m.plan"))  # fmt: skip
+    proc = cli(
+        "--geojson", city_file(tmp_path, BLOCK), "--end", "home", "--json", "-", "--plan-out", str(tmp_path / "m.plan")
+    )
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(proc.stdout)
     assert doc["waypoints"][-1]["e"] == 0 and doc["waypoints"][-1]["n"] == 0 and doc["stops"]

@@ -252,8 +252,10 @@ def test_odd_geometries_load_as_the_per_feature_reference_does() -> None:
     flat = [[LON, LAT], [LON + 0.001, LAT], [LON + 0.002, LAT], [LON, LAT]]
     outer, hole = square(LON + 0.03, LAT, 0.001), square(LON + 0.0303, LAT + 0.0003, 0.0003)[::-1]
     multi = {"type": "MultiPolygon", "coordinates": [[outer, hole], [square(LON + 0.04, LAT)]]}
-    overlapping = {"type": "MultiPolygon", "coordinates": [[square(LON, LAT + 0.01, 0.0003)],
-                                                           [square(LON + 0.0002, LAT + 0.0101, 0.0003)]]}  # fmt: skip
+    overlapping = {
+        "type": "MultiPolygon",
+        "coordinates": [[square(LON, LAT + 0.01, 0.0003)], [square(LON + 0.0002, LAT + 0.0101, 0.0003)]],
+    }
     raised_bowtie = [[x, y + 0.02] for x, y in bowtie]  # an invalid part, overlapping the other
     invalid_part = {"type": "MultiPolygon", "coordinates": [[raised_bowtie], [square(LON, LAT + 0.0205, 0.001)]]}
     doc = collection(

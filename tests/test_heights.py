@@ -65,8 +65,7 @@ def test_float_noise_is_kept_as_given() -> None:
 
 
 @pytest.mark.parametrize(
-    ("value", "metres"),
-    [("12;15 m", 15.0), ("15 m;12", 15.0), ("40';10", 12.192), ("12;", 12.0), (" 9 ; 11 ", 11.0)],
+    ("value", "metres"), [("12;15 m", 15.0), ("15 m;12", 15.0), ("40';10", 12.192), ("12;", 12.0), (" 9 ; 11 ", 11.0)]
 )
 def test_multi_valued_lengths_give_the_largest(value: str, metres: float) -> None:
     assert parse_length(value) == pytest.approx(metres)

@@ -59,9 +59,16 @@ def session(dialect: str, commands: list[str], cwd: Path) -> Iterator[tuple[Mavp
 @pytest.mark.parametrize("dialect", ["px4", "ardupilot"])
 def test_unattended_city_goal_plan_upload_save_in_a_real_mavproxy(tmp_path: Path, dialect: str) -> None:
     out = tmp_path / "out.json"
-    commands = [f"missionplan city {EXAMPLE}", f"missionplan goal {GOAL[0]} {GOAL[1]} 12", "missionplan plan",
-                "missionplan upload", "missionplan then wp list", f"missionplan save {tmp_path / 'out.plan'}",
-                f"missionplan save {tmp_path / 'out.waypoints'}", f"missionplan save {out}"]  # fmt: skip
+    commands = [
+        f"missionplan city {EXAMPLE}",
+        f"missionplan goal {GOAL[0]} {GOAL[1]} 12",
+        "missionplan plan",
+        "missionplan upload",
+        "missionplan then wp list",
+        f"missionplan save {tmp_path / 'out.plan'}",
+        f"missionplan save {tmp_path / 'out.waypoints'}",
+        f"missionplan save {out}",
+    ]
     with session(dialect, commands, tmp_path) as (mavproxy, emulator):
         saved = mavproxy.wait_for(out.exists)
         held = [MissionItem(**asdict(it)) for it in emulator.mission]
@@ -87,12 +94,24 @@ def test_bad_files_and_goals_say_why_and_mavproxy_keeps_running(tmp_path: Path) 
     not_json = tmp_path / "notes.geojson"
     not_json.write_text("buildings, somewhere")
     ok = tmp_path / "ok.json"
-    commands = ["missionplan city /nonexistent/city.geojson", "missionplan goal north east", "missionplan upload",
-                "missionplan plan", f"missionplan city {not_json}", f"missionplan city {EXAMPLE}",
-                "missionplan goal 95 8.5", "missionplan set algo teleport", "missionplan set max_range far",
-                f"missionplan goal {GOAL[0]} {GOAL[1]} 12", "missionplan set algo rrtstar", "missionplan set seed 3",
-                "missionplan plan", f"missionplan save {tmp_path / 'out.txt'}", f"missionplan save {ok}",
-                "missionplan status"]  # fmt: skip
+    commands = [
+        "missionplan city /nonexistent/city.geojson",
+        "missionplan goal north east",
+        "missionplan upload",
+        "missionplan plan",
+        f"missionplan city {not_json}",
+        f"missionplan city {EXAMPLE}",
+        "missionplan goal 95 8.5",
+        "missionplan set algo teleport",
+        "missionplan set max_range far",
+        f"missionplan goal {GOAL[0]} {GOAL[1]} 12",
+        "missionplan set algo rrtstar",
+        "missionplan set seed 3",
+        "missionplan plan",
+        f"missionplan save {tmp_path / 'out.txt'}",
+        f"missionplan save {ok}",
+        "missionplan status",
+    ]
     with session("px4", commands, tmp_path) as (mavproxy, _):
         saved = mavproxy.wait_for(ok.exists)
         mavproxy.wait_for(lambda: "missionplan status" in mavproxy.lines, 10)

@@ -56,8 +56,9 @@ def brute_buildings_in_the_way(path: np.ndarray, city: Buildings, safety: float)
     ]
 
 
-def assert_same_check(route: np.ndarray, city: Buildings, return_alt: float, safety: float = 1.0,
-                      spacing: float = 5.0) -> None:  # fmt: skip
+def assert_same_check(
+    route: np.ndarray, city: Buildings, return_alt: float, safety: float = 1.0, spacing: float = 5.0
+) -> None:
     got = check_failsafe_rtl(route, city, return_alt, safety, "test", spacing)
     safe, point, clearance, building, needed = brute_failsafe_rtl(route, city, return_alt, safety, spacing)
     assert got.safe == safe

@@ -29,11 +29,13 @@ def test_example_city_paths_keep_the_safety_distance(example_city: Path, algo: s
 
 @pytest.mark.parametrize("algo", ["rrtstar", "pso"])
 def test_real_cities(boston: Path, busan: Path, algo: str) -> None:
-    b = missionplan.plan(boston, (42.361666, -71.0640138, 10.0), (42.3612796, -71.0656314, 20.0), algo=algo, seed=2,
-                         **FAST)  # fmt: skip
+    b = missionplan.plan(
+        boston, (42.361666, -71.0640138, 10.0), (42.3612796, -71.0656314, 20.0), algo=algo, seed=2, **FAST
+    )
     check_flyable(boston, b)
-    k = missionplan.plan(busan, (35.1364934, 129.101345, 10.0), (35.1376841, 129.1018536, 20.0), algo=algo, seed=2,
-                         **FAST)  # fmt: skip
+    k = missionplan.plan(
+        busan, (35.1364934, 129.101345, 10.0), (35.1376841, 129.1018536, 20.0), algo=algo, seed=2, **FAST
+    )
     check_flyable(busan, k)
 
 
@@ -54,11 +56,14 @@ def test_seeds_reproduce(example_city: Path) -> None:
 def test_no_feasible_path_is_said_not_returned(tmp_path: Path) -> None:
     lon, lat = 8.54, 47.37
     outer, hole = square(lon, lat, 0.001), square(lon + 0.0003, lat + 0.0003, 0.0004)[::-1]
-    path = city_file(tmp_path, collection(
-        feature({"type": "Polygon", "coordinates": [outer, hole]}, height=200),
-        feature({"type": "Point", "coordinates": [lon - 0.0003, lat - 0.0003]}, role="start"),
-        feature({"type": "Point", "coordinates": [lon + 0.0005, lat + 0.0005]}, role="goal", alt=20),
-    ))  # fmt: skip
+    path = city_file(
+        tmp_path,
+        collection(
+            feature({"type": "Polygon", "coordinates": [outer, hole]}, height=200),
+            feature({"type": "Point", "coordinates": [lon - 0.0003, lat - 0.0003]}, role="start"),
+            feature({"type": "Point", "coordinates": [lon + 0.0005, lat + 0.0005]}, role="goal", alt=20),
+        ),
+    )
     with pytest.raises(missionplan.NoPath, match="no feasible path: PSO's best particle still collides"):
         missionplan.plan(path, algo="pso", iterations=50)
     with pytest.raises(missionplan.NoPath, match="RRT\\* found no path in 2,000 iterations"):
@@ -100,13 +105,29 @@ def test_scenario_and_compare_commands_end_to_end(tmp_path: Path) -> None:
     doc = json.loads(city.read_text())
     assert doc["missionplan"]["scenario"] == "e" and doc["missionplan"]["max_range"] == 400
     assert sorted(f["properties"].get("role") for f in doc["features"] if f["geometry"]["type"] == "Point") == [
-        "goal", "start"]  # fmt: skip
+        "goal",
+        "start",
+    ]
     assert cli("--geojson", str(city), "--max-range", "400", "--quiet").returncode == 0
 
     out = tmp_path / "study"
     # the README's study command, in a fresh interpreter (its worker processes start from one)
-    proc = run("compare", "--scenarios", "a,c", "--algos", "astar,pso", "--seeds", "2", "--out", str(out),
-               "--workers", "2", "--iterations", "40", timeout=300)  # fmt: skip
+    proc = run(
+        "compare",
+        "--scenarios",
+        "a,c",
+        "--algos",
+        "astar,pso",
+        "--seeds",
+        "2",
+        "--out",
+        str(out),
+        "--workers",
+        "2",
+        "--iterations",
+        "40",
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr
     assert "the paper's claims" in proc.stdout
     summary = json.loads((out / "results.json").read_text())["summary"]

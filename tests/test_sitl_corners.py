@@ -56,8 +56,20 @@ class Collector:
 
 def item(seq: int, command: int, e: float, n: float, u: float, param1: float = 0.0, param2: float = 0.0) -> Item:
     lat, lon, _ = FRAME.to_lla([[e, n, 0.0]])[0]
-    return Item(seq, int(mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT), command, 0, 1, param1, param2, 0.0, 0.0,
-                round(lat * 1e7), round(lon * 1e7), u)  # fmt: skip
+    return Item(
+        seq,
+        int(mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT),
+        command,
+        0,
+        1,
+        param1,
+        param2,
+        0.0,
+        0.0,
+        round(lat * 1e7),
+        round(lon * 1e7),
+        u,
+    )
 
 
 def corner(turn: float, speed: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -75,15 +87,23 @@ def model_of(dialect: str) -> tuple[FlightModel, Collector, list[Item]]:
     if dialect not in _MODELS:
         radio = Collector()
         mission: list[Item] = []
-        model = FlightModel(radio, Parameters(radio, dialect), HOME, lambda: mission,  # type: ignore[arg-type]
-                            first_item=1 if dialect == "ardupilot" else 0, cruise_speed=5.0, climb_rate=2.5,
-                            max_accel=8.0)  # fmt: skip
+        model = FlightModel(
+            radio,
+            Parameters(radio, dialect),
+            HOME,
+            lambda: mission,  # type: ignore[arg-type]
+            first_item=1 if dialect == "ardupilot" else 0,
+            cruise_speed=5.0,
+            climb_rate=2.5,
+            max_accel=8.0,
+        )
         _MODELS[dialect] = model, radio, mission
     return _MODELS[dialect]
 
 
-def fly(dialect: str, turn: float, speed: float, params: dict[str, float], param2: float = 0.0,
-        hold: float = 0.0) -> np.ndarray:  # fmt: skip
+def fly(
+    dialect: str, turn: float, speed: float, params: dict[str, float], param2: float = 0.0, hold: float = 0.0
+) -> np.ndarray:
     """The horizontal track (metres east, north) of takeoff, A, W, B on that dialect; ``hold`` seconds at W."""
     model, radio, mission = model_of(dialect)
     model.params.values = {**DEFAULTS[dialect], **params}
@@ -91,8 +111,10 @@ def fly(dialect: str, turn: float, speed: float, params: dict[str, float], param
     radio.sent.clear()
     wps = corner(turn, speed)
     mission[:] = [item(0, int(mav.MAV_CMD_NAV_TAKEOFF), 0.0, 0.0, ALT)]
-    mission += [item(i + 1, int(mav.MAV_CMD_NAV_WAYPOINT), *p, ALT, param1=hold if i == 1 else 0.0, param2=param2)
-                for i, p in enumerate(wps)]  # fmt: skip
+    mission += [
+        item(i + 1, int(mav.MAV_CMD_NAV_WAYPOINT), *p, ALT, param1=hold if i == 1 else 0.0, param2=param2)
+        for i, p in enumerate(wps)
+    ]
     if dialect == "ardupilot":
         mission.insert(0, item(0, int(mav.MAV_CMD_NAV_WAYPOINT), 0.0, 0.0, 0.0))  # index 0 is home
         mission[1:] = [replace(it, seq=it.seq + 1) for it in mission[1:]]

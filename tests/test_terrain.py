@@ -43,8 +43,15 @@ def write_dem(path: Path, height, cell: float = 10.0, half: float = 600.0) -> Pa
     x0, y0 = HOME_UTM[0] - half, HOME_UTM[1] + half
     cols, rows = np.meshgrid(np.arange(n), np.arange(n))
     z = height(x0 + (cols + 0.5) * cell, y0 - (rows + 0.5) * cell).astype(np.float32)
-    profile = {"driver": "GTiff", "width": n, "height": n, "count": 1, "dtype": "float32", "crs": "EPSG:32632",
-               "transform": from_origin(x0, y0, cell, cell)}  # fmt: skip
+    profile = {
+        "driver": "GTiff",
+        "width": n,
+        "height": n,
+        "count": 1,
+        "dtype": "float32",
+        "crs": "EPSG:32632",
+        "transform": from_origin(x0, y0, cell, cell),
+    }
     with rasterio.open(path, "w", **profile) as dst:
         dst.write(z, 1)
     return path
@@ -58,8 +65,11 @@ def ground_above_home(height, enu: np.ndarray) -> np.ndarray:  # type: ignore[no
 
 
 def sampled(path: np.ndarray, step: float = 0.25) -> np.ndarray:
-    out = [p + t * (q - p) for p, q in itertools.pairwise(path)
-           for t in np.linspace(0, 1, max(2, int(np.linalg.norm(q - p) / step) + 1))]  # fmt: skip
+    out = [
+        p + t * (q - p)
+        for p, q in itertools.pairwise(path)
+        for t in np.linspace(0, 1, max(2, int(np.linalg.norm(q - p) / step) + 1))
+    ]
     return np.array(out)
 
 
@@ -68,17 +78,26 @@ def box(x0: float, y0: float, x1: float, y1: float) -> dict:
     return {"type": "Polygon", "coordinates": [[[float(a), float(b)] for a, b in zip(lon, lat, strict=True)]]}
 
 
-def city(buildings: list[tuple[tuple[float, float, float, float], float]], goal: tuple[float, float],
-         alt: float = 10.0) -> dict:  # fmt: skip
+def city(
+    buildings: list[tuple[tuple[float, float, float, float], float]], goal: tuple[float, float], alt: float = 10.0
+) -> dict:
     features = [{"type": "Feature", "geometry": box(*b), "properties": {"height": h}} for b, h in buildings]
     for role, (x, y) in (("start", (0.0, 0.0)), ("goal", goal)):
         lon, lat = FRAME.en_to_lonlat(x, y)
-        features.append({"type": "Feature", "geometry": {"type": "Point", "coordinates": [float(lon), float(lat)]},
-                         "properties": {"role": role, "alt": alt}})  # fmt: skip
+        features.append(
+            {
+                "type": "Feature",
+                "geometry": {"type": "Point", "coordinates": [float(lon), float(lat)]},
+                "properties": {"role": role, "alt": alt},
+            }
+        )
     lon0, lat0 = FRAME.en_to_lonlat(-100.0, -100.0)
     lon1, lat1 = FRAME.en_to_lonlat(400.0, 150.0)
-    return {"type": "FeatureCollection", "bbox": [float(lon0), float(lat0), float(lon1), float(lat1)],
-            "features": features}  # fmt: skip
+    return {
+        "type": "FeatureCollection",
+        "bbox": [float(lon0), float(lat0), float(lon1), float(lat1)],
+        "features": features,
+    }
 
 
 HILL = plane(0.15)  # rising 15 % to the east: 45 m over the 300 m route
@@ -93,8 +112,15 @@ def test_a_flat_dem_gives_exactly_the_flat_plan(tmp_path: Path, example_city: Pa
     to_utm = Transformer.from_crs("EPSG:4326", "EPSG:32632", always_xy=True)
     hx, hy = to_utm.transform(home.lon0, home.lat0)
     n, cell = 80, 10.0
-    profile = {"driver": "GTiff", "width": n, "height": n, "count": 1, "dtype": "float32", "crs": "EPSG:32632",
-               "transform": from_origin(hx - 400, hy + 400, cell, cell)}  # fmt: skip
+    profile = {
+        "driver": "GTiff",
+        "width": n,
+        "height": n,
+        "count": 1,
+        "dtype": "float32",
+        "crs": "EPSG:32632",
+        "transform": from_origin(hx - 400, hy + 400, cell, cell),
+    }
     with rasterio.open(flat, "w", **profile) as dst:
         dst.write(np.full((n, n), 431.0, np.float32), 1)
     on_dem = missionplan.plan(str(example_city), dem=str(flat))
@@ -169,24 +195,62 @@ def test_the_emulator_flies_the_terrain_corrected_mission_clear_of_the_slope(tmp
 def test_amsl_and_terrain_altitude_frames(tmp_path: Path) -> None:
     dem = write_dem(tmp_path / "hill.tif", HILL)
     path = city_file(tmp_path, OPEN)
-    amsl = cli("--geojson", path, "--dem", str(dem), "--max-range", "1000", "--alt-frame", "amsl",
-               "--plan-out", str(tmp_path / "a.plan"), "--json", "-")  # fmt: skip
+    amsl = cli(
+        "--geojson",
+        path,
+        "--dem",
+        str(dem),
+        "--max-range",
+        "1000",
+        "--alt-frame",
+        "amsl",
+        "--plan-out",
+        str(tmp_path / "a.plan"),
+        "--json",
+        "-",
+    )
     assert amsl.returncode == 0, amsl.stderr
     doc = json.loads(amsl.stdout)
     items = [it for it in doc["mission"]["items"] if it["command"] == 16]
     assert {it["frame"] for it in items} == {5}
     for it, wp in zip(items, doc["waypoints"][1:], strict=True):
         assert it["z"] == pytest.approx(wp["amsl"], abs=1e-3) and wp["amsl"] == pytest.approx(BASE + wp["alt"], 1e-3)
-    terrain = cli("--geojson", path, "--dem", str(dem), "--max-range", "1000", "--alt-frame", "terrain",
-                  "--autopilot", "ardupilot", "--plan-out", str(tmp_path / "t.plan"), "--json", "-")  # fmt: skip
+    terrain = cli(
+        "--geojson",
+        path,
+        "--dem",
+        str(dem),
+        "--max-range",
+        "1000",
+        "--alt-frame",
+        "terrain",
+        "--autopilot",
+        "ardupilot",
+        "--plan-out",
+        str(tmp_path / "t.plan"),
+        "--json",
+        "-",
+    )
     assert terrain.returncode == 0, terrain.stderr
     doc = json.loads(terrain.stdout)
     items = [it for it in doc["mission"]["items"] if it["command"] == 16]
     assert {it["frame"] for it in items} == {11}
     for it, wp in zip(items, doc["waypoints"][1:], strict=True):
         assert it["z"] == pytest.approx(wp["agl"], abs=1e-3)
-    px4 = cli("--geojson", path, "--dem", str(dem), "--max-range", "1000", "--alt-frame", "terrain",
-              "--autopilot", "px4", "--plan-out", str(tmp_path / "p.plan"))  # fmt: skip
+    px4 = cli(
+        "--geojson",
+        path,
+        "--dem",
+        str(dem),
+        "--max-range",
+        "1000",
+        "--alt-frame",
+        "terrain",
+        "--autopilot",
+        "px4",
+        "--plan-out",
+        str(tmp_path / "p.plan"),
+    )
     assert px4.returncode == 2 and "PX4 does not fly GLOBAL_TERRAIN_ALT" in px4.stderr
     no_dem = cli(
         "--geojson", path, "--alt-frame", "terrain", "--max-range", "1000", "--plan-out", str(tmp_path / "n.plan")
@@ -250,8 +314,9 @@ def test_the_views_draw_the_ground_and_the_buildings_standing_on_it(tmp_path: Pa
     scene = build_scene(doc, load_city(OVER))
     assert scene.ground is not None
     prof = altitude_profile(scene.route, scene.near_enu, scene.band_m, ground=scene.ground)
-    e = np.interp(prof.s, np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(scene.route[:, :2], axis=0).T))]),
-                  scene.route[:, 0])  # fmt: skip
+    e = np.interp(
+        prof.s, np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(scene.route[:, :2], axis=0).T))]), scene.route[:, 0]
+    )
     truth = ground_above_home(HILL, np.column_stack([e, np.zeros_like(e), np.zeros_like(e)]))
     assert np.abs(prof.ground - truth).max() < 0.05, "the profile's ground is the DEM's"
     over = (e > 140.0) & (e < 160.0)

@@ -220,8 +220,9 @@ def test_a_geometry_collections_polygons_are_its_footprint_and_other_members_are
     assert footprint.is_valid
     assert footprint.symmetric_difference(union).area <= 1e-12 * union.area  # the overlap is in, not cut out
     assert city.buildings.tops.tolist() == [30.0]
-    assert city.report.ignored_members == [(0, "GeometryCollection member(s) 1 (Point), 3 (LineString): "
-                                                "not polygons, ignored")]  # fmt: skip
+    assert city.report.ignored_members == [
+        (0, "GeometryCollection member(s) 1 (Point), 3 (LineString): not polygons, ignored")
+    ]
     assert city.report.to_dict()["ignored_members"] == [{"feature": 0, "reason": city.report.ignored_members[0][1]}]
     assert not city.report.repaired
 
@@ -233,10 +234,12 @@ def test_a_geometry_collections_polygons_are_its_footprint_and_other_members_are
         ([], "empty GeometryCollection"),
         ([{"type": "Polygon", "coordinates": []}], "polygons are all empty"),
         (None, "malformed GeometryCollection members: expected a list of geometries, got None"),
-        ([polygon(square(LON, LAT)), {"type": "Polygon", "coordinates": [[[LON, "x"]]]}],
-         "malformed GeometryCollection members: member 1 (Polygon) ring 0 holds non-numbers"),
+        (
+            [polygon(square(LON, LAT)), {"type": "Polygon", "coordinates": [[[LON, "x"]]]}],
+            "malformed GeometryCollection members: member 1 (Polygon) ring 0 holds non-numbers",
+        ),
     ],
-)  # fmt: skip
+)
 def test_a_geometry_collection_without_usable_polygons_is_rejected_with_its_reason(members: Any, reason: str) -> None:
     gc = {"type": "GeometryCollection", "geometries": members}
     city = load_city(collection(feature(polygon(square(LON + 0.01, LAT)), height=10), feature(gc, height=10)))
@@ -248,12 +251,24 @@ def test_a_geometry_collection_without_usable_polygons_is_rejected_with_its_reas
 
 def test_a_plan_cannot_pass_through_a_geometry_collection(tmp_path: Path) -> None:
     """A block drawn as a GeometryCollection of two overlapping halves (and a point) stands between start and goal."""
-    west = [[LON - 0.0004, LAT - 0.0004], [LON + 0.00005, LAT - 0.0004], [LON + 0.00005, LAT + 0.0004],
-            [LON - 0.0004, LAT + 0.0004], [LON - 0.0004, LAT - 0.0004]]  # fmt: skip
-    east = [[LON - 0.00005, LAT - 0.0004], [LON + 0.0004, LAT - 0.0004], [LON + 0.0004, LAT + 0.0004],
-            [LON - 0.00005, LAT + 0.0004], [LON - 0.00005, LAT - 0.0004]]  # fmt: skip
-    gc = {"type": "GeometryCollection", "geometries": [polygon(west), {"type": "Point", "coordinates": [LON, LAT]},
-                                                       polygon(east)]}  # fmt: skip
+    west = [
+        [LON - 0.0004, LAT - 0.0004],
+        [LON + 0.00005, LAT - 0.0004],
+        [LON + 0.00005, LAT + 0.0004],
+        [LON - 0.0004, LAT + 0.0004],
+        [LON - 0.0004, LAT - 0.0004],
+    ]
+    east = [
+        [LON - 0.00005, LAT - 0.0004],
+        [LON + 0.0004, LAT - 0.0004],
+        [LON + 0.0004, LAT + 0.0004],
+        [LON - 0.00005, LAT + 0.0004],
+        [LON - 0.00005, LAT - 0.0004],
+    ]
+    gc = {
+        "type": "GeometryCollection",
+        "geometries": [polygon(west), {"type": "Point", "coordinates": [LON, LAT]}, polygon(east)],
+    }
     doc = collection(feature(gc, height=40))
     start, goal = (LAT, LON - 0.0008, 20.0), (LAT, LON + 0.0008, 20.0)
     result = missionplan.plan(doc, start, goal)
@@ -266,8 +281,14 @@ def test_a_plan_cannot_pass_through_a_geometry_collection(tmp_path: Path) -> Non
     # the overlap strip in the middle is part of the block: a plan through it would be caught here
     middle = shapely.box(*shapely.bounds(block)).centroid
     assert block.contains(middle)
-    text = run("--geojson", city_file(tmp_path, doc), "--start", "{},{},20".format(*start[:2]),
-               "--goal", "{},{},20".format(*goal[:2]))  # fmt: skip
+    text = run(
+        "--geojson",
+        city_file(tmp_path, doc),
+        "--start",
+        "{},{},20".format(*start[:2]),
+        "--goal",
+        "{},{},20".format(*goal[:2]),
+    )
     assert text.returncode == 0, text.stderr
     assert "ignored GeometryCollection members" in text.stdout
     assert "  feature 0: GeometryCollection member(s) 1 (Point): not polygons, ignored" in text.stdout
@@ -296,8 +317,13 @@ def test_a_multipolygons_overlapping_parts_are_all_its_footprint() -> None:
 
 def test_a_multipolygon_part_inside_another_and_an_invalid_part_stay_footprint() -> None:
     outer, inner = square(LON, LAT, 0.0004), square(LON + 0.0001, LAT + 0.0001, 0.0001)  # nested shells
-    bowtie = [[LON + 0.001, LAT], [LON + 0.0013, LAT + 0.0003], [LON + 0.0013, LAT], [LON + 0.001, LAT + 0.0003],
-              [LON + 0.001, LAT]]  # fmt: skip
+    bowtie = [
+        [LON + 0.001, LAT],
+        [LON + 0.0013, LAT + 0.0003],
+        [LON + 0.0013, LAT],
+        [LON + 0.001, LAT + 0.0003],
+        [LON + 0.001, LAT],
+    ]
     over_bowtie = square(LON + 0.0011, LAT + 0.0001, 0.0003)
     apart = square(LON + 0.002, LAT)
     doc = collection(
@@ -331,8 +357,13 @@ def _block_of_two_overlapping_halves() -> dict[str, Any]:
     22 m x 44 m rectangle around (LON, LAT): make_valid leaves that rectangle out, a courtyard that is not there."""
 
     def box(x0: float, y0: float, x1: float, y1: float) -> list[list[float]]:
-        return [[LON + x0, LAT + y0], [LON + x1, LAT + y0], [LON + x1, LAT + y1], [LON + x0, LAT + y1],
-                [LON + x0, LAT + y0]]  # fmt: skip
+        return [
+            [LON + x0, LAT + y0],
+            [LON + x1, LAT + y0],
+            [LON + x1, LAT + y1],
+            [LON + x0, LAT + y1],
+            [LON + x0, LAT + y0],
+        ]
 
     west, east = box(-0.0004, -0.0004, 0.00015, 0.0002), box(-0.00015, -0.0002, 0.0004, 0.0004)
     return collection(feature({"type": "MultiPolygon", "coordinates": [[west], [east]]}, height=40))
@@ -352,8 +383,14 @@ def test_a_plan_across_the_overlap_of_a_multipolygons_parts_keeps_clear_of_their
     clearance = sampled_clearance(result.frame.to_enu(result.waypoints_lla), [block], [0.0], [40.0])
     assert clearance - ORACLE_SPACING_M >= result.params.safety_distance, clearance
     assert result.ok, result.violations
-    text = run("--geojson", city_file(tmp_path, doc), "--start", "{},{},20".format(*start[:2]),
-               "--goal", "{},{},20".format(*goal[:2]))  # fmt: skip
+    text = run(
+        "--geojson",
+        city_file(tmp_path, doc),
+        "--start",
+        "{},{},20".format(*start[:2]),
+        "--goal",
+        "{},{},20".format(*goal[:2]),
+    )
     assert text.returncode == 0, text.stderr
     assert "repaired features" in text.stdout
     line = next(line for line in text.stdout.splitlines() if line.startswith("  feature 0: "))

@@ -87,8 +87,16 @@ def test_every_option_verifies_on_each_autopilot(dialect: str, kind: str, option
 
 @pytest.mark.parametrize("dialect", ["px4", "ardupilot"])
 def test_eight_consecutive_uploads_with_mixed_options_on_one_vehicle(dialect: str) -> None:
-    sequence = ["plain", "acceptance-radius 2.5", "end rtl-direct", "plain", "speed 9", "end home",
-                "acceptance-radius 2.5", "speed 9"]  # fmt: skip
+    sequence = [
+        "plain",
+        "acceptance-radius 2.5",
+        "end rtl-direct",
+        "plain",
+        "speed 9",
+        "end home",
+        "acceptance-radius 2.5",
+        "speed 9",
+    ]
     v = Emulated(dialect)
     with v.emulator:
         session = open_session(v.url, connect_timeout=10)

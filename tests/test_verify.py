@@ -23,8 +23,15 @@ NAN = math.nan
 WPS = np.array([[47.3769, 8.5417, 10.0], [47.3772, 8.5421, 20.37], [47.3775, 8.5419, 18.0]])
 
 
-def item(command: int, frame: int = Frame.GLOBAL_RELATIVE_ALT_INT, *params: float, x: int = 473772000,
-         y: int = 85421000, z: float = 20.0, seq: int = 1) -> MissionItem:  # fmt: skip
+def item(
+    command: int,
+    frame: int = Frame.GLOBAL_RELATIVE_ALT_INT,
+    *params: float,
+    x: int = 473772000,
+    y: int = 85421000,
+    z: float = 20.0,
+    seq: int = 1,
+) -> MissionItem:
     p = [*params, 0.0, 0.0, 0.0, 0.0][:4]
     return MissionItem(seq, int(frame), int(command), 0, 1, *p, x, y, z)
 
@@ -96,8 +103,9 @@ DIFFERENT = [
 
 
 @pytest.mark.parametrize(("autopilot", "kind", "sent", "held", "field"), DIFFERENT)
-def test_real_differences_are_caught(autopilot: int, kind: int, sent: MissionItem, held: MissionItem,
-                                     field: str) -> None:  # fmt: skip
+def test_real_differences_are_caught(
+    autopilot: int, kind: int, sent: MissionItem, held: MissionItem, field: str
+) -> None:
     problems = differences(sent, held, autopilot, kind)
     assert problems and problems[0].startswith(field), problems
 

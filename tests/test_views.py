@@ -25,15 +25,7 @@ from geo.geojson import City
 from missionplan.jsonio import dumps
 from missionplan.mission.items import build_mission
 from missionplan.safety.rtl import check_failsafe_rtl
-from missionplan.views import (
-    NEAR_M,
-    ViewError,
-    altitude_profile,
-    build_scene,
-    render_html,
-    render_sheet,
-    show_main,
-)
+from missionplan.views import NEAR_M, ViewError, altitude_profile, build_scene, render_html, render_sheet, show_main
 from missionplan.views.browser import find_chromium, open_offline
 from tests.helpers import collection, feature, square
 
@@ -43,8 +35,7 @@ ROUTE_RGB = (0xE4, 0x1A, 0x1C)  # the route's colour on the map and the sheet
 ARDUPILOT_RTL_ALT = 15.0  # what the CLI checks a failsafe RTL against without a vehicle
 
 needs_chromium = pytest.mark.skipif(
-    find_chromium() is None,
-    reason="no Chromium to open the map in (apt-get install chromium; .ci/run installs it)",
+    find_chromium() is None, reason="no Chromium to open the map in (apt-get install chromium; .ci/run installs it)"
 )
 
 

@@ -72,8 +72,9 @@ class Said:
 
 
 @pytest.mark.parametrize("dialect", DIALECTS)
-def test_plain_upload_is_verified_and_the_vehicle_holds_the_mission(example: missionplan.PlanResult,
-                                                                    dialect: str) -> None:  # fmt: skip
+def test_plain_upload_is_verified_and_the_vehicle_holds_the_mission(
+    example: missionplan.PlanResult, dialect: str
+) -> None:
     said = Said()
     with emulated(dialect, at_start(example)) as (emulator, url):
         session = open_session(url, connect_timeout=10)
@@ -122,8 +123,9 @@ def test_the_workflow_says_and_writes_what_the_cli_does(tmp_path: Path, dialect:
 @pytest.mark.parametrize(
     ("dialect", "name", "raw"), [("ardupilot", "RTL_ALT", 2200.0), ("px4", "RTL_RETURN_ALT", 22.0)]
 )
-def test_the_failsafe_return_altitude_comes_from_the_vehicles_parameter(tmp_path: Path, dialect: str, name: str,
-                                                                        raw: float) -> None:  # fmt: skip
+def test_the_failsafe_return_altitude_comes_from_the_vehicles_parameter(
+    tmp_path: Path, dialect: str, name: str, raw: float
+) -> None:
     result = missionplan.plan(BLOCK)
     with emulated(dialect, BLOCK_HOME) as (emulator, url):
         emulator.params[name] = raw
@@ -174,8 +176,9 @@ def test_an_infeasible_mission_is_refused_unless_forced(example: missionplan.Pla
     with emulated(dialect, at_start(example)) as (emulator, url):
         no = run_mission(tight, lambda: open_session(url, connect_timeout=10), MissionOptions(), **refused.kw())  # type: ignore[arg-type]
         held_after_refusal = len(emulator.mission)
-        yes = run_mission(tight, lambda: open_session(url, connect_timeout=10), MissionOptions(force=True),
-                          **forced.kw())  # type: ignore[arg-type]  # fmt: skip
+        yes = run_mission(
+            tight, lambda: open_session(url, connect_timeout=10), MissionOptions(force=True), **forced.kw()
+        )  # type: ignore[arg-type]
     assert no.exit_code == 4 and "upload" not in no.document and held_after_refusal == 0
     assert any("not uploaded" in e and "--force" in e for e in refused.errors)
     assert isinstance(no.first_error, Infeasible)
@@ -195,8 +198,9 @@ def test_a_vehicle_that_cannot_be_reached_exits_5_after_the_report(example: miss
 
 def test_files_fence_and_volumes_without_a_vehicle(example: missionplan.PlanResult, tmp_path: Path) -> None:
     plan_file, wpl, volumes = tmp_path / "m.plan", tmp_path / "m.waypoints", tmp_path / "v.geojson"
-    options = MissionOptions(fence="corridor", plan_out=str(plan_file), waypoints_out=str(wpl),
-                             volumes_out=str(volumes))  # fmt: skip
+    options = MissionOptions(
+        fence="corridor", plan_out=str(plan_file), waypoints_out=str(wpl), volumes_out=str(volumes)
+    )
     out = run_mission(example, None, options)
     assert out.exit_code == 0, out.errors
     fence = json.loads(plan_file.read_text())["geoFence"]["polygons"][0]
@@ -210,24 +214,29 @@ def test_files_fence_and_volumes_without_a_vehicle(example: missionplan.PlanResu
 
 
 @pytest.mark.parametrize("dialect", DIALECTS)
-def test_the_corridor_fence_goes_up_after_the_mission_and_is_switched_on(example: missionplan.PlanResult,
-                                                                         dialect: str) -> None:  # fmt: skip
+def test_the_corridor_fence_goes_up_after_the_mission_and_is_switched_on(
+    example: missionplan.PlanResult, dialect: str
+) -> None:
     from sitl import ardupilot, px4
 
     said = Said()
     with emulated(dialect, at_start(example)) as (emulator, url):
-        emulator.params.update({**(ardupilot if dialect == "ardupilot" else px4).FENCE_PARAMETERS,
-                                **emulator.params})  # fmt: skip  # the emulator's fence parameters
-        plain = run_mission(example, lambda: open_session(url, connect_timeout=10), MissionOptions(fence="corridor"),
-                            **said.kw())  # type: ignore[arg-type]  # fmt: skip
-        enabled = run_mission(example, lambda: open_session(url, connect_timeout=10),
-                              MissionOptions(fence="corridor", fence_enable=True))  # fmt: skip
+        emulator.params.update(
+            {**(ardupilot if dialect == "ardupilot" else px4).FENCE_PARAMETERS, **emulator.params}
+        )  # the emulator's fence parameters
+        plain = run_mission(
+            example, lambda: open_session(url, connect_timeout=10), MissionOptions(fence="corridor"), **said.kw()
+        )  # type: ignore[arg-type]
+        enabled = run_mission(
+            example, lambda: open_session(url, connect_timeout=10), MissionOptions(fence="corridor", fence_enable=True)
+        )
         fence = emulator.missions.fence
         params = dict(emulator.params)
     assert plain.exit_code == enabled.exit_code == 0, (plain.errors, enabled.errors)
     assert plain.document["fence_upload"]["verified"] and len(fence) == enabled.document["fence"]["vertices"]
-    assert [(it.x, it.y) for it in fence] == [(round(a * 1e7), round(b * 1e7)) for a, b in
-                                              enabled.document["fence"]["polygon"]]  # fmt: skip
+    assert [(it.x, it.y) for it in fence] == [
+        (round(a * 1e7), round(b * 1e7)) for a, b in enabled.document["fence"]["polygon"]
+    ]
     if dialect == "ardupilot":
         assert any("FENCE_ACTION 1" in w and "straight home" in w for w in said.warnings), "RTL on breach is said"
         assert params["FENCE_ENABLE"] == 1.0 and params["FENCE_ACTION"] == 4.0, "brake, not a blind RTL"
@@ -239,8 +248,10 @@ def test_the_corridor_fence_goes_up_after_the_mission_and_is_switched_on(example
 # ---- the scripting API -------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(("dialect", "backend"), [("px4", "pymavlink"), ("ardupilot", "pymavlink"),
-                                                  ("px4", "mavsdk"), ("ardupilot", "mavsdk")])  # fmt: skip
+@pytest.mark.parametrize(
+    ("dialect", "backend"),
+    [("px4", "pymavlink"), ("ardupilot", "pymavlink"), ("px4", "mavsdk"), ("ardupilot", "mavsdk")],
+)
 def test_the_scripting_api_end_to_end(example: missionplan.PlanResult, dialect: str, backend: str) -> None:
     name, raw = ("RTL_ALT", 2400.0) if dialect == "ardupilot" else ("RTL_RETURN_ALT", 24.0)
     with emulated(dialect, (*at_start(example)[:2], 433.5)) as (emulator, url):
@@ -288,8 +299,9 @@ def test_home_falls_back_to_gps_with_a_warning(example: missionplan.PlanResult) 
         pytest.warns(missionplan.VehicleWarning, match="no HOME_POSITION"),
     ):
         home = vehicle.home
-    assert home.source == "GLOBAL_POSITION_INT" and (home.lat, home.lon) == pytest.approx(at_start(example)[:2],
-                                                                                          abs=1e-6)  # fmt: skip
+    assert home.source == "GLOBAL_POSITION_INT" and (home.lat, home.lon) == pytest.approx(
+        at_start(example)[:2], abs=1e-6
+    )
 
 
 def test_plan_takes_a_home_as_its_start() -> None:

@@ -89,9 +89,15 @@ def _first_blocks(u: FloatArray, v: FloatArray, r: FloatArray) -> tuple[IntArray
 
 
 def _bounds(
-    ground: GroundGrid, q: FloatArray, u: FloatArray, v: FloatArray, pid: IntArray, a: FloatArray, b: FloatArray,
+    ground: GroundGrid,
+    q: FloatArray,
+    u: FloatArray,
+    v: FloatArray,
+    pid: IntArray,
+    a: FloatArray,
+    b: FloatArray,
     w: FloatArray,
-) -> tuple[FloatArray, FloatArray]:  # fmt: skip
+) -> tuple[FloatArray, FloatArray]:
     """Lower and upper bounds of the distance from point ``pid`` to the solid over each rectangle."""
     s, x0, y0 = ground.step, ground.x0, ground.y0
     pu, pv, pz = u[pid], v[pid], q[pid, 2]

@@ -87,10 +87,15 @@ def _client(distributed: Any, scheduler: str | None, workers: int) -> Iterator[A
         else:
             # one thread a worker: planning is Python under the GIL, so processes give the parallelism
             # its workers' logs stay quiet (their shutdown races log errors): failures come back as error lines
-            cluster = distributed.LocalCluster(n_workers=max(1, workers), threads_per_worker=1, processes=True,
-                                               host="127.0.0.1", dashboard_address=None,
-                                               silence_logs=logging.CRITICAL,
-                                               preload=["missionplan.batch.dask_worker_setup"])  # fmt: skip
+            cluster = distributed.LocalCluster(
+                n_workers=max(1, workers),
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address=None,
+                silence_logs=logging.CRITICAL,
+                preload=["missionplan.batch.dask_worker_setup"],
+            )
             client = distributed.Client(cluster)
     except (OSError, TimeoutError, RuntimeError) as exc:  # RuntimeError: "Nanny failed to start"
         if cluster is not None:
@@ -101,8 +106,9 @@ def _client(distributed: Any, scheduler: str | None, workers: int) -> Iterator[A
         try:
             client.wait_for_workers(1, timeout=NO_WORKERS_S)
         except TimeoutError:
-            raise BadInput(f"the Dask cluster at {client.scheduler.address} has no workers "
-                           f"({NO_WORKERS_S:g} s waited)") from None  # fmt: skip
+            raise BadInput(
+                f"the Dask cluster at {client.scheduler.address} has no workers ({NO_WORKERS_S:g} s waited)"
+            ) from None
         yield client
     finally:
         client.close()
@@ -166,8 +172,9 @@ def run_tasks(
         key = f"missionplan-plan-{token}-{sent}"
         sent += 1
         pending[key] = (chunk, single)
-        done.add(client.submit(plan_chunk, task, target, chunk, options, single, key=key, pure=False,
-                               retries=TASK_RETRIES))  # fmt: skip
+        done.add(
+            client.submit(plan_chunk, task, target, chunk, options, single, key=key, pure=False, retries=TASK_RETRIES)
+        )
 
     def refill() -> None:
         nonlocal exhausted
@@ -203,8 +210,10 @@ def run_tasks(
             idle_since = None
             for future, result in batch:
                 if future.status == "cancelled":  # not by us: the scheduler or the connection to it is gone
-                    raise ClusterLost(f"the Dask cluster cancelled the batch's tasks ({result!r}); "
-                                      "what is done is written, --resume continues")  # fmt: skip
+                    raise ClusterLost(
+                        f"the Dask cluster cancelled the batch's tasks ({result!r}); "
+                        "what is done is written, --resume continues"
+                    )
                 chunk, single = pending.pop(future.key)
                 if future.status == "error":  # KilledWorker (it killed workers again and again), a bug
                     if single or len(chunk) == 1:
@@ -262,17 +271,21 @@ def _check_workers(client: Any, idle_since: float | None, waiting: int) -> float
     if idle_since is None:
         return now
     if now - idle_since > NO_WORKERS_S:
-        raise ClusterLost(f"the Dask cluster has had no workers for {NO_WORKERS_S:g} s; {waiting} requests in "
-                          "flight are not planned (--resume continues the batch)")  # fmt: skip
+        raise ClusterLost(
+            f"the Dask cluster has had no workers for {NO_WORKERS_S:g} s; {waiting} requests in "
+            "flight are not planned (--resume continues the batch)"
+        )
     return idle_since
 
 
-def run_on_dask(client: Any, fn: Callable[..., Any], items: Sequence[Any],
-                progress: Callable[[int], None] | None = None) -> list[Any]:  # fmt: skip
+def run_on_dask(
+    client: Any, fn: Callable[..., Any], items: Sequence[Any], progress: Callable[[int], None] | None = None
+) -> list[Any]:
     """``[fn(x) for x in items]`` on the cluster (each a task, retried), in the order of ``items``."""
     distributed = import_distributed()
-    futures = client.map(fn, items, pure=False, retries=TASK_RETRIES, key=[f"missionplan-{uuid.uuid4().hex}"
-                                                                          for _ in items])  # fmt: skip
+    futures = client.map(
+        fn, items, pure=False, retries=TASK_RETRIES, key=[f"missionplan-{uuid.uuid4().hex}" for _ in items]
+    )
     try:
         for done, _ in enumerate(distributed.as_completed(futures), start=1):
             if progress:

@@ -51,8 +51,9 @@ def plan_many(
     """
     options = Options.make(algo, params)
     if isinstance(city, (str, os.PathLike)):
-        city = CitySource(os.fspath(city), options_param(options, "meters_per_level"),
-                          options_param(options, "default_height"))  # fmt: skip
+        city = CitySource(
+            os.fspath(city), options_param(options, "meters_per_level"), options_param(options, "default_height")
+        )
     rows = (r if isinstance(r, Request) else parse_row(r, f"request {n}") for n, r in enumerate(requests, start=1))
     n_workers = max(1, workers or default_workers())
     if engine == "serial":

@@ -50,9 +50,11 @@ class BatchReport:
     def line(self) -> str:
         rate = (self.planned + self.failed) / self.seconds if self.seconds > 0 else 0.0
         resumed = f" ({self.resumed} from an earlier run)" if self.resumed else ""
-        return (f"batch: {self.requests} requests{resumed}: {self.planned + self.failed} planned now in "
-                f"{self.seconds:.1f} s ({rate:.1f} missions/s), "
-                f"{self.failed + self.failed_before} not planned or outside the constraints")  # fmt: skip
+        return (
+            f"batch: {self.requests} requests{resumed}: {self.planned + self.failed} planned now in "
+            f"{self.seconds:.1f} s ({rate:.1f} missions/s), "
+            f"{self.failed + self.failed_before} not planned or outside the constraints"
+        )
 
 
 def summary_row(doc: dict[str, Any]) -> dict[str, Any]:

@@ -88,14 +88,27 @@ def add_planner_options(p: argparse.ArgumentParser) -> None:
             o = options[0]
             if len(options) > 1:
                 defaults = tuple(x.default for x in options)
-                group.add_argument(f"--{flag}", dest=_dest(flag, options), type=_numbers(len(options)),
-                                   default=defaults, metavar=o.spec.metavar, help=o.spec.help)  # fmt: skip
+                group.add_argument(
+                    f"--{flag}",
+                    dest=_dest(flag, options),
+                    type=_numbers(len(options)),
+                    default=defaults,
+                    metavar=o.spec.metavar,
+                    help=o.spec.help,
+                )
             elif o.kind == "bool":
                 action = "store_false" if o.default else "store_true"
                 group.add_argument(f"--{flag}", dest=o.name, action=action, help=o.spec.help)
             else:
-                group.add_argument(f"--{flag}", dest=o.name, type=_TYPES[o.kind], default=o.default,
-                                   choices=o.spec.choices, metavar=o.spec.metavar, help=o.spec.help)  # fmt: skip
+                group.add_argument(
+                    f"--{flag}",
+                    dest=o.name,
+                    type=_TYPES[o.kind],
+                    default=o.default,
+                    choices=o.spec.choices,
+                    metavar=o.spec.metavar,
+                    help=o.spec.help,
+                )
 
 
 # the parsed options' names that carry planner options (a shared flag's, for its options together)

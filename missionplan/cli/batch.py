@@ -98,9 +98,17 @@ def run_batch(args: argparse.Namespace) -> int:
     progress = TerminalProgress(sys.stderr) if not args.quiet and sys.stderr.isatty() else None
     try:
         report = run_batch_files(
-            args.geojson, args.requests, args.out, algo=args.algo, params=plan_params(args), engine=args.engine,
-            scheduler=args.scheduler, workers=args.workers, resume=args.resume, progress=progress,
-        )  # fmt: skip
+            args.geojson,
+            args.requests,
+            args.out,
+            algo=args.algo,
+            params=plan_params(args),
+            engine=args.engine,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            resume=args.resume,
+            progress=progress,
+        )
     except MissionPlanError as exc:
         _clear(progress)  # first, so that the message does not land on the end of the progress line
         return _fail(str(exc), exc.exit_code)

@@ -89,9 +89,16 @@ def run_plan(args: argparse.Namespace) -> int:
             return exc.exit_code
         if progress:
             progress.done()
-        outcome = run_mission(result, vehicle.session if args.upload else None, options, home=home,
-                              progress=_upload_progress(progress), say=None if quiet else print, warn=warn,
-                              error=error)  # fmt: skip
+        outcome = run_mission(
+            result,
+            vehicle.session if args.upload else None,
+            options,
+            home=home,
+            progress=_upload_progress(progress),
+            say=None if quiet else print,
+            warn=warn,
+            error=error,
+        )
         if progress:
             progress.done()
         if args.json:
@@ -129,10 +136,13 @@ def _upload_progress(progress: TerminalProgress | None) -> Any:
 
 def _connection(args: argparse.Namespace, warn: Callable[[str], None]) -> VehicleConnection:
     return VehicleConnection(
-        args.upload, backend=args.backend, connect_timeout=args.connect_timeout,
+        args.upload,
+        backend=args.backend,
+        connect_timeout=args.connect_timeout,
         settings=TransferSettings(timeout=args.timeout, retries=args.retries),
-        signing_key=signing_key(args.signing_key) if args.signing_key else None, warn=warn,
-    )  # fmt: skip
+        signing_key=signing_key(args.signing_key) if args.signing_key else None,
+        warn=warn,
+    )
 
 
 def _emulator_launcher(args: argparse.Namespace, city: Any) -> Callable[[str], tuple[str, Callable[[], None]]]:
@@ -161,8 +171,11 @@ def run_scenario(args: argparse.Namespace) -> int:
     city = scenario_city(args.key, args.seed)
     _write_json(city, args.output, indent=None)
     sc = SCENARIOS[args.key]
-    print(f"wrote {args.output}: scenario {args.key} ({sc.title}), seed {args.seed}; plan it with "
-          f"missionplan --geojson {args.output} --max-range {sc.max_range:g}", file=sys.stderr)  # fmt: skip
+    print(
+        f"wrote {args.output}: scenario {args.key} ({sc.title}), seed {args.seed}; plan it with "
+        f"missionplan --geojson {args.output} --max-range {sc.max_range:g}",
+        file=sys.stderr,
+    )
     return ExitCode.OK
 
 
@@ -178,15 +191,27 @@ def run_compare(args: argparse.Namespace) -> int:
     if unknown or not scenarios or not algos or args.seeds < 1:
         _fail(BadInput(f"unknown or empty scenarios/algorithms: {', '.join(unknown) or 'none given'}"), None)
         return BadInput.exit_code
-    overrides = {k: v for k, v in (("time_budget", args.time_budget), ("iterations", args.iterations),
-                                   ("particles", args.particles)) if v is not None}  # fmt: skip
+    overrides = {
+        k: v
+        for k, v in (("time_budget", args.time_budget), ("iterations", args.iterations), ("particles", args.particles))
+        if v is not None
+    }
     if args.scheduler and args.engine != "dask":
         _fail(BadInput("--scheduler is for --engine dask"), None)
         return BadInput.exit_code
     progress = TerminalProgress(sys.stderr) if not args.quiet and sys.stderr.isatty() else None
     try:
-        result = run_study(scenarios, algos, args.seeds, Path(args.out), workers=args.workers, overrides=overrides,
-                           progress=progress, engine=args.engine, scheduler=args.scheduler)  # fmt: skip
+        result = run_study(
+            scenarios,
+            algos,
+            args.seeds,
+            Path(args.out),
+            workers=args.workers,
+            overrides=overrides,
+            progress=progress,
+            engine=args.engine,
+            scheduler=args.scheduler,
+        )
     except MissionPlanError as exc:  # no Dask installed, a scheduler out of reach, a cluster lost
         if progress:
             progress.done()

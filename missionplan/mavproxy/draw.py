@@ -41,11 +41,20 @@ def draw_plan(map_module: Any, slip: Any, result: PlanResult) -> int:
     for i in near:
         for k, part in enumerate(shapely.get_parts(result.city.buildings.footprints[i])):
             ring = [(float(lat), float(lon)) for lon, lat in np.asarray(part.exterior.coords)[:, :2]]
-            view.add_object(slip.SlipPolygon(f"{LAYER} building {i}.{k}", ring, layer=LAYER,
-                                             colour=BUILDING_COLOUR, linewidth=1, showcircles=False))  # fmt: skip
+            view.add_object(
+                slip.SlipPolygon(
+                    f"{LAYER} building {i}.{k}",
+                    ring,
+                    layer=LAYER,
+                    colour=BUILDING_COLOUR,
+                    linewidth=1,
+                    showcircles=False,
+                )
+            )
     route = [(float(lat), float(lon)) for lat, lon, _ in result.waypoints_lla]
-    view.add_object(slip.SlipPolygon(f"{LAYER} route", route, layer=LAYER, colour=ROUTE_COLOUR, linewidth=3,
-                                     showcircles=False))  # fmt: skip
+    view.add_object(
+        slip.SlipPolygon(f"{LAYER} route", route, layer=LAYER, colour=ROUTE_COLOUR, linewidth=3, showcircles=False)
+    )
     for n, point in enumerate(route):
         view.add_object(slip.SlipLabel(f"{LAYER} waypoint {n}", point, str(n), LAYER, WAYPOINT_COLOUR))
     return len(near)

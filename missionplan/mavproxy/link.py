@@ -230,10 +230,7 @@ class MavproxySession(LinkSession):
         return self.link.listening()  # the vehicle's messages come to us meanwhile
 
     def download(
-        self,
-        settings: TransferSettings,
-        progress: ProgressFn | None = None,
-        after_upload: UploadOutcome | None = None,
+        self, settings: TransferSettings, progress: ProgressFn | None = None, after_upload: UploadOutcome | None = None
     ) -> tuple[list[MissionItem], int]:
         held, plan_id = super().download(settings, progress, after_upload)
         self.last_held = held

@@ -28,16 +28,25 @@ def _slipmap() -> Any:
 
 class MissionPlanModule(mp_module.MPModule):  # type: ignore[misc]
     def __init__(self, mpstate: Any) -> None:
-        super().__init__(mpstate, "missionplan", "plan 3D paths over GeoJSON buildings, upload them verified",
-                         public=True)  # fmt: skip
+        super().__init__(
+            mpstate, "missionplan", "plan 3D paths over GeoJSON buildings, upload them verified", public=True
+        )
         self.bridge = MavproxyBridge(lambda: self.mpstate.master(), url="MAVProxy's link")
         self.plugin = Plugin(
-            self.bridge, self._say, modules=self.mpstate.module, click=lambda: self.mpstate.click_location,
-            run_command=self.mpstate.input_queue.put, slipmap=_slipmap,
-        )  # fmt: skip
+            self.bridge,
+            self._say,
+            modules=self.mpstate.module,
+            click=lambda: self.mpstate.click_location,
+            run_command=self.mpstate.input_queue.put,
+            slipmap=_slipmap,
+        )
         names = " ".join(SETTINGS)
-        self.add_command("missionplan", self.plugin.command, "plan and upload over GeoJSON buildings",
-                         [VERBS, "city (FILENAME)", "save (FILENAME)", f"set <{names.replace(' ', '|')}>"])  # fmt: skip
+        self.add_command(
+            "missionplan",
+            self.plugin.command,
+            "plan and upload over GeoJSON buildings",
+            [VERBS, "city (FILENAME)", "save (FILENAME)", f"set <{names.replace(' ', '|')}>"],
+        )
 
     def _say(self, text: str) -> None:
         # one write with its newline: said from the worker's thread while MAVProxy prints from its

@@ -103,8 +103,7 @@ class Plugin:
         elif verb == "status":
             running, waiting = self.jobs.current, self.jobs.waiting
             if running or waiting:  # said now, so a long job does not leave the user guessing
-                self.say(f"missionplan: status once {', '.join(([running] if running else []) + waiting)} "
-                         "is done")  # fmt: skip
+                self.say(f"missionplan: status once {', '.join(([running] if running else []) + waiting)} is done")
             self.jobs.submit("status", lambda: self.say(self.status()))
         elif verb == "then" and rest and self.run_command is not None:
             line, run = " ".join(rest), self.run_command
@@ -124,8 +123,10 @@ class Plugin:
         report = city.report
         ends = [name for name, p in (("start", city.start), ("goal", city.goal)) if p is not None]
         points = f"; {' and '.join(ends)} point in the file" if ends else ""
-        self.say(f"missionplan: city {path}: {report.buildings} buildings used of {report.features} features, "
-                 f"{len(report.rejected)} rejected{points}")  # fmt: skip
+        self.say(
+            f"missionplan: city {path}: {report.buildings} buildings used of {report.features} features, "
+            f"{len(report.rejected)} rejected{points}"
+        )
         for index, why in report.rejected[:5]:
             self.say(f"  feature {index}: {why}")
         if len(report.rejected) > 5:
@@ -181,14 +182,17 @@ class Plugin:
         start = start_from_home(home, self.city, float(self.settings["default_alt"]), self._warn)
         result = plan(self.city, start, self.goal, self.settings["algo"], **self.settings.plan_params())
         self.say(format_report(result))
-        check = check_failsafe(result, session, self.settings.mission_options(), say=self.say, warn=self._warn,
-                               error=self._error)  # fmt: skip
+        check = check_failsafe(
+            result, session, self.settings.mission_options(), say=self.say, warn=self._warn, error=self._error
+        )
         self.result, self.home, self.document = result, home, check.document
         drawn = self._draw(result)
         m = result.metrics
         verdict = "constraints OK" if result.ok else f"{len(result.violations)} constraint(s) broken"
-        self.say(f"missionplan: planned {m.waypoint_count} waypoints, {m.path_length_m:.1f} m, {verdict}"
-                 + (f"; drawn on the map with {drawn} buildings near it" if drawn is not None else ""))  # fmt: skip
+        self.say(
+            f"missionplan: planned {m.waypoint_count} waypoints, {m.path_length_m:.1f} m, {verdict}"
+            + (f"; drawn on the map with {drawn} buildings near it" if drawn is not None else "")
+        )
 
     def _upload(self) -> None:
         from missionplan.workflow.sequence import run_mission
@@ -200,8 +204,16 @@ class Plugin:
         resumes = self.bridge.in_main(lambda: [pause(m, self.say) for m in busy])
         try:
             with session.link.listening():
-                outcome = run_mission(self.result, session, self.settings.mission_options(), home=self.home,
-                                      report=False, say=self.say, warn=self._warn, error=self._error)  # fmt: skip
+                outcome = run_mission(
+                    self.result,
+                    session,
+                    self.settings.mission_options(),
+                    home=self.home,
+                    report=False,
+                    say=self.say,
+                    warn=self._warn,
+                    error=self._error,
+                )
         finally:
             self.bridge.in_main(lambda: [resume() for resume in resumes])
         self.outcome, self.document = outcome, outcome.document
@@ -283,8 +295,11 @@ class Plugin:
     def status(self) -> str:
         r = self.city.report if self.city is not None else None
         lines = ["missionplan status"]
-        lines.append(f"  city     {self.city_path}: {r.buildings} buildings, {len(r.rejected)} rejected" if r else
-                     "  city     none (missionplan city FILE)")  # fmt: skip
+        lines.append(
+            f"  city     {self.city_path}: {r.buildings} buildings, {len(r.rejected)} rejected"
+            if r
+            else "  city     none (missionplan city FILE)"
+        )
         goal = "none (missionplan goal LAT LON [ALT])"
         if self.goal:
             goal = f"{self.goal[0]:.7f} {self.goal[1]:.7f}" + (f" at {self.goal[2]:g} m" if len(self.goal) > 2 else "")
@@ -298,17 +313,21 @@ class Plugin:
         if self.result is not None:
             m = self.result.metrics
             ok = "constraints OK" if self.result.ok else "constraints broken"
-            lines.append(f"  plan     {self.result.algorithm}: {m.waypoint_count} waypoints, {m.path_length_m:.1f} m, "
-                         f"{ok}")  # fmt: skip
+            lines.append(
+                f"  plan     {self.result.algorithm}: {m.waypoint_count} waypoints, {m.path_length_m:.1f} m, {ok}"
+            )
         else:
             lines.append("  plan     none")
         up = self.outcome.upload if self.outcome is not None else None
-        lines.append(f"  upload   {'verified' if up.verified else 'FAILED'}: {up.vehicle_holds}" if up else
-                     "  upload   none")  # fmt: skip
+        lines.append(
+            f"  upload   {'verified' if up.verified else 'FAILED'}: {up.vehicle_holds}" if up else "  upload   none"
+        )
         running = self.jobs.current if self.jobs.current != "status" else None  # not this one
         waiting = self.jobs.waiting
-        lines.append(f"  jobs     {'running ' + running if running else 'idle'}"
-                     + (f"; waiting: {', '.join(waiting)}" if waiting else ""))  # fmt: skip
+        lines.append(
+            f"  jobs     {'running ' + running if running else 'idle'}"
+            + (f"; waiting: {', '.join(waiting)}" if waiting else "")
+        )
         changed = self.settings.changed()
         if changed:
             lines.append("  settings " + ", ".join(f"{k}={v}" for k, v in changed.items()))

@@ -22,8 +22,9 @@ from typing import Any
 from missionplan.mission.items import Frame, MissionItem
 
 PAUSED = ("request_list_send", "send_all_items")  # what `list`, `save`, `load`, `clear`... go through
-TRANSFER = frozenset({"MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_REQUEST", "MISSION_REQUEST_INT",
-                      "MISSION_ACK"})  # fmt: skip
+TRANSFER = frozenset(
+    {"MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"}
+)
 
 
 def pause(module: Any, say: Callable[[str], None]) -> Callable[[], None]:
@@ -74,11 +75,25 @@ def feed(module: Any, held: Sequence[MissionItem], mavlink: Any, target: tuple[i
     loader.clear()
     for it in held:
         positional = it.frame != Frame.MISSION
-        loader.add(mavlink.MAVLink_mission_item_message(
-            target[0], target[1], it.seq, it.frame, it.command, it.current, it.autocontinue,
-            it.param1, it.param2, it.param3, it.param4, it.x / 1e7 if positional else 0.0,
-            it.y / 1e7 if positional else 0.0, it.z, it.mission_type,
-        ))  # fmt: skip
+        loader.add(
+            mavlink.MAVLink_mission_item_message(
+                target[0],
+                target[1],
+                it.seq,
+                it.frame,
+                it.command,
+                it.current,
+                it.autocontinue,
+                it.param1,
+                it.param2,
+                it.param3,
+                it.param4,
+                it.x / 1e7 if positional else 0.0,
+                it.y / 1e7 if positional else 0.0,
+                it.z,
+                it.mission_type,
+            )
+        )
     loader.expected_count = len(held)
     loader.last_change = time.time()  # the map redraws the mission when this changes
 

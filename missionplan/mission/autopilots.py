@@ -64,18 +64,33 @@ ARDUPLANE_MAX_VERTICES = 83  # (672 - 7) // 8; Rover shares Plane's layout
 PX4_MAX_VERTICES = 63  # MAX_COUNT[FENCE] on PX4 releases (64 on main)
 
 TABLE = (
-    AutopilotName(int(Autopilot.PX4), "px4", "PX4", 1, param_bytewise=True,
-                  return_alt=("RTL_RETURN_ALT", 1.0), default_return_alt_m=30.0, wp_radius=("NAV_ACC_RAD", 1.0),
-                  fence=FenceParams(action="GF_ACTION", ceiling="GF_MAX_VER_DIST"),
-                  fence_vertices=PX4_MAX_VERTICES),
-    AutopilotName(int(Autopilot.ARDUPILOTMEGA), "ardupilot", "ArduPilot", 2,
-                  return_alt=("RTL_ALT", 100.0), default_return_alt_m=15.0, wp_radius=("WPNAV_RADIUS", 100.0),
-                  wp_radius_plane_rover=("WP_RADIUS", 1.0),
-                  fence=FenceParams(action="FENCE_ACTION", ceiling="FENCE_ALT_MAX", kind="FENCE_TYPE",
-                                    enable="FENCE_ENABLE"),
-                  fence_vertices=ARDUCOPTER_MAX_VERTICES, fence_vertices_plane_rover=ARDUPLANE_MAX_VERTICES),
+    AutopilotName(
+        int(Autopilot.PX4),
+        "px4",
+        "PX4",
+        1,
+        param_bytewise=True,
+        return_alt=("RTL_RETURN_ALT", 1.0),
+        default_return_alt_m=30.0,
+        wp_radius=("NAV_ACC_RAD", 1.0),
+        fence=FenceParams(action="GF_ACTION", ceiling="GF_MAX_VER_DIST"),
+        fence_vertices=PX4_MAX_VERTICES,
+    ),
+    AutopilotName(
+        int(Autopilot.ARDUPILOTMEGA),
+        "ardupilot",
+        "ArduPilot",
+        2,
+        return_alt=("RTL_ALT", 100.0),
+        default_return_alt_m=15.0,
+        wp_radius=("WPNAV_RADIUS", 100.0),
+        wp_radius_plane_rover=("WP_RADIUS", 1.0),
+        fence=FenceParams(action="FENCE_ACTION", ceiling="FENCE_ALT_MAX", kind="FENCE_TYPE", enable="FENCE_ENABLE"),
+        fence_vertices=ARDUCOPTER_MAX_VERTICES,
+        fence_vertices_plane_rover=ARDUPLANE_MAX_VERTICES,
+    ),
     AutopilotName(int(Autopilot.GENERIC), "generic", "generic (spec)", 3),
-)  # fmt: skip
+)
 DIALECTS = ("ardupilot", "px4")  # autopilots with their own layout, parameters and quirks
 
 # --autopilot: "auto" takes the vehicle's HEARTBEAT

@@ -55,8 +55,14 @@ ALT_FRAMES = {
     "amsl": Frame.GLOBAL_INT,
     "terrain": Frame.GLOBAL_TERRAIN_ALT_INT,
 }
-GLOBAL_FRAMES = {Frame.GLOBAL, Frame.GLOBAL_RELATIVE_ALT, Frame.GLOBAL_INT, Frame.GLOBAL_RELATIVE_ALT_INT,
-                 Frame.GLOBAL_TERRAIN_ALT, Frame.GLOBAL_TERRAIN_ALT_INT}  # fmt: skip
+GLOBAL_FRAMES = {
+    Frame.GLOBAL,
+    Frame.GLOBAL_RELATIVE_ALT,
+    Frame.GLOBAL_INT,
+    Frame.GLOBAL_RELATIVE_ALT_INT,
+    Frame.GLOBAL_TERRAIN_ALT,
+    Frame.GLOBAL_TERRAIN_ALT_INT,
+}
 NAV_WITH_POSITION = {Cmd.NAV_WAYPOINT, Cmd.NAV_LAND, Cmd.NAV_TAKEOFF}
 MAX_ALTITUDE_M = 10_000.0
 # The acceptance radius of a waypoint the vehicle must stop at (a hold). PX4 counts a hold down

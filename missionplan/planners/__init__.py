@@ -66,4 +66,4 @@ __all__ = [
     "make_planner",
     "options_of",
     "title_of",
-]  # fmt: skip
+]

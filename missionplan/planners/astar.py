@@ -70,10 +70,19 @@ class AStar:
 
         def search(limit: int) -> tuple[list[int] | None, float, int]:
             found: tuple[list[int] | None, float, int] = _astar.search(
-                space.lo, space.hi, space.shape, int(space.ground), tuple(int(v) for v in s_cell),
-                tuple(int(v) for v in g_cell), HEURISTICS[self.heuristic], report, self.progress_every,
-                top=space.top, weight=weight, max_expanded=limit,
-            )  # fmt: skip
+                space.lo,
+                space.hi,
+                space.shape,
+                int(space.ground),
+                tuple(int(v) for v in s_cell),
+                tuple(int(v) for v in g_cell),
+                HEURISTICS[self.heuristic],
+                report,
+                self.progress_every,
+                top=space.top,
+                weight=weight,
+                max_expanded=limit,
+            )
             return found
 
         cells, cost, expanded = search(self.max_expanded)

@@ -105,8 +105,10 @@ def ground_column_violations(
     """The mission climbs straight up from home to the start and lands straight down at the goal
     (``grounds``: the ground's height under each)."""
     found = []
-    for what, top, floor in (("takeoff: the climb from the ground at home", s, grounds[0]),
-                             ("landing: the descent at the goal", g, grounds[1])):  # fmt: skip
+    for what, top, floor in (
+        ("takeoff: the climb from the ground at home", s, grounds[0]),
+        ("landing: the descent at the goal", g, grounds[1]),
+    ):
         column = np.array([[top[0], top[1], floor], top])
         near = path_clearance(column, buildings)
         if near.distance < safety:

@@ -237,8 +237,9 @@ def plan(
     ground = terrain.ground if terrain is not None else None
     try:
         resolution = params.resolution or choose_resolution(region, params.max_alt, params.column_budget, ground=ground)
-        space = build_voxel_map(buildings, region, resolution, params.clearance_needed, params.min_alt, params.max_alt,
-                                ground=ground)  # fmt: skip
+        space = build_voxel_map(
+            buildings, region, resolution, params.clearance_needed, params.min_alt, params.max_alt, ground=ground
+        )
     except ValueError as exc:
         raise BadInput(str(exc)) from None
     map_info = MapInfo(resolution, params.resolution is None, space.shape, region, time.perf_counter() - t0)
@@ -289,8 +290,10 @@ def plan(
     found = violations(waypoints, limits, clearance.distance, stops, round_trip=params.return_home)
     found += agl_violations(waypoints, terrain, params.min_alt, params.max_alt)
     if on_ground.distance < params.clearance_needed - 1e-9:
-        found.append(f"clearance: the path passes {on_ground.distance:.2f} m from the ground (the DEM), closer than "
-                     f"the {params.clearance_needed:g} m it must keep")  # fmt: skip
+        found.append(
+            f"clearance: the path passes {on_ground.distance:.2f} m from the ground (the DEM), closer than "
+            f"the {params.clearance_needed:g} m it must keep"
+        )
     if not space.path_free(waypoints):
         found.append("map: a waypoint leg crosses an occupied voxel")
     found += ground_column_violations(s, g, buildings, params.safety_distance, (grounds[0], grounds[1]))
@@ -339,8 +342,10 @@ def _ground_checks(terrain: Terrain | None, params: PlanParams) -> list[LegCheck
             return "merging would break the " + why
         near = ground_clearance(legs, terrain, reach=params.clearance_needed + 10.0)
         if near.distance < params.clearance_needed - 1e-9:
-            return (f"merging would pass {near.distance:.2f} m from the ground (the DEM), closer than the "
-                    f"{params.clearance_needed:g} m the path keeps")  # fmt: skip
+            return (
+                f"merging would pass {near.distance:.2f} m from the ground (the DEM), closer than the "
+                f"{params.clearance_needed:g} m the path keeps"
+            )
         return None
 
     return [check]

@@ -41,8 +41,13 @@ class ShortLeg:
     reason: str
 
     def to_dict(self) -> dict[str, object]:
-        return {"leg": self.leg, "from": self.leg, "to": self.leg + 1, "length_m": round(self.length_m, 3),
-                "reason": self.reason}  # fmt: skip
+        return {
+            "leg": self.leg,
+            "from": self.leg,
+            "to": self.leg + 1,
+            "length_m": round(self.length_m, 3),
+            "reason": self.reason,
+        }
 
 
 @dataclass(frozen=True)
@@ -62,23 +67,23 @@ def map_and_clearance(space: VoxelMap, buildings: Buildings, limits: Limits) -> 
             return "merging would cross an occupied cell of the map"
         near = path_clearance(legs, buildings)
         if near.distance < limits.clearance_m - 1e-9:
-            return (f"merging would pass {near.distance:.2f} m from {buildings.describe(near.building)}, "
-                    f"closer than the {limits.clearance_m:g} m the path keeps")  # fmt: skip
+            return (
+                f"merging would pass {near.distance:.2f} m from {buildings.describe(near.building)}, "
+                f"closer than the {limits.clearance_m:g} m the path keeps"
+            )
         low, high = float(legs[:, 2].min()), float(legs[:, 2].max())
         if low < limits.min_alt_m - 1e-9 or high > limits.max_alt_m + 1e-9:
-            return (f"merging would fly at {low:.1f}-{high:.1f} m, outside the {limits.min_alt_m:g}-"
-                    f"{limits.max_alt_m:g} m altitude limits")  # fmt: skip
+            return (
+                f"merging would fly at {low:.1f}-{high:.1f} m, outside the {limits.min_alt_m:g}-"
+                f"{limits.max_alt_m:g} m altitude limits"
+            )
         return None
 
     return check
 
 
 def merge_short_legs(
-    path: npt.ArrayLike,
-    min_leg_m: float,
-    checks: Sequence[LegCheck],
-    limits: Limits,
-    stops: Sequence[int] = (),
+    path: npt.ArrayLike, min_leg_m: float, checks: Sequence[LegCheck], limits: Limits, stops: Sequence[int] = ()
 ) -> Merged:
     """Replace each leg shorter than ``min_leg_m`` by one waypoint where every check and the turn
     limit allow it (see the module); the start, the goal and ``stops`` never move.

@@ -101,11 +101,13 @@ def agl_violations(path: npt.ArrayLike, terrain: Terrain | None, min_alt: float,
     agl = samples[:, 2] - terrain.ground.at(samples[:, 0], samples[:, 1])
     found = []  # the route runs from the start's altitude to the goal's: all of it is airborne
     if (low := float(agl.min())) < min_alt - 1e-6:
-        found.append(f"altitude: the route comes down to {low:.1f} m above the ground, under the {min_alt:g} m "
-                     "minimum (AGL)")  # fmt: skip
+        found.append(
+            f"altitude: the route comes down to {low:.1f} m above the ground, under the {min_alt:g} m minimum (AGL)"
+        )
     if (high := float(agl.max())) > max_alt + 1e-6:
-        found.append(f"altitude: the route rises to {high:.1f} m above the ground, over the {max_alt:g} m "
-                     "maximum (AGL)")  # fmt: skip
+        found.append(
+            f"altitude: the route rises to {high:.1f} m above the ground, over the {max_alt:g} m maximum (AGL)"
+        )
     return found
 
 
@@ -143,6 +145,11 @@ def rtl_over_ground(check: RTLCheck, route: npt.ArrayLike, terrain: Terrain | No
     needed = max(check.needed_alt_m, float(top.max()) + safety)
     if gap[worst] >= check.worst_clearance_m:  # the buildings stay the nearer
         return replace(check, needed_alt_m=needed)
-    return replace(check, safe=bool(gap[worst] >= safety), worst_point=points[worst],
-                   worst_clearance_m=max(0.0, float(gap[worst])), building="the ground (DEM)",
-                   needed_alt_m=needed)  # fmt: skip
+    return replace(
+        check,
+        safe=bool(gap[worst] >= safety),
+        worst_point=points[worst],
+        worst_clearance_m=max(0.0, float(gap[worst])),
+        building="the ground (DEM)",
+        needed_alt_m=needed,
+    )

@@ -125,8 +125,10 @@ def corner_hulls(
 
 
 def _hulls(pieces: list[tuple[int, FloatArray]]) -> list[tuple[int, shapely.Geometry, float, float]]:
-    return [(k, shapely.convex_hull(shapely.multipoints(p[:, :2])), float(p[:, 2].min()), float(p[:, 2].max()))
-            for k, p in pieces]  # fmt: skip
+    return [
+        (k, shapely.convex_hull(shapely.multipoints(p[:, :2])), float(p[:, 2].min()), float(p[:, 2].max()))
+        for k, p in pieces
+    ]
 
 
 def _ground_clearance(pieces: list[tuple[int, FloatArray]], ground: GroundGrid, reach: float) -> dict[int, float]:

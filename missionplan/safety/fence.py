@@ -130,8 +130,10 @@ def corridor_fence(
     keep = params.clearance_needed
     width = default_width(params) if width_m is None else float(width_m)
     if not (math.isfinite(width) and width > keep):
-        raise BadInput(f"the fence width ({width:g} m) must exceed the safety distance plus the tracking margin "
-                       f"({keep:g} m) the route keeps")  # fmt: skip
+        raise BadInput(
+            f"the fence width ({width:g} m) must exceed the safety distance plus the tracking margin "
+            f"({keep:g} m) the route keeps"
+        )
     limit = vertex_limit(autopilot, vehicle_type) if max_vertices is None else int(max_vertices)
     if limit < 3:
         raise BadInput(f"a fence polygon needs at least 3 vertices, the limit is {limit}")
@@ -140,8 +142,10 @@ def corridor_fence(
     before = _count(outer)
     polygon, tolerance, grown = _fit(outer, _track(legs), keep, limit, result.frame)
     if grown > 0:
-        notes.append(f"widened by up to {grown:.1f} m to fit {limit} vertices without cutting into the route's "
-                     f"{keep:g} m clearance")  # fmt: skip
+        notes.append(
+            f"widened by up to {grown:.1f} m to fit {limit} vertices without cutting into the route's "
+            f"{keep:g} m clearance"
+        )
     return Fence(
         polygon_lla=_clockwise_lla(polygon, result.frame),
         width_m=width,
@@ -195,11 +199,21 @@ def fence_items(fence: Fence, autopilot: int | None = None) -> list[MissionItem]
     """
     frame = Frame.GLOBAL if autopilot == Autopilot.ARDUPILOTMEGA else Frame.GLOBAL_INT
     count = float(fence.vertices)
-    common = {"frame": int(frame), "command": MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, "autocontinue": 0,
-              "param1": count, "param2": 0.0, "param3": 0.0, "param4": 0.0, "z": 0.0,
-              "mission_type": MAV_MISSION_TYPE_FENCE}  # fmt: skip
-    return [MissionItem(seq=i, current=int(i == 0), x=to_e7(lat), y=to_e7(lon), **common)  # type: ignore[arg-type]
-            for i, (lat, lon) in enumerate(fence.polygon_lla)]  # fmt: skip
+    common = {
+        "frame": int(frame),
+        "command": MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+        "autocontinue": 0,
+        "param1": count,
+        "param2": 0.0,
+        "param3": 0.0,
+        "param4": 0.0,
+        "z": 0.0,
+        "mission_type": MAV_MISSION_TYPE_FENCE,
+    }
+    return [
+        MissionItem(seq=i, current=int(i == 0), x=to_e7(lat), y=to_e7(lon), **common)  # type: ignore[arg-type]
+        for i, (lat, lon) in enumerate(fence.polygon_lla)
+    ]
 
 
 def plan_geofence(fence: Fence) -> dict[str, Any]:
@@ -231,8 +245,10 @@ def _corridor(legs: Sequence[np.ndarray], width: float) -> tuple[Polygon, list[s
     notes = []
     if union.interiors:
         area = sum(Polygon(ring).area for ring in union.interiors)
-        notes.append(f"the route encloses {len(union.interiors)} area(s) ({area:.0f} m^2) outside the corridor; "
-                     "the fence includes them (an autopilot takes no holes in an inclusion polygon)")  # fmt: skip
+        notes.append(
+            f"the route encloses {len(union.interiors)} area(s) ({area:.0f} m^2) outside the corridor; "
+            "the fence includes them (an autopilot takes no holes in an inclusion polygon)"
+        )
     return Polygon(union.exterior), notes
 
 

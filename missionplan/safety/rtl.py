@@ -95,8 +95,9 @@ def return_altitude(
     if dialect is not None and param is not None and read_param is not None:
         value = read_param(param[0])
         if value is None:
-            return ReturnAltitude(default_return_alt(dialect), f"{dialect} default (the vehicle did not say "
-                                  f"{param[0]})", param)  # fmt: skip
+            return ReturnAltitude(
+                default_return_alt(dialect), f"{dialect} default (the vehicle did not say {param[0]})", param
+            )
         return ReturnAltitude(value / param[1], f"vehicle parameter {param[0]}", param)
     key = dialect if dialect is not None and param is not None else "ardupilot"  # the cautious, lower default
     shown = param or return_alt_param(key)
@@ -199,8 +200,9 @@ def _block_closest(
 
 def _climb_bound(paths: FloatArray, buildings: Buildings, index: BuildingIndex, otherwise: float) -> float:
     """The exact distance from a climb to the footprint nearest it in 2D: the block's closest RTL is no farther."""
-    (point, j), planar = index.tree.query_nearest(shapely.points(paths[:, 0, :2]), return_distance=True,
-                                                  all_matches=False)  # fmt: skip
+    (point, j), planar = index.tree.query_nearest(
+        shapely.points(paths[:, 0, :2]), return_distance=True, all_matches=False
+    )
     if not len(j):
         return otherwise
     n = int(np.argmin(planar))
@@ -253,8 +255,9 @@ def _home_leg_candidates(
     lo = np.minimum(xy.min(axis=0), 0.0) - radius
     hi = np.maximum(xy.max(axis=0), 0.0) + radius
     near = index.tree.query(shapely.box(lo[0], lo[1], hi[0], hi[1]))  # bounding boxes only: cheap
-    gap = height_gap(np.full(len(near), high.min()), np.full(len(near), high.max()),
-                     buildings.bottoms[near], buildings.tops[near])  # fmt: skip
+    gap = height_gap(
+        np.full(len(near), high.min()), np.full(len(near), high.max()), buildings.bottoms[near], buildings.tops[near]
+    )
     keep = (gap <= radius) & ((gap < bound) | (gap == 0.0))
     near, gap = near[keep], gap[keep]
     sideways = np.sqrt(np.maximum(radius * radius - gap * gap, 0.0)) + SLACK

@@ -75,8 +75,7 @@ def connect(
     settings = TransferSettings(timeout=timeout, retries=retries)
     key = as_key(signing_key) if isinstance(signing_key, str) else signing_key
     say = warn or _python_warning
-    session = open_session(url, backend, connect_timeout=connect_timeout, settings=settings, signing_key=key,
-                           warn=say)  # fmt: skip
+    session = open_session(url, backend, connect_timeout=connect_timeout, settings=settings, signing_key=key, warn=say)
     return ConnectedVehicle(session, settings=settings, warn=say)
 
 
@@ -142,8 +141,7 @@ class ConnectedVehicle:
             chosen = MissionOptions(**options)
         except TypeError as exc:
             raise TypeError(f"upload(): {exc}; the options are MissionOptions's fields") from None
-        self.last = outcome = run_mission(result, self.session, chosen, home=self._home, report=False,
-                                          warn=self.warn)  # fmt: skip
+        self.last = outcome = run_mission(result, self.session, chosen, home=self._home, report=False, warn=self.warn)
         if outcome.first_error is not None:
             raise outcome.first_error
         if outcome.upload is None:

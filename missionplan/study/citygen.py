@@ -214,9 +214,13 @@ class Relief:
 
 
 def relief_grid(
-    spec: CitySpec, relief_m: float, seed: int | None = None, *, base_m: float = RELIEF_BASE_M,
+    spec: CitySpec,
+    relief_m: float,
+    seed: int | None = None,
+    *,
+    base_m: float = RELIEF_BASE_M,
     margin_m: float | None = None,
-) -> Relief:  # fmt: skip
+) -> Relief:
     """Synthetic ground for the city of ``spec``: its extent plus ``margin_m`` (a quarter of its size,
     100 m at least), heights from ``base_m`` to ``base_m + relief_m``. Deterministic for a seed
     (``spec.seed`` by default)."""
@@ -248,9 +252,14 @@ def relief_grid(
 
 
 def write_relief_tif(
-    path: str | Path, spec: CitySpec, relief_m: float, seed: int | None = None, *, base_m: float = RELIEF_BASE_M,
+    path: str | Path,
+    spec: CitySpec,
+    relief_m: float,
+    seed: int | None = None,
+    *,
+    base_m: float = RELIEF_BASE_M,
     margin_m: float | None = None,
-) -> Path:  # fmt: skip
+) -> Path:
     """Write ``relief_grid``'s ground as a float32 GeoTIFF in EPSG:4326 (heights in metres, orthometric)."""
     import rasterio  # type: ignore[import-untyped]  # only the relief needs it
     from rasterio.transform import from_origin  # type: ignore[import-untyped]
@@ -259,9 +268,15 @@ def write_relief_tif(
     rows, cols = relief.heights.shape
     path = Path(path)
     profile = {
-        "driver": "GTiff", "width": cols, "height": rows, "count": 1, "dtype": "float32", "crs": "EPSG:4326",
-        "transform": from_origin(relief.west, relief.north, relief.res_deg, relief.res_deg), "compress": "deflate",
-    }  # fmt: skip
+        "driver": "GTiff",
+        "width": cols,
+        "height": rows,
+        "count": 1,
+        "dtype": "float32",
+        "crs": "EPSG:4326",
+        "transform": from_origin(relief.west, relief.north, relief.res_deg, relief.res_deg),
+        "compress": "deflate",
+    }
     with rasterio.open(path, "w", **profile) as ds:
         ds.write(relief.heights.astype(np.float32), 1)
         ds.units = ("metre",)

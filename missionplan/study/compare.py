@@ -24,8 +24,16 @@ from missionplan.errors import BadInput, MissionPlanError
 from missionplan.jsonio import dumps
 from missionplan.study.scenarios import SCENARIOS, scenario_city
 
-METRICS = ("path_length_m", "turn_sum_rad", "planning_time_s", "min_clearance_m", "waypoint_count",
-           "raw_path_length_m", "raw_turn_sum_rad", "raw_waypoint_count")  # fmt: skip
+METRICS = (
+    "path_length_m",
+    "turn_sum_rad",
+    "planning_time_s",
+    "min_clearance_m",
+    "waypoint_count",
+    "raw_path_length_m",
+    "raw_turn_sum_rad",
+    "raw_waypoint_count",
+)
 ALGO_LABEL = {"astar": "A*", "rrtstar": "RRT*", "pso": "PSO"}
 # The paper's headline figures (MATLAB, i5 laptop), for the comparison
 PAPER = {
@@ -57,10 +65,13 @@ def run_case(case: Case) -> dict[str, Any]:
     started = time.perf_counter()
     try:
         result = missionplan.plan(
-            scenario_city(case.scenario, case.seed), algo=case.algo, max_range=sc.max_range, seed=case.seed,
+            scenario_city(case.scenario, case.seed),
+            algo=case.algo,
+            max_range=sc.max_range,
+            seed=case.seed,
             tracking_margin=0.0,  # the paper's comparison: its 1 m safety distance only
             **dict(case.overrides),
-        )  # fmt: skip
+        )
     except MissionPlanError as exc:
         row.update(ok=False, failure=f"{type(exc).__name__}: {exc}", wall_s=time.perf_counter() - started)
         return row
@@ -177,15 +188,35 @@ def compare_with_paper(summary: list[dict[str, Any]], scenarios: Sequence[str]) 
     claims = []
     for stage, prefix in (("after the shared pruning", ""), ("as planned, before pruning (the paper's view)", "raw_")):
         claims += [
-            (f"A* paths shorter than RRT*'s, {stage}", "astar", "rrtstar", prefix + "path_length_m",
-             PAPER["astar_shorter_than_rrtstar"]),
-            (f"A* paths shorter than PSO's, {stage}", "astar", "pso", prefix + "path_length_m",
-             PAPER["astar_shorter_than_pso"]),
-            (f"PSO turning-angle sum below RRT*'s, {stage}", "pso", "rrtstar", prefix + "turn_sum_rad",
-             PAPER["pso_turns_below_rrtstar"]),
-            (f"PSO turning-angle sum below A*'s, {stage}", "pso", "astar", prefix + "turn_sum_rad",
-             PAPER["pso_turns_below_astar"]),
-        ]  # fmt: skip
+            (
+                f"A* paths shorter than RRT*'s, {stage}",
+                "astar",
+                "rrtstar",
+                prefix + "path_length_m",
+                PAPER["astar_shorter_than_rrtstar"],
+            ),
+            (
+                f"A* paths shorter than PSO's, {stage}",
+                "astar",
+                "pso",
+                prefix + "path_length_m",
+                PAPER["astar_shorter_than_pso"],
+            ),
+            (
+                f"PSO turning-angle sum below RRT*'s, {stage}",
+                "pso",
+                "rrtstar",
+                prefix + "turn_sum_rad",
+                PAPER["pso_turns_below_rrtstar"],
+            ),
+            (
+                f"PSO turning-angle sum below A*'s, {stage}",
+                "pso",
+                "astar",
+                prefix + "turn_sum_rad",
+                PAPER["pso_turns_below_astar"],
+            ),
+        ]
     claims += [
         ("A* faster than PSO", "astar", "pso", "planning_time_s", PAPER["astar_faster_than_pso"]),
         ("A* faster than RRT*", "astar", "rrtstar", "planning_time_s", PAPER["astar_faster_than_rrtstar"]),
@@ -196,8 +227,14 @@ def compare_with_paper(summary: list[dict[str, Any]], scenarios: Sequence[str]) 
         if not {better, worse} <= algos:
             continue
         ours = _relative_below(summary, better, worse, metric, scenarios)
-        verdicts.append({"claim": f"{text}: about {claimed:.0%}", "paper": claimed, "ours": ours,
-                         "verdict": _verdict(claimed, ours)})  # fmt: skip
+        verdicts.append(
+            {
+                "claim": f"{text}: about {claimed:.0%}",
+                "paper": claimed,
+                "ours": ours,
+                "verdict": _verdict(claimed, ours),
+            }
+        )
     per_scenario = (
         ("e", "planning_time_s", "scenario e algorithm time (s)", PAPER_E_TIMES_S),
         ("f", "raw_turn_sum_rad", "scenario f turning-angle sum before pruning (rad)", PAPER_F_TURNS_RAD),
@@ -205,15 +242,19 @@ def compare_with_paper(summary: list[dict[str, Any]], scenarios: Sequence[str]) 
     for key, metric, label, paper in per_scenario:
         if key not in scenarios:
             continue
-        ours_values = {a: next((e[metric] for e in summary if e["scenario"] == key and e["algo"] == a), math.nan)
-                       for a in paper}  # fmt: skip
+        ours_values = {
+            a: next((e[metric] for e in summary if e["scenario"] == key and e["algo"] == a), math.nan) for a in paper
+        }
         order_paper = sorted(paper, key=lambda a: paper[a])
         order_ours = sorted(ours_values, key=lambda a: ours_values[a] if math.isfinite(ours_values[a]) else math.inf)
-        verdicts.append({
-            "claim": f"{label}: " + ", ".join(f"{ALGO_LABEL[a]} {paper[a]:g}" for a in paper),
-            "paper": paper, "ours": ours_values,
-            "verdict": "same order" if order_paper == order_ours else "different order",
-        })  # fmt: skip
+        verdicts.append(
+            {
+                "claim": f"{label}: " + ", ".join(f"{ALGO_LABEL[a]} {paper[a]:g}" for a in paper),
+                "paper": paper,
+                "ours": ours_values,
+                "verdict": "same order" if order_paper == order_ours else "different order",
+            }
+        )
     return verdicts
 
 
@@ -253,10 +294,21 @@ def format_verdicts(verdicts: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def _write_outputs(out: Path, rows: list[dict[str, Any]], summary: list[dict[str, Any]],
-                   verdicts: list[dict[str, Any]], seconds: float) -> None:  # fmt: skip
-    fields = ["scenario", "algo", "seed", "ok", *METRICS, "turn_count", "min_interior_angle_deg", "max_altitude_m",
-              "wall_s", "failure"]  # fmt: skip
+def _write_outputs(
+    out: Path, rows: list[dict[str, Any]], summary: list[dict[str, Any]], verdicts: list[dict[str, Any]], seconds: float
+) -> None:
+    fields = [
+        "scenario",
+        "algo",
+        "seed",
+        "ok",
+        *METRICS,
+        "turn_count",
+        "min_interior_angle_deg",
+        "max_altitude_m",
+        "wall_s",
+        "failure",
+    ]
     with open(out / "runs.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
         writer.writeheader()

@@ -13,8 +13,9 @@ COLOURS = {"astar": "#d62728", "rrtstar": "#1f77b4", "pso": "#2ca02c"}
 LABELS = {"astar": "A*", "rrtstar": "RRT*", "pso": "PSO"}
 
 
-def write_figures(out: Path, rows: list[dict[str, Any]], summary: list[dict[str, Any]], scenarios: Sequence[str],
-                  algos: Sequence[str]) -> list[Path]:  # fmt: skip
+def write_figures(
+    out: Path, rows: list[dict[str, Any]], summary: list[dict[str, Any]], scenarios: Sequence[str], algos: Sequence[str]
+) -> list[Path]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -27,8 +28,11 @@ def write_figures(out: Path, rows: list[dict[str, Any]], summary: list[dict[str,
 def _bars(out: Path, summary: list[dict[str, Any]], scenarios: Sequence[str], algos: Sequence[str]) -> Path:
     import matplotlib.pyplot as plt
 
-    panels = (("path_length_m", "path length (m)"), ("turn_sum_rad", "turning-angle sum (rad)"),
-              ("planning_time_s", "algorithm time (s)"))  # fmt: skip
+    panels = (
+        ("path_length_m", "path length (m)"),
+        ("turn_sum_rad", "turning-angle sum (rad)"),
+        ("planning_time_s", "algorithm time (s)"),
+    )
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     x = np.arange(len(scenarios))
     width = 0.8 / max(1, len(algos))
@@ -41,8 +45,15 @@ def _bars(out: Path, summary: list[dict[str, Any]], scenarios: Sequence[str], al
                 next((e[metric + "_std"] for e in summary if e["scenario"] == s and e["algo"] == a), 0.0)
                 for s in scenarios
             ]
-            ax.bar(x + (i - (len(algos) - 1) / 2) * width, means, width, yerr=stds, capsize=2,
-                   color=COLOURS.get(a), label=LABELS.get(a, a))  # fmt: skip
+            ax.bar(
+                x + (i - (len(algos) - 1) / 2) * width,
+                means,
+                width,
+                yerr=stds,
+                capsize=2,
+                color=COLOURS.get(a),
+                label=LABELS.get(a, a),
+            )
         ax.set_xticks(x, scenarios)
         ax.set_xlabel("scenario")
         ax.set_title(label)
@@ -68,8 +79,11 @@ def _paths(out: Path, rows: list[dict[str, Any]], scenario: str, algos: Sequence
     assert city.start is not None
     frame = LocalFrame(city.start.lat, city.start.lon)
     b = city.buildings.projected(frame)
-    paths = {r["algo"]: np.array(r["waypoints"]) for r in rows
-             if r["scenario"] == scenario and r["seed"] == seed and r.get("waypoints")}  # fmt: skip
+    paths = {
+        r["algo"]: np.array(r["waypoints"])
+        for r in rows
+        if r["scenario"] == scenario and r["seed"] == seed and r.get("waypoints")
+    }
     every = np.vstack(list(paths.values())) if paths else np.zeros((1, 3))
     lo, hi = every[:, :2].min(axis=0) - 60, every[:, :2].max(axis=0) + 60
 

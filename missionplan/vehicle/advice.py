@@ -58,8 +58,10 @@ def _ardupilot(items: Sequence[MissionItem], vehicle_type: int) -> list[str]:
         elif it.command == Cmd.DO_CHANGE_SPEED:
             out += _ap_speed(it, plane, build)
         elif it.command == Cmd.NAV_RETURN_TO_LAUNCH:
-            out.append("the RTL item keeps no altitude on ArduPilot: the vehicle climbs to its RTL_ALT parameter "
-                       "and flies straight home")  # fmt: skip
+            out.append(
+                "the RTL item keeps no altitude on ArduPilot: the vehicle climbs to its RTL_ALT parameter "
+                "and flies straight home"
+            )
     return out
 
 
@@ -71,17 +73,22 @@ def _ap_waypoint(it: MissionItem, plane: bool, build: str, vehicle_type: int) ->
         assert param is not None, "ArduPilot has a waypoint radius parameter in the autopilot table"
         name, scale = param
         unit = "cm" if scale == 100.0 else "m"
-        out.append(f"--acceptance-radius {radius:g}: {build} does not store a waypoint's radius (only its hold "
-                   f"time); it flies every waypoint to its {name} parameter, in {unit} (--set-wp-radius sets it to "
-                   f"{radius * scale:g})")  # fmt: skip
+        out.append(
+            f"--acceptance-radius {radius:g}: {build} does not store a waypoint's radius (only its hold "
+            f"time); it flies every waypoint to its {name} parameter, in {unit} (--set-wp-radius sets it to "
+            f"{radius * scale:g})"
+        )
     if radius > 0 and plane and _truncated(radius, 255) != radius:
-        out.append(f"--acceptance-radius {radius:g}: ArduPlane stores it in whole metres up to 255: "
-                   f"it flies {_truncated(radius, 255)} m")  # fmt: skip
+        out.append(
+            f"--acceptance-radius {radius:g}: ArduPlane stores it in whole metres up to 255: "
+            f"it flies {_truncated(radius, 255)} m"
+        )
     if hold > 0 and plane:
         out.append(f"the {hold:g} s hold at item {it.seq}: ArduPlane does not store waypoint hold times")
     if hold > 0 and not plane and _truncated(hold, 65535) != hold:
-        out.append(f"the {hold:g} s hold at item {it.seq}: {build} stores whole seconds, it holds "
-                   f"{_truncated(hold, 65535)} s")  # fmt: skip
+        out.append(
+            f"the {hold:g} s hold at item {it.seq}: {build} stores whole seconds, it holds {_truncated(hold, 65535)} s"
+        )
     return out
 
 
@@ -91,8 +98,10 @@ def _ap_speed(it: MissionItem, plane: bool, build: str) -> list[str]:
     if kind != math.trunc(kind) or not 0 <= kind <= 3:
         out.append(f"--speed: speed type {kind:g} is not one ArduPilot knows (0 air, 1 ground, 2 climb, 3 descent)")
     if plane and int(kind) == 1:
-        out.append(f"--speed {speed:g}: on ArduPlane a ground-speed DO_CHANGE_SPEED sets MIN_GROUNDSPEED, "
-                   "not the cruise speed (use speed type 0, airspeed)")  # fmt: skip
+        out.append(
+            f"--speed {speed:g}: on ArduPlane a ground-speed DO_CHANGE_SPEED sets MIN_GROUNDSPEED, "
+            "not the cruise speed (use speed type 0, airspeed)"
+        )
     if plane and throttle > 100:
         out.append(f"--speed: throttle {throttle:g} % is out of range and ignored")
     if not plane and throttle > 0:
@@ -106,9 +115,11 @@ def _px4(items: Sequence[MissionItem], vehicle_type: int) -> list[str]:
     out = []
     for it in items:
         if it.command == Cmd.NAV_WAYPOINT and it.param2 > 0 and (fixed_wing or vtol):
-            out.append(f"--acceptance-radius {it.param2:g}: PX4 uses a waypoint's own radius only when flying as a "
-                       "multicopter; as a fixed-wing it flies NAV_ACC_RAD and its path controller's switch "
-                       "distance")  # fmt: skip
+            out.append(
+                f"--acceptance-radius {it.param2:g}: PX4 uses a waypoint's own radius only when flying as a "
+                "multicopter; as a fixed-wing it flies NAV_ACC_RAD and its path controller's switch "
+                "distance"
+            )
         if it.command == Cmd.NAV_WAYPOINT and it.param1 > 0 and (fixed_wing or vtol):
             out.append(f"the {it.param1:g} s hold at item {it.seq}: PX4 holds at waypoints only as a multicopter")
         if it.command == Cmd.DO_CHANGE_SPEED and it.param2 > 0 and int(it.param1) != 1:
@@ -118,8 +129,10 @@ def _px4(items: Sequence[MissionItem], vehicle_type: int) -> list[str]:
         if it.command == Cmd.NAV_LAND and it.param1 != 0:
             out.append(f"item {it.seq}: PX4 does not store NAV_LAND's abort altitude (param1)")
         if it.command == Cmd.NAV_RETURN_TO_LAUNCH:
-            out.append("the RTL item keeps no altitude on PX4: the vehicle returns at RTL_RETURN_ALT, along the "
-                       "path its RTL_TYPE parameter chooses (home or the nearest rally point by default)")  # fmt: skip
+            out.append(
+                "the RTL item keeps no altitude on PX4: the vehicle returns at RTL_RETURN_ALT, along the "
+                "path its RTL_TYPE parameter chooses (home or the nearest rally point by default)"
+            )
     return out
 
 

@@ -76,8 +76,9 @@ class Download:
                 continue
             self._send_ack(opaque_id)
             return items, opaque_id
-        raise TransferError(f"read-back failed {len(self.restarts)} times, restarted each time: "
-                            + "; ".join(self.restarts))  # fmt: skip
+        raise TransferError(
+            f"read-back failed {len(self.restarts)} times, restarted each time: " + "; ".join(self.restarts)
+        )
 
     # ---- the list --------------------------------------------------------------------------
 
@@ -121,8 +122,10 @@ class Download:
                 self._check_silence(quiet_since, asked)
                 continue
             if msg.get_type() == "MISSION_ACK" and msg.type != ACCEPTED:
-                raise Restart(f"the vehicle ended the download at item {len(self.got)} of {count}: "
-                              f"{describe_result(int(msg.type))}")  # fmt: skip
+                raise Restart(
+                    f"the vehicle ended the download at item {len(self.got)} of {count}: "
+                    f"{describe_result(int(msg.type))}"
+                )
             if self._take(msg, count, asked):
                 quiet_since = self.link.now()
         return [self.got[i] for i in range(count)]

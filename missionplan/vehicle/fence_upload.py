@@ -89,8 +89,13 @@ def upload_fence(
     dialect = vehicle.autopilot if autopilot is None else autopilot
     items = list(items)
     vertices = len(items)
-    report = FenceReport(backend=session.backend, url=session.url, autopilot=autopilots.label(dialect),
-                         vertices=vertices, items_sent=len(items))  # fmt: skip
+    report = FenceReport(
+        backend=session.backend,
+        url=session.url,
+        autopilot=autopilots.label(dialect),
+        vertices=vertices,
+        items_sent=len(items),
+    )
     if vertices < 3:  # both refuse it (validate_fence; "Fence: too few vertices")
         report.vehicle_holds = "unchanged: nothing was sent"
         raise FenceUploadFailed(f"a fence polygon needs at least 3 vertices, this one has {vertices}", report)
@@ -102,8 +107,9 @@ def upload_fence(
         outcome = _upload(session, items, settings, progress)
     except TransferError as exc:
         report.vehicle_holds = describe_fence_holdings(session, items, dialect, settings)
-        raise FenceUploadFailed(f"fence upload failed: {_explain(exc, dialect)}. {report.vehicle_holds}",
-                                report) from None  # fmt: skip
+        raise FenceUploadFailed(
+            f"fence upload failed: {_explain(exc, dialect)}. {report.vehicle_holds}", report
+        ) from None
     report.accepted, report.opaque_id = outcome.accepted, outcome.opaque_id
     report.vehicle_said, report.notes = list(outcome.vehicle_said), list(outcome.notes)
     try:
@@ -163,8 +169,10 @@ def describe_fence_holdings(
         return "The vehicle now holds no fence."
     if not compare_fence(sent, held, autopilot):
         return f"The vehicle holds this fence of {len(held)} vertices after all (read back and compared)."
-    return (f"The vehicle kept its previous fence of {len(held)} items (a fence is replaced only by a complete, "
-            "valid upload).")  # fmt: skip
+    return (
+        f"The vehicle kept its previous fence of {len(held)} items (a fence is replaced only by a complete, "
+        "valid upload)."
+    )
 
 
 # ---- parameters --------------------------------------------------------------------------------
@@ -175,20 +183,30 @@ def describe_fence_holdings(
 AP_FENCE_TYPE_ALT_MAX, AP_FENCE_TYPE_POLYGON = 1, 4
 AP_BRAKE = 4
 AP_COPTER_ACTIONS: dict[int, tuple[str, str | None]] = {
-    0: ("report only", "nothing"), 1: ("RTL or land", "rtl"), 2: ("always land", None),
+    0: ("report only", "nothing"),
+    1: ("RTL or land", "rtl"),
+    2: ("always land", None),
     3: ("SmartRTL or RTL or land", "rtl"),  # falls back to RTL when SmartRTL has no path
-    4: ("brake or land", None), 5: ("SmartRTL or land", None),  # SmartRTL retraces the flown path
-}  # fmt: skip
+    4: ("brake or land", None),
+    5: ("SmartRTL or land", None),  # SmartRTL retraces the flown path
+}
 AP_PLANE_ACTIONS: dict[int, tuple[str, str | None]] = {
-    0: ("report only", "nothing"), 1: ("RTL", "rtl"), 6: ("guided", None), 7: ("guided, throttle pass-through", None),
+    0: ("report only", "nothing"),
+    1: ("RTL", "rtl"),
+    6: ("guided", None),
+    7: ("guided, throttle pass-through", None),
     8: ("autoland or RTL", "rtl"),
-}  # fmt: skip
+}
 # PX4 navigator/geofence_params.yaml: GF_ACTION (default 2); GF_MAX_VER_DIST metres above home, 0 disables it.
 PX4_HOLD = 2
 PX4_ACTIONS: dict[int, tuple[str, str | None]] = {
-    0: ("none", "nothing"), 1: ("warning", "nothing"), 2: ("hold", None), 3: ("return", "rtl"),
-    4: ("flight termination", "terminate"), 5: ("land", None),
-}  # fmt: skip
+    0: ("none", "nothing"),
+    1: ("warning", "nothing"),
+    2: ("hold", None),
+    3: ("return", "rtl"),
+    4: ("flight termination", "terminate"),
+    5: ("land", None),
+}
 _RISKS = {
     "nothing": "the vehicle only reports a breach and flies on",
     "terminate": "the vehicle cuts its motors and falls where it is",
@@ -271,9 +289,15 @@ def _download(
     link = getattr(session, "link", None)
     if link is not None:
         rtt = after.round_trip_s if after is not None else None
-        held, _ = transfer.download(link, settings, MAV_MISSION_TYPE_FENCE, progress, rtt,
-                                    quirks=getattr(session, "quirks", transfer.Quirks()),
-                                    just_uploaded=after is not None)  # fmt: skip
+        held, _ = transfer.download(
+            link,
+            settings,
+            MAV_MISSION_TYPE_FENCE,
+            progress,
+            rtt,
+            quirks=getattr(session, "quirks", transfer.Quirks()),
+            just_uploaded=after is not None,
+        )
         return held
     raw, error = _mission_raw(session)
     try:
@@ -289,8 +313,10 @@ def _mission_raw(session: Session) -> tuple[Any, type[Exception]]:
 
     raw = getattr(session, "mission_raw", None) or getattr(session, "_mission", None)
     if raw is None or not hasattr(raw, "upload_geofence"):
-        raise TransferError(f"the {session.backend} back end offers no geofence upload (MAVSDK 4's "
-                            "MissionRaw.upload_geofence); use --backend pymavlink")  # fmt: skip
+        raise TransferError(
+            f"the {session.backend} back end offers no geofence upload (MAVSDK 4's "
+            "MissionRaw.upload_geofence); use --backend pymavlink"
+        )
     return raw, MissionRawError
 
 
@@ -307,8 +333,10 @@ def _raw_item(item: MissionItem) -> Any:
 
 def _frame_kind(frame: int, autopilot: int) -> int:
     """The frame as this vehicle gives it back: ArduPilot always 0, PX4 absolute (0 or 5)."""
-    if autopilot == Autopilot.ARDUPILOTMEGA and frame in _ABSOLUTE | {Frame.GLOBAL_TERRAIN_ALT,
-                                                                       Frame.GLOBAL_TERRAIN_ALT_INT}:  # fmt: skip
+    if autopilot == Autopilot.ARDUPILOTMEGA and frame in _ABSOLUTE | {
+        Frame.GLOBAL_TERRAIN_ALT,
+        Frame.GLOBAL_TERRAIN_ALT_INT,
+    }:
         return int(Frame.GLOBAL)
     if autopilot == Autopilot.PX4 and frame in _ABSOLUTE:
         return int(Frame.GLOBAL)
@@ -317,10 +345,19 @@ def _frame_kind(frame: int, autopilot: int) -> int:
 
 def _explain(exc: TransferError, autopilot: int) -> str:
     if autopilot == Autopilot.ARDUPILOTMEGA and exc.result == UNSUPPORTED:
-        return (f"{exc} (ArduPilot answers UNSUPPORTED to fence transfers over a MAVLink 1 link: "
-                "set the port's SERIALn_PROTOCOL to 2)")  # fmt: skip
+        return (
+            f"{exc} (ArduPilot answers UNSUPPORTED to fence transfers over a MAVLink 1 link: "
+            "set the port's SERIALn_PROTOCOL to 2)"
+        )
     return str(exc)
 
 
-__all__ = ["FenceReport", "FenceUploadFailed", "breach_action_warning", "compare_fence", "describe_fence_holdings",
-           "fence_parameters", "upload_fence"]  # fmt: skip
+__all__ = [
+    "FenceReport",
+    "FenceUploadFailed",
+    "breach_action_warning",
+    "compare_fence",
+    "describe_fence_holdings",
+    "fence_parameters",
+    "upload_fence",
+]

@@ -124,10 +124,7 @@ class MavsdkSession:
         return UploadOutcome(time.monotonic() - started, 0, 0)
 
     def download(
-        self,
-        settings: TransferSettings,
-        progress: ProgressFn | None = None,
-        after_upload: UploadOutcome | None = None,
+        self, settings: TransferSettings, progress: ProgressFn | None = None, after_upload: UploadOutcome | None = None
     ) -> tuple[list[MissionItem], int]:
         """MAVSDK's own download (its retries; MAVSDK gives no opaque_id, so 0)."""
         from mavsdk.plugins.mission_raw import MissionRawError

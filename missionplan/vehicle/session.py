@@ -31,10 +31,7 @@ class Session(Protocol):
     ) -> UploadOutcome: ...
 
     def download(
-        self,
-        settings: TransferSettings,
-        progress: ProgressFn | None = None,
-        after_upload: UploadOutcome | None = None,
+        self, settings: TransferSettings, progress: ProgressFn | None = None, after_upload: UploadOutcome | None = None
     ) -> tuple[list[MissionItem], int]:
         """The held mission and its opaque_id (0 when none); ``after_upload``: read back just after it."""
         ...
@@ -68,15 +65,13 @@ class LinkSession:
             return transfer.upload(self.link, items, settings, progress, self.quirks)
 
     def download(
-        self,
-        settings: TransferSettings,
-        progress: ProgressFn | None = None,
-        after_upload: UploadOutcome | None = None,
+        self, settings: TransferSettings, progress: ProgressFn | None = None, after_upload: UploadOutcome | None = None
     ) -> tuple[list[MissionItem], int]:
         rtt = after_upload.round_trip_s if after_upload is not None else None
         with self._exchange():
-            return transfer.download(self.link, settings, 0, progress, rtt, quirks=self.quirks,
-                                     just_uploaded=after_upload is not None)  # fmt: skip
+            return transfer.download(
+                self.link, settings, 0, progress, rtt, quirks=self.quirks, just_uploaded=after_upload is not None
+            )
 
     def read_home(self, timeout: float = 5.0, warn: Warn | None = None) -> Home:
         with self._exchange():

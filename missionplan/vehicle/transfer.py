@@ -97,7 +97,7 @@ __all__ = [
     "quirks_for",
     "send_item",
     "upload",
-]  # fmt: skip
+]
 
 
 def download(
@@ -112,10 +112,15 @@ def download(
 ) -> tuple[list[MissionItem], int]:
     """The vehicle's mission and its opaque_id (0 when the vehicle gives none)."""
     return Download(
-        link, settings, lambda msg: item_from_message(msg),  # looked up here at each call
-        mission_type=mission_type, progress=progress, quirks=quirks, round_trip_s=round_trip_s,
+        link,
+        settings,
+        lambda msg: item_from_message(msg),  # looked up here at each call
+        mission_type=mission_type,
+        progress=progress,
+        quirks=quirks,
+        round_trip_s=round_trip_s,
         just_uploaded=just_uploaded,
-    ).run()  # fmt: skip
+    ).run()
 
 
 def clear(link: Link, settings: TransferSettings, mission_type: int = 0) -> None:

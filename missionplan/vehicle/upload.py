@@ -22,8 +22,16 @@ from missionplan.vehicle.session import BACKENDS, PymavlinkSession, Session, War
 from missionplan.vehicle.verify import compare
 
 AUTOPILOTS = autopilots.OPTIONS  # --autopilot choices, from the one table
-__all__ = ["AUTOPILOTS", "BACKENDS", "PymavlinkSession", "Session", "UploadFailed", "UploadReport", "open_session",
-           "upload_mission"]  # fmt: skip
+__all__ = [
+    "AUTOPILOTS",
+    "BACKENDS",
+    "PymavlinkSession",
+    "Session",
+    "UploadFailed",
+    "UploadReport",
+    "open_session",
+    "upload_mission",
+]
 
 
 class UploadFailed(MissionPlanError):
@@ -76,8 +84,9 @@ def upload_mission(
     items = for_autopilot(mission, dialect, home_alt_amsl)
     report = _new_report(session, dialect, len(items))
     if autopilot is not None and autopilot != vehicle.autopilot:
-        report.notes.append(f"laid out for {report.autopilot} (--autopilot), though the vehicle says "
-                            f"{vehicle.autopilot_name}")  # fmt: skip
+        report.notes.append(
+            f"laid out for {report.autopilot} (--autopilot), though the vehicle says {vehicle.autopilot_name}"
+        )
     report.warnings = storage_warnings(items, dialect, vehicle.vehicle_type)
     if warn is not None:
         for text in report.warnings:
@@ -94,9 +103,14 @@ def upload_mission(
 
 
 def _new_report(session: Session, dialect: int, count: int) -> UploadReport:
-    return UploadReport(backend=session.backend, url=session.url, autopilot=autopilots.label(dialect),
-                        system_id=session.vehicle.system, vehicle_type=session.vehicle.vehicle_type,
-                        items_sent=count)  # fmt: skip
+    return UploadReport(
+        backend=session.backend,
+        url=session.url,
+        autopilot=autopilots.label(dialect),
+        system_id=session.vehicle.system,
+        vehicle_type=session.vehicle.vehicle_type,
+        items_sent=count,
+    )
 
 
 def _send_and_read_back(
@@ -114,8 +128,10 @@ def _send_and_read_back(
             # the read-back is the proof: seen on real PX4 SIH, whose first upload after boot ended
             # with MAV_MISSION_ERROR at the last item and yet stored the whole mission
             report.vehicle_said.append(f"the upload ended with an error ({exc})")
-            report.notes.append("the vehicle ended the upload with an error, yet holds exactly the mission sent "
-                                "(read back and compared)")  # fmt: skip
+            report.notes.append(
+                "the vehicle ended the upload with an error, yet holds exactly the mission sent "
+                "(read back and compared)"
+            )
             return held
         report.vehicle_holds = _describe_holdings(session, items, held)
         raise UploadFailed(f"upload failed: {exc}. {report.vehicle_holds}", report) from None
@@ -146,8 +162,10 @@ def _unread(session: Session, items: list[MissionItem], settings: TransferSettin
     if not outcome.accepted:
         return describe_holdings(session, items, settings)
     plan = f" as plan {outcome.opaque_id}" if outcome.opaque_id else ""
-    return (f"The vehicle acknowledged the upload{plan}, so it holds the new mission of {len(items)} items; "
-            "only reading it back to compare failed. Read it back again before flying it.")  # fmt: skip
+    return (
+        f"The vehicle acknowledged the upload{plan}, so it holds the new mission of {len(items)} items; "
+        "only reading it back to compare failed. Read it back again before flying it."
+    )
 
 
 def describe_holdings(session: Session, sent: Sequence[MissionItem], settings: TransferSettings) -> str:
@@ -180,16 +198,20 @@ def _describe_holdings(session: Session, sent: Sequence[MissionItem], held: list
     if _holds_exactly(session, sent, held):
         return f"The vehicle holds this mission of {len(mission)} items after all (read back and compared)."
     if autopilot == Autopilot.PX4:
-        return (f"The vehicle kept its previous mission of {len(mission)} items (PX4 replaces a mission only on "
-                "a complete upload).")  # fmt: skip
+        return (
+            f"The vehicle kept its previous mission of {len(mission)} items (PX4 replaces a mission only on "
+            "a complete upload)."
+        )
     same = _matching_prefix(sent[first:], mission, autopilot, vehicle_type)
     if autopilot != Autopilot.ARDUPILOTMEGA:
         return f"The vehicle now holds {len(mission)} items, the first {same} of which match this mission."
     if same == 0:
         return f"The vehicle now holds {len(mission)} items, none of them from this mission (its previous mission)."
-    return (f"The vehicle now holds {len(mission)} items: the first {same} from this mission and "
-            f"{len(mission) - same} from its previous one (ArduPilot writes items as they arrive: uploads are not "
-            "atomic); do not fly it, send the mission again.")  # fmt: skip
+    return (
+        f"The vehicle now holds {len(mission)} items: the first {same} from this mission and "
+        f"{len(mission) - same} from its previous one (ArduPilot writes items as they arrive: uploads are not "
+        "atomic); do not fly it, send the mission again."
+    )
 
 
 def _matching_prefix(sent: Sequence[MissionItem], held: Sequence[MissionItem], autopilot: int, kind: int) -> int:

@@ -109,8 +109,10 @@ class Upload:
         if self.silence > self.settings.retries:
             cancel(self.link, self.mission_type)
             where = f"after item {max(self.requested)} of {self.count}" if self.requested else "before any request"
-            raise TransferError(f"the vehicle stopped answering {where} ({self.settings.retries} resends, "
-                                f"{self.settings.timeout:g} s apart); upload cancelled")  # fmt: skip
+            raise TransferError(
+                f"the vehicle stopped answering {where} ({self.settings.retries} resends, "
+                f"{self.settings.timeout:g} s apart); upload cancelled"
+            )
         self._resend()
         return False
 
@@ -174,15 +176,22 @@ class Upload:
             # after its ACCEPTED was lost, a vehicle answers an item resent outside any transfer with
             # ERROR (ArduPilot: not receiving; PX4: "IGN MISSION_ITEM: No transfer"): the read-back decides
             self.outcome.ack_missing = True
-            self.outcome.notes.append("the vehicle answered a resent item with MAV_MISSION_ERROR after the last "
-                                      "one: taken as a lost ACK, the read-back decided")  # fmt: skip
+            self.outcome.notes.append(
+                "the vehicle answered a resent item with MAV_MISSION_ERROR after the last "
+                "one: taken as a lost ACK, the read-back decided"
+            )
             return True
         if self._busy(int(msg.type)):
             self._wait_out_busy()
             return False
         last = max(self.requested) if self.requested else None
-        raise TransferError("the vehicle rejected the upload" + (f" at item {last}" if last is not None else "")
-                            + f": {describe_result(msg.type)}", result=int(msg.type), seq=last)  # fmt: skip
+        raise TransferError(
+            "the vehicle rejected the upload"
+            + (f" at item {last}" if last is not None else "")
+            + f": {describe_result(msg.type)}",
+            result=int(msg.type),
+            seq=last,
+        )
 
     def _start_over(self, why: str) -> None:
         """The vehicle is in a transfer of another length: an unfinished upload with our ids (PX4

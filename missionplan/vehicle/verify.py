@@ -34,8 +34,11 @@ def differences(a: MissionItem, b: MissionItem, autopilot: int, vehicle_type: in
     if a.command != b.command:
         return [f"command sent {a.command}, held {b.command}"]
     rule = storage.kept(autopilot, vehicle_type, a.command)
-    out = [f"{name} sent {getattr(a, name)}, held {getattr(b, name)}"
-           for name in ("seq", "autocontinue", "mission_type") if getattr(a, name) != getattr(b, name)]  # fmt: skip
+    out = [
+        f"{name} sent {getattr(a, name)}, held {getattr(b, name)}"
+        for name in ("seq", "autocontinue", "mission_type")
+        if getattr(a, name) != getattr(b, name)
+    ]
     if storage.stored_frame(autopilot, a.frame, rule.located) != storage.stored_frame(autopilot, b.frame, rule.located):
         out.append(f"frame sent {a.frame}, held {b.frame}")
     for i, same in enumerate(rule.params, start=1):

@@ -11,8 +11,15 @@ from missionplan.views.scene import Scene
 HEIGHT_COLOURS = "viridis"  # the buildings' colour map: no red in it, red is the route's
 ROUTE, BACK, CLOSEST, RTL = "#e41a1c", "#ff7f00", "#ff00ff", "#b30000"
 REJECTED, FENCE, VOLUME = "#e6007e", "#1f5fd6", "#0086b3"
-COLOURS = {"route": ROUTE, "back": BACK, "closest": CLOSEST, "rtl": RTL, "rejected": REJECTED, "fence": FENCE,
-           "volume": VOLUME}  # fmt: skip
+COLOURS = {
+    "route": ROUTE,
+    "back": BACK,
+    "closest": CLOSEST,
+    "rtl": RTL,
+    "rejected": REJECTED,
+    "fence": FENCE,
+    "volume": VOLUME,
+}
 
 
 def side_panel(scene: Scene, data: Mapping[str, Any]) -> str:

@@ -43,9 +43,7 @@ def profile_svg(profile: Profile, stops: list[int], min_alt: float, max_alt: flo
         gs, gz = _binned(profile.s, profile.ground)
         line = " ".join(f"{a:.1f},{b:.1f}" for a, b in zip(x(gs), y(np.maximum(gz, 0.0)), strict=True))
         parts.append(f'<polyline id="mp-profile-ground" points="{line}" fill="none" stroke="#8a6a3a"/>')
-    parts += [
-        _hline("mp-profile-min-alt", y(min_alt), f"min {min_alt:g} m"),
-    ]
+    parts += [_hline("mp-profile-min-alt", y(min_alt), f"min {min_alt:g} m")]
     if show_ceiling:
         parts.append(_hline("mp-profile-max-alt", y(max_alt), f"max {max_alt:g} m"))
     else:

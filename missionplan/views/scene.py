@@ -240,8 +240,12 @@ def _ground(params: Mapping[str, Any], frame: LocalFrame, route: FloatArray, nea
         return None
     lo, hi = route[:, :2].min(axis=0) - near_m, route[:, :2].max(axis=0) + near_m
     try:
-        terrain = load_terrain(str(dem), frame, Region(float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])),
-                               float(params.get("geoid_offset", 0.0)))  # fmt: skip
+        terrain = load_terrain(
+            str(dem),
+            frame,
+            Region(float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])),
+            float(params.get("geoid_offset", 0.0)),
+        )
     except BadInput as exc:
         raise ViewError(f"the plan was made over a DEM that cannot be read now ({exc})") from None
     return terrain.ground if terrain is not None else None

@@ -236,8 +236,9 @@ def _profile(ax: Axes, scene: Scene, prof: Profile) -> None:
     min_alt, max_alt = float(params.get("min_alt", 0.0)), float(params.get("max_alt", 120.0))
     floor = min(0.0, float(prof.ground.min())) - 2.0 if scene.ground is not None else 0.0
     if scene.ground is not None:  # the DEM's ground along the route, buildings standing on it
-        ax.fill_between(prof.s, floor, prof.ground, color="#b08d57", alpha=0.6, lw=0, zorder=1,
-                        label="the ground (the plan's DEM)")  # fmt: skip
+        ax.fill_between(
+            prof.s, floor, prof.ground, color="#b08d57", alpha=0.6, lw=0, zorder=1, label="the ground (the plan's DEM)"
+        )
     ax.fill_between(prof.s, prof.ground, prof.tallest, color="#9a9a9a", alpha=0.8, lw=0, zorder=1)
     (obstacles,) = ax.plot(
         prof.s,
@@ -278,14 +279,30 @@ def _profile(ax: Axes, scene: Scene, prof: Profile) -> None:
             "mp-profile-min-alt"
         )
     else:  # the limits are above the ground under the route
-        ax.plot(prof.s, prof.ground + min_alt, color=FENCE, lw=1, ls="--", zorder=3,
-                label=f"min altitude {min_alt:g} m above the ground", gid="mp-profile-min-alt")  # fmt: skip
+        ax.plot(
+            prof.s,
+            prof.ground + min_alt,
+            color=FENCE,
+            lw=1,
+            ls="--",
+            zorder=3,
+            label=f"min altitude {min_alt:g} m above the ground",
+            gid="mp-profile-min-alt",
+        )
     if max_alt <= top * 1.5:
         top = max(top, max_alt * 1.05)
         ceiling = prof.ground + max_alt if scene.ground is not None else np.full(len(prof.s), max_alt)
         above = " above the ground" if scene.ground is not None else ""
-        ax.plot(prof.s, ceiling, color=FENCE, lw=1, ls="-.", zorder=3, gid="mp-profile-max-alt",
-                label=f"max altitude {max_alt:g} m{above}")  # fmt: skip
+        ax.plot(
+            prof.s,
+            ceiling,
+            color=FENCE,
+            lw=1,
+            ls="-.",
+            zorder=3,
+            gid="mp-profile-max-alt",
+            label=f"max altitude {max_alt:g} m{above}",
+        )
     else:
         ax.text(
             0.995,

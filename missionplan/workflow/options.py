@@ -62,5 +62,11 @@ class MissionOptions:
     @property
     def wants_mission(self) -> bool:
         """Whether the mission is built without a vehicle: for its files, or to refuse a lone parameter flag."""
-        return bool(self.plan_out or self.waypoints_out or self.volumes_out or self.fence or self.set_wp_radius
-                    or self.fence_enable)  # fmt: skip
+        return bool(
+            self.plan_out
+            or self.waypoints_out
+            or self.volumes_out
+            or self.fence
+            or self.set_wp_radius
+            or self.fence_enable
+        )

@@ -104,8 +104,15 @@ def run_mission(
     ``report``: begin with the plan report (``format_report``), as the CLI prints it.
     """
     options = options or MissionOptions()
-    run = Run(result, VehicleAccess(vehicle, options.autopilot if options.autopilot in AUTOPILOTS else "auto",
-                                    home, warn), options, result.to_dict(), say, warn, error)  # fmt: skip
+    run = Run(
+        result,
+        VehicleAccess(vehicle, options.autopilot if options.autopilot in AUTOPILOTS else "auto", home, warn),
+        options,
+        result.to_dict(),
+        say,
+        warn,
+        error,
+    )
     code: int = ExitCode.OK if result.ok else ExitCode.INFEASIBLE
     try:
         options.check()
@@ -116,8 +123,9 @@ def run_mission(
             code = max(code, _mission_step(run, progress))
     except MissionPlanError as exc:  # a bad option; or the vehicle link (opened on first use) failing
         code = max(code, run.fail(exc))
-    return MissionOutcome(run.doc, code, run.lines, run.errors, run.first_error, run.mission, run.rtl, run.fence,
-                          run.upload)  # fmt: skip
+    return MissionOutcome(
+        run.doc, code, run.lines, run.errors, run.first_error, run.mission, run.rtl, run.fence, run.upload
+    )
 
 
 def check_failsafe(
@@ -133,8 +141,15 @@ def check_failsafe(
     altitude (as ``run_mission`` does first); nothing is changed on the vehicle."""
     options = options or MissionOptions()
     quiet = MissionOptions(**{**asdict(options), "set_rtl_alt": False})
-    run = Run(result, VehicleAccess(vehicle, options.autopilot if options.autopilot in AUTOPILOTS else "auto",
-                                    None, warn), quiet, result.to_dict(), say, warn, error)  # fmt: skip
+    run = Run(
+        result,
+        VehicleAccess(vehicle, options.autopilot if options.autopilot in AUTOPILOTS else "auto", None, warn),
+        quiet,
+        result.to_dict(),
+        say,
+        warn,
+        error,
+    )
     code: int = ExitCode.OK if result.ok else ExitCode.INFEASIBLE
     try:
         code = max(code, failsafe_rtl_step(run))
@@ -143,9 +158,15 @@ def check_failsafe(
     return MissionOutcome(run.doc, code, run.lines, run.errors, run.first_error, rtl=run.rtl)
 
 
-def mission_for(result: PlanResult, end: str, acceptance_radius: float | None = None,
-                speed: float | None = None, corner_stops: Sequence[int] = (), alt_frame: str = "relative",
-                home_amsl: float | None = None) -> Mission:  # fmt: skip
+def mission_for(
+    result: PlanResult,
+    end: str,
+    acceptance_radius: float | None = None,
+    speed: float | None = None,
+    corner_stops: Sequence[int] = (),
+    alt_frame: str = "relative",
+    home_amsl: float | None = None,
+) -> Mission:
     """The items for a plan, as the CLI builds them: a planned way home ends with a landing there;
     the vehicle stops (a short hold) at ``corner_stops``, corners it must not cut. ``alt_frame``:
     altitudes relative to home, above mean sea level (home's ground at ``home_amsl``), or above
@@ -154,20 +175,28 @@ def mission_for(result: PlanResult, end: str, acceptance_radius: float | None = 
     altitudes = None
     if alt_frame == "amsl":
         if home_amsl is None:
-            raise BadInput("--alt-frame amsl needs home's altitude above sea level: --upload (the vehicle's home) "
-                           "or --dem")  # fmt: skip
+            raise BadInput(
+                "--alt-frame amsl needs home's altitude above sea level: --upload (the vehicle's home) or --dem"
+            )
         altitudes = result.waypoints[:, 2] + home_amsl
     elif alt_frame == "terrain":
         if result.terrain is None:
             raise BadInput("--alt-frame terrain needs --dem: the altitudes above the terrain come from it")
         altitudes = result.waypoints[:, 2] - result.terrain.ground.at(result.waypoints[:, 0], result.waypoints[:, 1])
-    return build_mission(result.waypoints_lla, end="land" if end in ("home", "rtl") else end,
-                         acceptance_radius=acceptance_radius, speed=speed, holds=holds, alt_frame=alt_frame,
-                         altitudes=altitudes)  # fmt: skip
+    return build_mission(
+        result.waypoints_lla,
+        end="land" if end in ("home", "rtl") else end,
+        acceptance_radius=acceptance_radius,
+        speed=speed,
+        holds=holds,
+        alt_frame=alt_frame,
+        altitudes=altitudes,
+    )
 
 
-def write_mission_file(path: str | Path, mission: Mission, layout: int, home_alt: float = 0.0,
-                       fence: Fence | None = None) -> None:  # fmt: skip
+def write_mission_file(
+    path: str | Path, mission: Mission, layout: int, home_alt: float = 0.0, fence: Fence | None = None
+) -> None:
     """``.plan`` (with the fence's geoFence) or ``.waypoints`` by the file's extension."""
     if str(path).endswith(".waypoints"):
         write_waypoints(path, mission, home_alt)
@@ -203,8 +232,9 @@ def _mission_step(run: Run, progress: ProgressFn | None) -> int:
     stops = corner_stops_step(run)
     home_amsl = altitude_frame_step(run)
     try:
-        mission = mission_for(result, options.end, options.acceptance_radius, options.speed, stops,
-                              options.alt_frame, home_amsl)  # fmt: skip
+        mission = mission_for(
+            result, options.end, options.acceptance_radius, options.speed, stops, options.alt_frame, home_amsl
+        )
     except MissionError as exc:
         return run.fail(BadInput(f"mission: {exc}"))
     run.mission = mission
@@ -226,8 +256,9 @@ def _mission_step(run: Run, progress: ProgressFn | None) -> int:
     if code != ExitCode.OK and not options.force:
         return code
     if not result.ok and not options.force:
-        return run.fail(Infeasible("not uploaded: the mission violates its constraints (above); --force uploads it "
-                                   "anyway"))  # fmt: skip
+        return run.fail(
+            Infeasible("not uploaded: the mission violates its constraints (above); --force uploads it anyway")
+        )
     if not result.ok:
         run.warn("uploading a mission that violates its constraints (--force)")
     return max(code, _upload_step(run, mission, autopilot, progress))
@@ -241,8 +272,15 @@ def _upload_step(run: Run, mission: Mission, autopilot: int | None, progress: Pr
         run.vehicle.learn_home_alt()
         if options.set_wp_radius and (code := set_wp_radius(run)) != ExitCode.OK:
             return code
-        report = upload_mission(session, mission, autopilot=autopilot, home_alt_amsl=run.vehicle.home_alt,
-                                settings=options.settings, progress=progress, warn=run.warn)  # fmt: skip
+        report = upload_mission(
+            session,
+            mission,
+            autopilot=autopilot,
+            home_alt_amsl=run.vehicle.home_alt,
+            settings=options.settings,
+            progress=progress,
+            warn=run.warn,
+        )
     except UploadFailed as exc:
         report = exc.report
         return run.fail(exc)
@@ -274,4 +312,4 @@ __all__ = [
     "run_mission",
     "start_from_home",
     "write_mission_file",
-]  # fmt: skip
+]

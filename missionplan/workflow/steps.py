@@ -42,8 +42,13 @@ class ParamNotSet(MissionPlanError):
 class VehicleAccess:
     """The vehicle of one run: a ``Session``, or a function that opens one when a step first needs it."""
 
-    def __init__(self, vehicle: Session | Callable[[], Session] | None, autopilot: str, home: Home | None,
-                 warn: Say | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        vehicle: Session | Callable[[], Session] | None,
+        autopilot: str,
+        home: Home | None,
+        warn: Say | None = None,
+    ) -> None:
         self._given = vehicle
         self._session: Session | None = None
         self.option = autopilot  # --autopilot: auto, px4, ardupilot, generic
@@ -151,13 +156,17 @@ def failsafe_rtl_step(run: Run) -> int:
             f"{check.worst_point[0]:.0f} m E, {check.worst_point[1]:.0f} m N, {check.worst_point[2]:.0f} m up)"
         )
     )
-    run.say(f"\nfailsafe RTL at {alt.metres:g} m ({alt.source}): {verdict}; a safe return altitude is "
-            f"{check.needed_alt_m:.0f} m")  # fmt: skip
+    run.say(
+        f"\nfailsafe RTL at {alt.metres:g} m ({alt.source}): {verdict}; a safe return altitude is "
+        f"{check.needed_alt_m:.0f} m"
+    )
     if options.end == "rtl-direct":
         crossed = buildings_in_the_way(rtl_path(result.goal, alt.metres), buildings, safety)
-        run.warn("--end rtl-direct sends the autopilot's blind RTL: from the goal it climbs to "
-                 f"{alt.metres:g} m and flies straight home" + (f", through {'; '.join(crossed)}" if crossed else
-                 ", which clears the buildings today"))  # fmt: skip
+        run.warn(
+            "--end rtl-direct sends the autopilot's blind RTL: from the goal it climbs to "
+            f"{alt.metres:g} m and flies straight home"
+            + (f", through {'; '.join(crossed)}" if crossed else ", which clears the buildings today")
+        )
     if options.set_rtl_alt and not check.safe:
         return _raise_rtl_alt(run, check.needed_alt_m, alt.param)
     return ExitCode.OK
@@ -169,8 +178,12 @@ def _raise_rtl_alt(run: Run, needed: float, param: tuple[str, float] | None) -> 
     target = math.ceil(needed)
     ceiling = run.result.params.max_alt
     if target > ceiling:
-        return run.fail(Infeasible(f"--set-rtl-alt: a safe return needs {target} m, above the {ceiling:g} m "
-                                   "ceiling; plan the way home instead (--end home)"))  # fmt: skip
+        return run.fail(
+            Infeasible(
+                f"--set-rtl-alt: a safe return needs {target} m, above the {ceiling:g} m "
+                "ceiling; plan the way home instead (--end home)"
+            )
+        )
     name, scale = param
     held = run.vehicle.set_param(name, target * scale)
     run.doc["failsafe_rtl"]["set_to_m"] = held / scale
@@ -185,8 +198,9 @@ def set_wp_radius(run: Run) -> int:
     autopilot = run.vehicle.session().vehicle.autopilot
     param = wp_radius_param(autopilot, run.vehicle.vehicle_type() or 0)
     if run.options.acceptance_radius is None or param is None:
-        return run.fail(BadInput("--set-wp-radius needs --acceptance-radius and --upload to an ArduPilot or PX4 "
-                                 "vehicle"))  # fmt: skip
+        return run.fail(
+            BadInput("--set-wp-radius needs --acceptance-radius and --upload to an ArduPilot or PX4 vehicle")
+        )
     name, scale = param
     target = float(run.options.acceptance_radius) * scale
     held = run.vehicle.set_param(name, target)
@@ -204,15 +218,21 @@ def fence_step(run: Run) -> list[str]:
     from missionplan.safety.fence import corridor_fence, fence_violations
 
     result, options = run.result, run.options
-    fence = corridor_fence(result, options.fence_width, autopilot=run.vehicle.autopilot(),
-                           vehicle_type=run.vehicle.vehicle_type() or MAV_TYPE_QUADROTOR,
-                           direct_return=options.end == "rtl-direct")  # fmt: skip
+    fence = corridor_fence(
+        result,
+        options.fence_width,
+        autopilot=run.vehicle.autopilot(),
+        vehicle_type=run.vehicle.vehicle_type() or MAV_TYPE_QUADROTOR,
+        direct_return=options.end == "rtl-direct",
+    )
     run.fence = fence
     found = fence_violations(fence, result)
     run.doc["fence"] = {**fence.to_dict(), "violations": found}
-    run.say(f"\nfence (corridor): {fence.vertices} vertices (limit {fence.vertex_limit}), {fence.width_m:g} m to "
-            f"each side of the route, ceiling {fence.ceiling_m:g} m above home"
-            + "".join(f"\n  note: {n}" for n in fence.notes))  # fmt: skip
+    run.say(
+        f"\nfence (corridor): {fence.vertices} vertices (limit {fence.vertex_limit}), {fence.width_m:g} m to "
+        f"each side of the route, ceiling {fence.ceiling_m:g} m above home"
+        + "".join(f"\n  note: {n}" for n in fence.notes)
+    )
     return found
 
 
@@ -274,12 +294,21 @@ def refuse_fence(run: Run, found: list[str]) -> int:
     if run.options.force:
         run.warn(f"uploading a route that leaves its corridor fence (--force): {shown}")
         return ExitCode.INFEASIBLE
-    return run.fail(Infeasible(f"not uploaded: the route leaves its corridor fence: {shown}; --force uploads it "
-                               "anyway"))  # fmt: skip
+    return run.fail(
+        Infeasible(f"not uploaded: the route leaves its corridor fence: {shown}; --force uploads it anyway")
+    )
 
 
-__all__ = ["ParamNotSet", "Run", "VehicleAccess", "failsafe_rtl_step", "fence_step", "fence_upload_step",
-           "refuse_fence", "set_wp_radius"]  # fmt: skip
+__all__ = [
+    "ParamNotSet",
+    "Run",
+    "VehicleAccess",
+    "failsafe_rtl_step",
+    "fence_step",
+    "fence_upload_step",
+    "refuse_fence",
+    "set_wp_radius",
+]
 
 
 # What each autopilot flies when nothing else says: ArduCopter's WPNAV_RADIUS default (200 cm,
@@ -323,20 +352,25 @@ def corner_stops_step(run: Run) -> list[int]:
     # the hull holds the turn; the controller's error on top of it comes out of the tracking margin
     needed = result.params.safety_distance + min(result.params.tracking_margin, CORNER_TRACKING_M)
     ground = result.terrain.ground if result.terrain is not None else None
-    check = corners_to_stop(result.waypoints, radius, source, result.buildings, needed, result.stops,
-                            run.vehicle.dialect(), ground)  # fmt: skip
+    check = corners_to_stop(
+        result.waypoints, radius, source, result.buildings, needed, result.stops, run.vehicle.dialect(), ground
+    )
     run.doc["corners"] = check.to_dict()
     legs = np.linalg.norm(np.diff(result.waypoints, axis=0), axis=1)
     if radius > result.params.min_leg and (short := np.flatnonzero(legs < radius)).size:
         listed = ", ".join(f"{i}-{i + 1} ({legs[i]:.1f} m)" for i in short[:5]) + (" ..." if len(short) > 5 else "")
-        run.warn(f"leg(s) {listed} are shorter than the {radius:g} m acceptance radius ({source}) the plan did not "
-                 f"know of (it kept legs of {result.params.min_leg:g} m and more): plan with --acceptance-radius "
-                 f"{radius:g}")  # fmt: skip
+        run.warn(
+            f"leg(s) {listed} are shorter than the {radius:g} m acceptance radius ({source}) the plan did not "
+            f"know of (it kept legs of {result.params.min_leg:g} m and more): plan with --acceptance-radius "
+            f"{radius:g}"
+        )
     if check.stops:
         listed = ", ".join(str(i) for i in check.stops)
-        run.say(f"corners: at a {radius:g} m acceptance radius ({source}) the vehicle would cut waypoint(s) "
-                f"{listed} within {check.needed_m:g} m (the safety distance and a tracking allowance); it stops there "
-                f"({CORNER_HOLD_S:g} s hold)")  # fmt: skip
+        run.say(
+            f"corners: at a {radius:g} m acceptance radius ({source}) the vehicle would cut waypoint(s) "
+            f"{listed} within {check.needed_m:g} m (the safety distance and a tracking allowance); it stops there "
+            f"({CORNER_HOLD_S:g} s hold)"
+        )
     return list(check.stops)
 
 
@@ -350,19 +384,25 @@ def altitude_frame_step(run: Run) -> float | None:
         if autopilot == Autopilot.PX4:
             raise BadInput("--alt-frame terrain: PX4 does not fly GLOBAL_TERRAIN_ALT items; use relative or amsl")
         if autopilot is None:
-            run.warn("--alt-frame terrain: only ArduPilot flies GLOBAL_TERRAIN_ALT items (PX4 does not), and only "
-                     "with its own terrain data loaded")  # fmt: skip
+            run.warn(
+                "--alt-frame terrain: only ArduPilot flies GLOBAL_TERRAIN_ALT items (PX4 does not), and only "
+                "with its own terrain data loaded"
+            )
     if run.vehicle.has_vehicle and options.alt_frame == "amsl":
         run.vehicle.learn_home_alt()
         if run.vehicle.home is None:  # never guess a sea-level altitude
             if terrain is None:
-                raise BadInput("--alt-frame amsl: the vehicle did not say where its home is (HOME_POSITION); "
-                               "give --dem or use the relative frame")  # fmt: skip
+                raise BadInput(
+                    "--alt-frame amsl: the vehicle did not say where its home is (HOME_POSITION); "
+                    "give --dem or use the relative frame"
+                )
             run.warn("--alt-frame amsl: the vehicle did not send its home; altitudes follow the DEM's ground")
             return terrain.home_amsl
         home = run.vehicle.home_alt
         if terrain is not None and abs(home - terrain.home_amsl) > 10.0:
-            run.warn(f"the vehicle's home is {home:.1f} m above sea level, the DEM says {terrain.home_amsl:.1f} m: "
-                     "amsl altitudes follow the vehicle's (check the DEM's datum and --geoid-offset)")  # fmt: skip
+            run.warn(
+                f"the vehicle's home is {home:.1f} m above sea level, the DEM says {terrain.home_amsl:.1f} m: "
+                "amsl altitudes follow the vehicle's (check the DEM's datum and --geoid-offset)"
+            )
         return home
     return terrain.home_amsl if terrain is not None else None
