@@ -205,6 +205,15 @@ class Pilot:
                 return self._params[name]
         raise PilotError(f"parameter {name} not read")
 
+    def set_param(self, name: str, value: float, timeout: float = 5.0) -> float:
+        """Set a (REAL32 or ArduPilot-encoded) parameter and return the value read back."""
+        self._params.pop(name, None)
+        for _ in range(3):
+            self.conn.mav.param_set_send(*self.target, name.encode(), float(value), mav.MAV_PARAM_TYPE_REAL32)
+            if self.wait_for(lambda: self._params.get(name) == value, timeout / 3, "", raise_on_timeout=False):
+                return self._params[name]
+        raise PilotError(f"parameter {name} not set to {value:g}")
+
     # ---- flying ----------------------------------------------------------------------------
 
     def set_mode(self, name: str, timeout: float = 10.0) -> None:
@@ -277,16 +286,25 @@ class Pilot:
             self.wait_for(lambda: self.mode == "LOITER", timeout, "the hold after take-off")
 
     def push_towards(
-        self, lat: float, lon: float, until: Callable[[], object], timeout: float = 60.0, speed: float = 3.0
+        self,
+        lat: float,
+        lon: float,
+        until: Callable[[], object],
+        timeout: float = 60.0,
+        speed: float = 3.0,
+        give_up: bool = True,
     ) -> None:
         """Fly level towards a point by velocity setpoints until ``until()`` holds. Both autopilots
         refuse a position target outside an enabled fence before flying it (ArduCopter's
         ``ModeGuided::set_destination``; PX4's navigator: "Reposition is outside geofence"), but
-        not a velocity: ArduCopter takes it in GUIDED, PX4 in OFFBOARD once setpoints stream."""
+        not a velocity: ArduCopter takes it in GUIDED, PX4 in OFFBOARD once setpoints stream.
+        Without ``give_up`` the push simply ends at ``timeout``."""
         deadline = time.monotonic() + timeout
         streamed = 0
         while not until():
             if time.monotonic() > deadline:
+                if not give_up:
+                    return
                 raise PilotError(
                     f"pushed towards {lat:.6f}, {lon:.6f} for {timeout:g} s: nothing happened; "
                     f"modes {self.flight.modes}, texts {self.flight.texts[-5:]}"

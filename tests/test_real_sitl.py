@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from shapely.geometry import Point, Polygon
 
 import missionplan
 import missionplan.cli.command
@@ -222,6 +223,17 @@ def test_the_corridor_fence_is_flown_without_a_breach_and_a_push_outside_meets_t
             t0 = flight.track[-1].t
             pilot.take_off(10.0)
             lat, lon = _away_from_route(doc, 60.0)
+            if kind == "ardupilot":
+                # ArduCopter's own fence avoidance (AC_Avoid, AVOID_ENABLE 3 by default) limits a
+                # GUIDED velocity so that the vehicle stops AVOID_MARGIN inside the fence: it never
+                # breaches, and never needs the breach action. Shown first, then switched off.
+                start = len(flight.track)
+                pilot.push_towards(lat, lon, until=lambda: False, timeout=20.0, give_up=False)
+                assert flight.fence_breaches == 0 and "BRAKE" not in flight.modes, (flight.fence_breaches, flight.modes)
+                outside = _outside_corridor(doc, flight.track[start:])
+                print(f"[real-sitl] ardupilot push with AVOID_ENABLE 3: furthest outside the corridor {outside:.2f} m")
+                assert outside <= 0.5, "the vehicle's fence avoidance held it inside"
+                assert pilot.set_param("AVOID_ENABLE", 0) == 0
             modes_before = len(flight.modes)
             pushing = ("GUIDED", "OFFBOARD")
             # until the breach action: a mode the pilot did not ask for (ArduCopter BRAKE, PX4 hold)
@@ -242,6 +254,16 @@ def test_the_corridor_fence_is_flown_without_a_breach_and_a_push_outside_meets_t
         assert flight.fence_breaches >= 1, "FENCE_STATUS counted the breach"
     else:
         assert breach_texts(flight), "PX4 said so (STATUSTEXT)"
+
+
+def _outside_corridor(doc: dict[str, Any], samples: list[Any]) -> float:
+    """How far the samples went outside the uploaded corridor fence, metres (negative: inside)."""
+    origin = doc["frame"]["origin"]
+    frame = LocalFrame(origin["lat"], origin["lon"])
+    vertices = frame.to_enu(np.array([[lat, lon, 0.0] for lat, lon in doc["fence"]["polygon"]]))[:, :2]
+    corridor = Polygon(vertices)
+    points = frame.to_enu(np.array([[s.lat, s.lon, s.rel] for s in samples]))[:, :2]
+    return max(corridor.exterior.distance(Point(p)) * (-1 if corridor.contains(Point(p)) else 1) for p in points)
 
 
 def breach_texts(flight: Flight) -> list[str]:
