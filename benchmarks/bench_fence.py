@@ -36,7 +36,7 @@ from missionplan.mission.items import Autopilot, build_mission
 from missionplan.planning.pipeline import PlanResult
 from missionplan.safety.fence import Fence, corridor_fence
 from missionplan.vehicle.fence_upload import upload_fence
-from missionplan.vehicle.upload import open_session, upload_mission
+from missionplan.vehicle.verified_upload import open_session, upload_mission
 from sitl import VehicleEmulator
 from tests.conftest import free_udp_port
 

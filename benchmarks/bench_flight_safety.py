@@ -22,7 +22,7 @@ sys.path.insert(0, str(ROOT))
 import missionplan  # noqa: E402
 from geo import LocalFrame, load_city, point_clearance  # noqa: E402
 from missionplan.mission.items import build_mission  # noqa: E402
-from missionplan.vehicle.upload import open_session, upload_mission  # noqa: E402
+from missionplan.vehicle.verified_upload import open_session, upload_mission  # noqa: E402
 from sitl import VehicleEmulator  # noqa: E402
 from tests.conftest import free_udp_port  # noqa: E402
 from tests.helpers import fly_and_record  # noqa: E402

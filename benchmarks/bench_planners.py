@@ -38,12 +38,12 @@ from bench_astar import city_map  # noqa: E402
 from geo.voxels import VoxelMap  # noqa: E402
 from missionplan.planners import PSO, AStar, NoPathFound, RRTStar  # noqa: E402
 from missionplan.planners.rrtstar import _default_step  # noqa: E402
-from missionplan.planning.constraints import shorten  # noqa: E402
+from missionplan.planning.constraints import post_process  # noqa: E402
 from missionplan.planning.metrics import path_length  # noqa: E402
 
 
 def shared_pruning(path: np.ndarray, space: VoxelMap) -> np.ndarray:
-    return shorten(path, space, 30.0)
+    return post_process(path, space, 30.0)
 
 
 def ours_rrt(space: VoxelMap, s: np.ndarray, g: np.ndarray, budget: float, seed: int) -> tuple[float, float, bool]:

@@ -24,8 +24,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from missionplan.errors import MissionPlanError
 from missionplan.mission.items import Mission, build_mission
-from missionplan.vehicle.transfer import TransferSettings
-from missionplan.vehicle.upload import UploadFailed, open_session, upload_mission
+from missionplan.vehicle.protocol.transfer import TransferSettings
+from missionplan.vehicle.verified_upload import UploadFailed, open_session, upload_mission
 from sitl import Faults, VehicleEmulator
 from tests.conftest import free_udp_port
 

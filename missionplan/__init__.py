@@ -28,8 +28,8 @@ _LAZY = {  # these import the MAVLink layer (pymavlink): only when asked for
     "MissionOutcome": "missionplan.workflow.sequence",
     "run_mission": "missionplan.workflow.sequence",
     "LinkError": "missionplan.vehicle.link",
-    "UploadFailed": "missionplan.vehicle.upload",
-    "UploadReport": "missionplan.vehicle.upload",
+    "UploadFailed": "missionplan.vehicle.verified_upload",
+    "UploadReport": "missionplan.vehicle.verified_upload",
 }
 
 

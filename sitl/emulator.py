@@ -85,7 +85,7 @@ class VehicleEmulator:
             busy = PX4_STORAGE_BUSY_S if storage_busy_s is None else storage_busy_s
             self.missions = Px4Missions(self.radio, system, home, busy)
         self.parameters = Parameters(self.radio, dialect, rtl_altitude)
-        # takeoff, landing and RTL; waypoint corners follow each autopilot's own rule (sitl/corners.py)
+        # takeoff, landing and RTL; waypoint corners follow each autopilot's own rule (sitl/cornering.py)
         accel = max_accel if max_accel is not None else (8.0 if dialect == "ardupilot" else 10.0)
         self.flight_model = FlightModel(
             self.radio,

@@ -1,6 +1,6 @@
 """How the emulated vehicle flies its stored mission, like a multicopter of each autopilot.
 
-Through a waypoint it does not stop at, each dialect follows its autopilot's rule (``sitl.corners``
+Through a waypoint it does not stop at, each dialect follows its autopilot's rule (``sitl.cornering``
 has them, from PX4's PositionSmoothing / TrajectoryConstraints / TrajMath and ArduPilot's
 AC_WPNav / SCurve): PX4 slows so the turn fits a circle tangent to both legs at the acceptance
 radius, switches to the next waypoint within that radius and steers at the L1 point on the new
@@ -23,7 +23,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from sitl.corners import ArduPilotTrack, Px4Guidance, Px4Limits, Vec
+from sitl.cornering import ArduPilotTrack, Px4Guidance, Px4Limits, Vec
 from sitl.faults import Radio
 from sitl.frame import EnuFrame
 from sitl.params import Parameters
@@ -53,7 +53,7 @@ class Leg:
     hold: float = 0.0  # seconds to hover once there
     vertical: bool = False
     holding: float = 0.0
-    waypoint: bool = False  # flown by the dialect's corner rule (sitl.corners)
+    waypoint: bool = False  # flown by the dialect's corner rule (sitl.cornering)
     origin: Vec = (0.0, 0.0, 0.0)  # the waypoint before (where the leg starts)
     following: Vec | None = None  # the next waypoint, when the vehicle flies on through this one
     accept: float = 0.0  # the waypoint's acceptance radius (PX4's _target_acceptance_radius)

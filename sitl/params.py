@@ -17,7 +17,7 @@ from sitl.faults import Radio
 from sitl.wire import mav
 
 # NAV_ACC_RAD: navigator_params.c defines 10 m, but rc.mc_defaults sets 2 m for every multicopter.
-# The corner model (sitl.corners) reads WPNAV_ACCEL / WPNAV_ACCEL_C (AC_WPNav: 250 cm/s², 0 = twice
+# The corner model (sitl.cornering) reads WPNAV_ACCEL / WPNAV_ACCEL_C (AC_WPNav: 250 cm/s², 0 = twice
 # WPNAV_ACCEL) and MPC_ACC_HOR / MPC_JERK_AUTO / MPC_XY_TRAJ_P (mc_pos_control params: 3, 4, 0.5).
 ARDUPILOT = {"RTL_ALT": 1500.0, "WPNAV_RADIUS": 200.0, "WPNAV_ACCEL": 250.0, "WPNAV_ACCEL_C": 0.0}
 PX4 = {"RTL_RETURN_ALT": 30.0, "NAV_ACC_RAD": 2.0, "MPC_ACC_HOR": 3.0, "MPC_JERK_AUTO": 4.0, "MPC_XY_TRAJ_P": 0.5}

@@ -2,7 +2,7 @@
 
 ``check_document`` is what the suite runs on every document it makes: conftest's autouse fixture
 wraps ``missionplan.jsonio.document_dumps`` (the one writer of the document, in this process) and
-``tests.helpers.run`` reads back what a fresh ``missionplan`` wrote.
+``tests.helpers.cli_process`` reads back what a fresh ``missionplan`` wrote.
 """
 
 from __future__ import annotations

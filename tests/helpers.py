@@ -38,10 +38,10 @@ __all__ = [
     "check_flyable",
     "city_file",
     "cli",
+    "cli_process",
     "collection",
     "feature",
     "independent_clearance",
-    "run",
     "sampled_clearance",
     "square",
     "track_clearance",
@@ -50,7 +50,7 @@ __all__ = [
 ORACLE_SPACING_M = 0.05  # metres between samples along each leg; also the oracle's tolerance
 
 
-def run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+def cli_process(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
     """``missionplan ARGS`` in a fresh interpreter, as a user runs it; a ``--json`` document it
     writes (or batch's results.jsonl) is checked against the schema, as conftest checks those
     written in this process."""

@@ -10,7 +10,7 @@ import missionplan
 from geo import Buildings, LocalFrame, build_voxel_map, load_city, path_clearance
 from geo.voxels import Region
 from missionplan.errors import BadInput
-from missionplan.planning.constraints import at_other_altitudes, prune, shorten
+from missionplan.planning.constraints import at_other_altitudes, post_process, prune
 from missionplan.planning.metrics import path_length
 from missionplan.study.citygen import CitySpec, generate_city
 from tests.conftest import EXAMPLE
@@ -89,7 +89,7 @@ def test_shorten_also_tries_the_route_at_other_altitudes() -> None:
 
     flat = prune(through_the_gap, space)
     assert at_other_altitudes(flat, space), "raised copies of the route should be free"
-    out = shorten(through_the_gap, space, 30.0)
+    out = post_process(through_the_gap, space, 30.0)
     assert space.path_free(out)
     assert path_clearance(out, buildings).distance >= 1.0
     # over the fence, not round it: within half a metre of the straight line

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 # cli runs the command in this interpreter; run, in a fresh one, is kept for the smoke tests that need that
-from tests.helpers import city_file, cli, collection, feature, run, square
+from tests.helpers import city_file, cli, cli_process, collection, feature, square
 
 LON, LAT = 8.54, 47.37
 
@@ -23,7 +23,7 @@ def assert_clean_error(proc: subprocess.CompletedProcess[str], code: int, messag
 
 def test_help_in_a_fresh_interpreter() -> None:
     """The installed entry point starts, parses and exits cleanly (the in-process calls skip that part)."""
-    proc = run("--help")
+    proc = cli_process("--help")
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.startswith("usage: missionplan") and "--geojson" in proc.stdout and proc.stderr == ""
 
@@ -54,11 +54,11 @@ def test_report_and_json_file(example_city: Path, tmp_path: Path) -> None:
 
 
 def test_json_to_stdout_is_only_json_and_quiet_is_silent(example_city: Path) -> None:
-    proc = run("--geojson", str(example_city), "--json", "-")
+    proc = cli_process("--geojson", str(example_city), "--json", "-")
     assert proc.returncode == 0
     assert json.loads(proc.stdout)["metrics"]["min_clearance_m"] >= 1.0
     assert proc.stderr == ""
-    quiet = run("--geojson", str(example_city), "--quiet")
+    quiet = cli_process("--geojson", str(example_city), "--quiet")
     assert (quiet.returncode, quiet.stdout, quiet.stderr) == (0, "", "")
 
 
@@ -137,7 +137,7 @@ def test_infeasible_mission_exits_4_and_still_writes_the_plan(example_city: Path
 def test_a_round_trip_over_range_says_the_flight_there_and_back_is_too_long(example_city: Path, tmp_path: Path) -> None:
     # the map and the report draw the way there; the range counts the way back as well
     out = tmp_path / "plan.json"
-    proc = run("--geojson", str(example_city), "--end", "home", "--json", str(out))
+    proc = cli_process("--geojson", str(example_city), "--end", "home", "--json", str(out))
     assert proc.returncode == 4, proc.stderr
     doc = json.loads(out.read_text())
     total = doc["metrics"]["path_length_m"]
@@ -147,7 +147,7 @@ def test_a_round_trip_over_range_says_the_flight_there_and_back_is_too_long(exam
     said = f"range: the flight, there and back, is {total:.1f} m, over the 200 m flight range"
     assert said in proc.stdout and doc["constraints"]["violations"] == [said]
     assert "the path is" not in proc.stdout
-    fits = run("--geojson", str(example_city), "--end", "home", "--max-range", "400")
+    fits = cli_process("--geojson", str(example_city), "--end", "home", "--max-range", "400")
     assert fits.returncode == 0, fits.stdout + fits.stderr
     assert "constraints: OK" in fits.stdout and "there and back" not in fits.stdout
 
@@ -164,7 +164,7 @@ def test_no_end_points_anywhere(tmp_path: Path) -> None:
 def test_bad_files_exit_2(tmp_path: Path, content: str, message: str) -> None:
     path = tmp_path / "bad.geojson"
     path.write_text(content)
-    assert_clean_error(run("--geojson", str(path)), 2, message)
+    assert_clean_error(cli_process("--geojson", str(path)), 2, message)
 
 
 def test_truncated_boston_and_missing_file(boston_truncated: Path, tmp_path: Path) -> None:

@@ -13,7 +13,7 @@ import pytest
 from geo import LocalFrame
 from sitl import Faults, VehicleEmulator
 from tests.conftest import free_udp_port
-from tests.helpers import cli, run
+from tests.helpers import cli, cli_process
 
 
 @functools.cache
@@ -29,7 +29,7 @@ def example_start(example_city: Path) -> tuple[float, float]:
 
 def test_upload_to_the_bundled_emulator_both_dialects_and_back_ends(example_city: Path) -> None:
     for target, backend in (("sitl", "pymavlink"), ("sitl:ardupilot", "pymavlink"), ("sitl:px4", "mavsdk")):
-        proc = run("--geojson", str(example_city), "--algo", "astar", "--upload", target, "--backend", backend)
+        proc = cli_process("--geojson", str(example_city), "--algo", "astar", "--upload", target, "--backend", backend)
         assert proc.returncode == 0, proc.stderr
         report, _, upload = proc.stdout.partition("\nupload (")
         assert "constraints: OK" in report, "metrics and constraints are printed before the upload"

@@ -15,7 +15,7 @@ import missionplan
 from geo import LocalFrame, load_city
 from missionplan.mission.items import build_mission
 from missionplan.safety.corners import corner_hulls, corners_to_stop
-from missionplan.vehicle.upload import open_session, upload_mission
+from missionplan.vehicle.verified_upload import open_session, upload_mission
 from missionplan.workflow.sequence import MissionOptions, run_mission
 from sitl import VehicleEmulator
 from tests.conftest import free_udp_port

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from missionplan.mission.items import Autopilot, MissionItem, build_mission, for_autopilot
-from missionplan.vehicle import transfer
 from missionplan.vehicle.link import mavlink
-from missionplan.vehicle.transfer import TransferError, TransferSettings
+from missionplan.vehicle.protocol import transfer
+from missionplan.vehicle.protocol.transfer import TransferError, TransferSettings
 from missionplan.vehicle.verify import compare
 
 HOME = (47.3769, 8.5417, 488.0)

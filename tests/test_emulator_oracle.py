@@ -18,8 +18,9 @@ import numpy as np
 import pytest
 
 from missionplan.mission.items import Autopilot, Cmd, MissionItem, build_mission, for_autopilot
-from missionplan.vehicle import transfer, verify
-from missionplan.vehicle.upload import UploadFailed, UploadReport, open_session, upload_mission
+from missionplan.vehicle import verify
+from missionplan.vehicle.protocol import transfer
+from missionplan.vehicle.verified_upload import UploadFailed, UploadReport, open_session, upload_mission
 from sitl import Faults, VehicleEmulator
 from tests.conftest import free_udp_port
 

@@ -34,7 +34,6 @@ from missionplan.safety.fence import (
     vertex_limit,
 )
 from missionplan.safety.volumes import operational_volumes
-from missionplan.vehicle import transfer
 from missionplan.vehicle.fence_upload import (
     FenceUploadFailed,
     breach_action_warning,
@@ -42,9 +41,10 @@ from missionplan.vehicle.fence_upload import (
     fence_parameters,
     upload_fence,
 )
-from missionplan.vehicle.protocol import TransferError, TransferSettings
+from missionplan.vehicle.protocol import transfer
+from missionplan.vehicle.protocol.common import TransferError, TransferSettings
 from missionplan.vehicle.session import Session, open_session
-from missionplan.vehicle.upload import upload_mission
+from missionplan.vehicle.verified_upload import upload_mission
 from missionplan.vehicle.verify import compare
 from sitl import VehicleEmulator
 from sitl import ardupilot as ap_dialect

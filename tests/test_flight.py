@@ -10,7 +10,7 @@ import pytest
 import missionplan
 from geo import LocalFrame, load_city, point_clearance
 from missionplan.mission.items import build_mission
-from missionplan.vehicle.upload import open_session, upload_mission
+from missionplan.vehicle.verified_upload import open_session, upload_mission
 from sitl import VehicleEmulator
 from tests.conftest import free_udp_port
 from tests.helpers import fly_and_record

@@ -15,7 +15,7 @@ from geo import LocalFrame, load_city
 from missionplan.mission.items import build_mission
 from missionplan.safety.rtl import check_failsafe_rtl
 from missionplan.vehicle.link import mavlink
-from missionplan.vehicle.upload import open_session, upload_mission
+from missionplan.vehicle.verified_upload import open_session, upload_mission
 from sitl import VehicleEmulator
 from tests.conftest import free_udp_port
 from tests.helpers import city_file, cli, fly_and_record, track_clearance

@@ -22,8 +22,8 @@ import pytest
 
 import missionplan
 from missionplan.errors import BadInput
+from missionplan.mavproxy.bridge import MavproxyBridge
 from missionplan.mavproxy.draw import LAYER, buildings_near, draw_plan
-from missionplan.mavproxy.link import MavproxyBridge
 from missionplan.mavproxy.plugin import Plugin
 from missionplan.mavproxy.settings import SETTINGS, Settings
 from missionplan.mavproxy.worker import JobQueue

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from missionplan.mission.items import Autopilot, build_mission
-from missionplan.vehicle.transfer import TransferSettings
-from missionplan.vehicle.upload import open_session, upload_mission
+from missionplan.vehicle.protocol.transfer import TransferSettings
+from missionplan.vehicle.verified_upload import open_session, upload_mission
 from missionplan.vehicle.verify import compare
 from tests.conftest import free_udp_port
 

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from geo import VoxelMap
-from missionplan.planning.constraints import Limits, prune, relieve_sharp_turns, tighten, violations
+from missionplan.planning.constraints import Limits, prune, pull_taut, relieve_sharp_turns, violations
 from missionplan.planning.metrics import compute_metrics, interior_angles_deg, path_length, turn_angles
 
 SQUARE = np.array([[0, 0, 10], [10, 0, 10], [10, 10, 10], [0, 10, 10]], float)
@@ -40,7 +40,7 @@ def test_prune_keeps_only_the_corners_the_obstacles_force() -> None:
     assert len(pruned) < len(path)
     assert space.path_free(pruned)
     assert (pruned[0] == path[0]).all() and (pruned[-1] == path[-1]).all()
-    tight = tighten(pruned, space)
+    tight = pull_taut(pruned, space)
     assert space.path_free(tight)
     assert path_length(tight) <= path_length(pruned) + 1e-9
 

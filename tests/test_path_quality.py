@@ -18,7 +18,7 @@ import shapely
 from geo import Buildings, build_voxel_map
 from geo.voxels import Region, VoxelMap
 from missionplan.planners import AStar
-from missionplan.planning.constraints import prune, shorten, tighten
+from missionplan.planning.constraints import post_process, prune, pull_taut
 from missionplan.planning.metrics import interior_angles_deg, path_length, resampled
 from missionplan.planning.reroute import rerouted_copies
 
@@ -72,7 +72,7 @@ def test_a_low_weave_becomes_a_few_metre_climb_and_a_straight_route() -> None:
     assert raw[:, 2].max() < roof, "the case is meant to make the grid weave below the roofs"
     assert np.ptp(raw[:, 1]) >= 4.0
 
-    out = shorten(raw, space, 30.0)
+    out = post_process(raw, space, 30.0)
     _assert_flyable(out, space, buildings)
     straight = float(np.linalg.norm(g - s))
     assert path_length(out) <= 1.005 * straight  # within 0.5 % of the lower bound, so of the best path
@@ -89,11 +89,11 @@ def test_a_route_round_the_long_side_of_a_tower_is_rerouted_round_the_short_side
     north = np.array([s, [300.5, 70.5, 10.5], g])  # free, but round the long side
     assert space.path_free(north)
     # pruning, tightening and altitude moves keep to the north: over the tower is above the ceiling
-    assert path_length(tighten(prune(north, space), space)) > 610.0
+    assert path_length(pull_taut(prune(north, space), space)) > 610.0
 
     rerouted = list(rerouted_copies(north, space))
     assert rerouted and all(space.path_free(r) for r in rerouted)
-    out = shorten(north, space, 30.0)
+    out = post_process(north, space, 30.0)
     _assert_flyable(out, space, buildings)
     # the short way: past the tower's southern corners at the clearance
     south = np.array([s, [295.0, -4.0 - CLEARANCE, 10.5], [305.0, -4.0 - CLEARANCE, 10.5], g])

@@ -11,7 +11,7 @@ import pytest
 import missionplan
 from geo import VoxelMap
 from missionplan.planners import PSO, RRTStar
-from tests.helpers import check_flyable, city_file, cli, collection, feature, run, square
+from tests.helpers import check_flyable, city_file, cli, cli_process, collection, feature, square
 
 # RRT* runs end on their iteration count, never on the clock, so the outcome does not depend on
 # the machine: the time budget is far beyond what the iterations take (well under a second here)
@@ -112,7 +112,7 @@ def test_scenario_and_compare_commands_end_to_end(tmp_path: Path) -> None:
 
     out = tmp_path / "study"
     # the README's study command, in a fresh interpreter (its worker processes start from one)
-    proc = run(
+    proc = cli_process(
         "compare",
         "--scenarios",
         "a,c",

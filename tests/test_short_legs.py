@@ -13,7 +13,7 @@ from geo import Buildings, Region, build_voxel_map
 from missionplan import plan
 from missionplan.planning.constraints import Limits
 from missionplan.planning.short_legs import map_and_clearance, merge_short_legs
-from tests.helpers import check_flyable, run, sampled_clearance
+from tests.helpers import check_flyable, cli_process, sampled_clearance
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "city.geojson"
 CLEARANCE = 2.5  # the default safety distance and tracking margin
@@ -57,7 +57,7 @@ def test_a_shorter_leg_is_what_the_plan_would_have_without_the_rule(example) -> 
 
 def test_the_acceptance_radius_option_sets_the_shortest_leg(tmp_path: Path) -> None:
     out = tmp_path / "plan.json"
-    done = run("--geojson", str(EXAMPLE), "--algo", "astar", "--acceptance-radius", "5", "--json", str(out))
+    done = cli_process("--geojson", str(EXAMPLE), "--algo", "astar", "--acceptance-radius", "5", "--json", str(out))
     assert done.returncode == 0, done.stderr
     doc = json.loads(out.read_text())
     pts = np.array([[w["e"], w["n"], w["u"]] for w in doc["waypoints"]])

@@ -1,4 +1,4 @@
-"""The emulator's corners follow each autopilot's rule (sitl.corners), at any radius and speed.
+"""The emulator's corners follow each autopilot's rule (sitl.cornering), at any radius and speed.
 
 Each case flies takeoff, A, W, B on the FlightModel directly (as sitl.emulator builds it, with a
 radio that only collects what is sent) and looks at the corner W:

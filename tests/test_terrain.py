@@ -174,7 +174,7 @@ def test_the_emulator_flies_the_terrain_corrected_mission_clear_of_the_slope(tmp
         return float(ground_above_home(HILL, np.array([[e, n, 0.0]]))[0])
 
     with VehicleEmulator(f"udpout:127.0.0.1:{port}", "px4", home, speedup=40.0, ground=ground):
-        from missionplan.vehicle.upload import open_session
+        from missionplan.vehicle.verified_upload import open_session
 
         session = open_session(f"udpin:127.0.0.1:{port}", connect_timeout=5)
         try:
@@ -264,7 +264,7 @@ def test_amsl_missions_upload_and_verify_on_both_dialects(tmp_path: Path) -> Non
     for dialect in ("px4", "ardupilot"):
         port = free_udp_port()
         with VehicleEmulator(f"udpout:127.0.0.1:{port}", dialect, (LAT, LON, BASE), speedup=40.0) as emulator:
-            from missionplan.vehicle.upload import open_session
+            from missionplan.vehicle.verified_upload import open_session
 
             session = open_session(f"udpin:127.0.0.1:{port}", connect_timeout=5)
             try:

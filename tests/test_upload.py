@@ -16,9 +16,9 @@ import pytest
 from missionplan.mission.items import Autopilot, Mission, build_mission
 from missionplan.vehicle import transfer
 from missionplan.vehicle.link import Link, LinkError, Vehicle
-from missionplan.vehicle.protocol import UploadOutcome
-from missionplan.vehicle.transfer import TransferError, TransferSettings
-from missionplan.vehicle.upload import UploadFailed, UploadReport, open_session, upload_mission
+from missionplan.vehicle.protocol.common import UploadOutcome
+from missionplan.vehicle.protocol.transfer import TransferError, TransferSettings
+from missionplan.vehicle.verified_upload import UploadFailed, UploadReport, open_session, upload_mission
 from sitl import Faults, VehicleEmulator
 from tests.conftest import free_udp_port
 

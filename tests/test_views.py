@@ -155,22 +155,22 @@ def test_the_map_renders_offline_in_a_real_browser(example: tuple[dict[str, Any]
     doc, city = example
     page = render_html(doc, city, tmp_path / "map.html")
     shot = tmp_path / "map.png"
-    run = open_offline(page, screenshot=shot, window=(1280, 900))
-    assert run.ready, run.log[-2000:]
-    assert run.errors == []
+    opened = open_offline(page, screenshot=shot, window=(1280, 900))
+    assert opened.ready, opened.log[-2000:]
+    assert opened.errors == []
     scene = build_scene(doc, city)
-    assert run.count("mp-building") == len(scene.near)  # one SVG path each
-    assert run.count("mp-route") == 1 and run.count("mp-route-back") == 0
-    assert run.count("mp-waypoint") == len(doc["waypoints"])
-    labels = re.findall(r'class="leaflet-tooltip mp-wp-label[^"]*"[^>]*><b>([\d, ]+)</b>', run.dom)
+    assert opened.count("mp-building") == len(scene.near)  # one SVG path each
+    assert opened.count("mp-route") == 1 and opened.count("mp-route-back") == 0
+    assert opened.count("mp-waypoint") == len(doc["waypoints"])
+    labels = re.findall(r'class="leaflet-tooltip mp-wp-label[^"]*"[^>]*><b>([\d, ]+)</b>', opened.dom)
     numbers = [int(n) for label in labels for n in label.split(",")]
     assert sorted(numbers) == list(range(len(doc["waypoints"])))  # every waypoint numbered, once
-    assert len(re.findall(r'class="leaflet-marker-icon mp-pin mp-(home|goal)', run.dom)) == 2
-    assert run.count("mp-closest") == 1 and f"{doc['clearance']['min_m']:.2f} m to building #" in run.dom
+    assert len(re.findall(r'class="leaflet-marker-icon mp-pin mp-(home|goal)', opened.dom)) == 2
+    assert opened.count("mp-closest") == 1 and f"{doc['clearance']['min_m']:.2f} m to building #" in opened.dom
     unsafe = not doc["failsafe_rtl"]["safe"]
-    assert run.count("mp-rtl") == run.count("mp-rtl-building") == int(unsafe)
-    assert 'id="mp-profile-route"' in run.dom and "leaflet-control-scale" in run.dom
-    assert float(run.attribute("data-mp-render-ms") or "inf") < 2000
+    assert opened.count("mp-rtl") == opened.count("mp-rtl-building") == int(unsafe)
+    assert 'id="mp-profile-route"' in opened.dom and "leaflet-control-scale" in opened.dom
+    assert float(opened.attribute("data-mp-render-ms") or "inf") < 2000
     image = np.asarray(Image.open(shot).convert("RGB")).astype(int)
     assert image.shape == (900, 1280, 3)
     route_px = np.all(np.abs(image - ROUTE_RGB) < 40, axis=2).sum()
@@ -212,17 +212,17 @@ def test_long_side_panel_rows_wrap_and_stay_inside_the_panel(busan: Path, tmp_pa
     page = render_html(doc, city, tmp_path / "map.html")
     probed = tmp_path / "probed.html"
     probed.write_text(page.read_text(encoding="utf-8").replace("</body>", _PANEL_PROBE), encoding="utf-8")
-    run = open_offline(probed, screenshot=tmp_path / "map.png", window=(1280, 900))
-    assert run.ready and run.errors == [], run.log[-2000:]
-    scroll, client = (int(v) for v in (run.attribute("data-probe-side") or "").split())
+    opened = open_offline(probed, screenshot=tmp_path / "map.png", window=(1280, 900))
+    assert opened.ready and opened.errors == [], opened.log[-2000:]
+    scroll, client = (int(v) for v in (opened.attribute("data-probe-side") or "").split())
     assert scroll <= client, (scroll, client)  # nothing wider than the panel: no sideways scrolling
-    assert run.attribute("data-probe-cut") == "", run.attribute("data-probe-cut")
-    row = (run.attribute("data-probe-row") or "").replace("\n", " ")
+    assert opened.attribute("data-probe-cut") == "", opened.attribute("data-probe-cut")
+    row = (opened.attribute("data-probe-row") or "").replace("\n", " ")
     building = doc["clearance"]["nearest_building"]
     assert f"{doc['clearance']['min_m']:.2f} m to {building}" in row and row.endswith("tracking margin)"), row
     # the legend's scale is the file's lowest and highest building (the test's own read of the file)
     tops = load_city(busan).buildings.tops
-    assert run.attribute("data-probe-scale") == f"{tops.min():g} m | {tops.max():g} m"
+    assert opened.attribute("data-probe-scale") == f"{tops.min():g} m | {tops.max():g} m"
 
 
 def test_the_colour_scale_spans_the_files_buildings_even_with_none_near_the_route(tmp_path: Path) -> None:
@@ -267,10 +267,10 @@ def test_the_browser_check_sees_errors_and_has_no_network(example: tuple[dict[st
     page = render_html(doc, city, tmp_path / "map.html").read_text()
     broken = page.replace("</body>", '<img src="https://example.com/x.png"><script>missing();</script></body>')
     (tmp_path / "broken.html").write_text(broken)
-    run = open_offline(tmp_path / "broken.html")
-    assert run.ready  # the map itself still drew
-    assert any("https://example.com/x.png" in e for e in run.errors), run.errors
-    assert any("missing is not defined" in e for e in run.errors), run.errors
+    opened = open_offline(tmp_path / "broken.html")
+    assert opened.ready  # the map itself still drew
+    assert any("https://example.com/x.png" in e for e in opened.errors), opened.errors
+    assert any("missing is not defined" in e for e in opened.errors), opened.errors
 
 
 @needs_chromium
@@ -278,14 +278,14 @@ def test_tiles_are_fetched_only_when_given_and_fail_gracefully_offline(
     example: tuple[dict[str, Any], City], tmp_path: Path
 ) -> None:
     doc, city = example
-    run = open_offline(render_html(doc, city, tmp_path / "map.html", "https://tiles.invalid/{z}/{x}/{y}.png"))
-    assert run.ready and run.errors == []  # a missing tile is not a page error ...
-    assert int(run.attribute("data-mp-tile-errors") or 0) > 0  # ... but it was asked for, and failed
-    assert re.search(r'<p id="mp-tile-note" class="mp-warnings">', run.dom)  # the note is shown (not hidden)
-    assert run.count("mp-building") > 0  # and the buildings are drawn all the same
+    opened = open_offline(render_html(doc, city, tmp_path / "map.html", "https://tiles.invalid/{z}/{x}/{y}.png"))
+    assert opened.ready and opened.errors == []  # a missing tile is not a page error ...
+    assert int(opened.attribute("data-mp-tile-errors") or 0) > 0  # ... but it was asked for, and failed
+    assert re.search(r'<p id="mp-tile-note" class="mp-warnings">', opened.dom)  # the note is shown (not hidden)
+    assert opened.count("mp-building") > 0  # and the buildings are drawn all the same
     plain = open_offline(render_html(doc, city, tmp_path / "plain.html"))
     assert plain.attribute("data-mp-tile-errors") is None and plain.count("leaflet-tile") == 0
-    assert run.count("leaflet-tile") > 0  # (the check above would see tiles)
+    assert opened.count("leaflet-tile") > 0  # (the check above would see tiles)
 
 
 @needs_chromium
@@ -294,13 +294,13 @@ def test_round_trip_rejected_features_fence_and_volumes(
 ) -> None:
     doc, city, _ = annotated
     assert doc["stops"] and doc["input"]["rejected"][0]["feature"] == 240
-    run = open_offline(render_html(doc, city, tmp_path / "map.html"))
-    assert run.ready and run.errors == []
-    assert run.count("mp-route") == 1 and run.count("mp-route-back") == 1
-    assert run.count("mp-rejected") == 1 and run.count("mp-fence") == 1 and run.count("mp-volume") == 2
-    assert "1 feature(s) of the file were rejected" in run.dom
+    opened = open_offline(render_html(doc, city, tmp_path / "map.html"))
+    assert opened.ready and opened.errors == []
+    assert opened.count("mp-route") == 1 and opened.count("mp-route-back") == 1
+    assert opened.count("mp-rejected") == 1 and opened.count("mp-fence") == 1 and opened.count("mp-volume") == 2
+    assert "1 feature(s) of the file were rejected" in opened.dom
     last = len(doc["waypoints"]) - 1
-    assert f"<b>0, {last}</b>" in run.dom  # home is labelled once, with both its waypoints
+    assert f"<b>0, {last}</b>" in opened.dom  # home is labelled once, with both its waypoints
 
 
 # --- the mission sheet ----------------------------------------------------------------------------------

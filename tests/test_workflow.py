@@ -23,7 +23,7 @@ from missionplan.mission.items import Autopilot, MissionItem, for_autopilot
 from missionplan.safety.rtl import return_altitude
 from missionplan.vehicle.link import Home, LinkError
 from missionplan.vehicle.session import open_session
-from missionplan.vehicle.upload import UploadFailed
+from missionplan.vehicle.verified_upload import UploadFailed
 from missionplan.vehicle.verify import compare
 from missionplan.workflow.sequence import MissionOptions, run_mission
 from sitl import Faults, VehicleEmulator

@@ -18,7 +18,7 @@ from missionplan.mission.items import ALT_FRAMES, END_ACTIONS
 from missionplan.planners import ALGORITHMS, OPTIONS, PlannerOption, title_of
 from missionplan.planning.params import GENERAL, PlanParams
 from missionplan.study.citygen import DEFAULT_ORIGIN, CitySpec
-from missionplan.vehicle.protocol import TransferSettings
+from missionplan.vehicle.protocol.common import TransferSettings
 from missionplan.vehicle.session import BACKENDS
 
 

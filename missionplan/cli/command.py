@@ -26,7 +26,7 @@ from missionplan.planners import ALGORITHMS
 from missionplan.planning.pipeline import PlanResult, load, plan
 from missionplan.study.citygen import CitySpec, add_end_points, generate_city
 from missionplan.vehicle.connection import VehicleConnection, signing_key
-from missionplan.vehicle.protocol import TransferSettings
+from missionplan.vehicle.protocol.common import TransferSettings
 from missionplan.workflow.sequence import MissionOptions, run_mission, start_from_home
 
 __all__ = ["city_parser", "compare_parser", "main", "plan_parser", "scenario_parser"]

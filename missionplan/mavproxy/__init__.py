@@ -6,7 +6,7 @@ MAVProxy-independent and tested on its own:
 
 - ``link``: the mission protocol over MAVProxy's own vehicle link. ``MavproxyBridge`` is fed
   every message by the module's ``mavlink_packet`` hook and sends from MAVProxy's thread
-  (``idle_task``); ``MavproxyLink`` gives ``missionplan.vehicle.transfer`` the ``Link`` it
+  (``idle_task``); ``MavproxyLink`` gives ``missionplan.vehicle.protocol.transfer`` the ``Link`` it
   expects; ``MavproxySession`` is the ``Session`` the workflow uploads through.
 - ``worker``: one thread running the commands' jobs in the order given, so that ``upload``
   after ``plan`` waits for that plan and MAVProxy's loop never waits for either.

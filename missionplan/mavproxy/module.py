@@ -12,7 +12,7 @@ from typing import Any
 
 from MAVProxy.modules.lib import mp_module  # type: ignore[import-untyped]
 
-from missionplan.mavproxy.link import MavproxyBridge
+from missionplan.mavproxy.bridge import MavproxyBridge
 from missionplan.mavproxy.plugin import Plugin
 from missionplan.mavproxy.settings import SETTINGS
 

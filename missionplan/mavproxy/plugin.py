@@ -18,7 +18,7 @@ from typing import Any
 from missionplan import jsonio
 from missionplan.errors import BadInput, MissionPlanError
 from missionplan.jsonio import dumps
-from missionplan.mavproxy.link import MavproxyBridge, MavproxySession, open_mavproxy_session
+from missionplan.mavproxy.bridge import MavproxyBridge, MavproxySession, open_mavproxy_session
 from missionplan.mavproxy.settings import Settings
 from missionplan.mavproxy.worker import JobQueue
 from missionplan.mavproxy.wpsync import feed, pause

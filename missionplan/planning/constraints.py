@@ -20,7 +20,7 @@ from missionplan.planning.reroute import rerouted_copies
 
 FloatArray = npt.NDArray[np.float64]
 CHAMFER_FRACTIONS = (0.5, 0.35, 0.25, 0.15, 0.1, 0.05)
-ALTITUDE_SHIFTS_CELLS = (1, 2, 4, -1, -2)  # tried by shorten(): a few cells up, and down
+ALTITUDE_SHIFTS_CELLS = (1, 2, 4, -1, -2)  # tried by post_process(): a few cells up, and down
 LIFT_STEP_M = 10.0  # and lifted to every level this far apart (at least two cells),
 LIFT_SPACING_M = 25.0  # with points this far apart along the route for pruning to join,
 LIFT_SLOPE = 0.1  # climbing from the start and descending to the goal at most this steeply;
@@ -53,7 +53,7 @@ def prune(path: npt.ArrayLike, space: VoxelMap) -> FloatArray:
     return pts[keep]
 
 
-def shortcut(path: npt.ArrayLike, space: VoxelMap, rounds: int = 1000, seed: int = 0) -> FloatArray:
+def random_shortcuts(path: npt.ArrayLike, space: VoxelMap, rounds: int = 1000, seed: int = 0) -> FloatArray:
     """Random shortcuts between points anywhere on the path, kept where the map says they are free.
 
     Vertex pruning only joins waypoints; a corner cut between two points in the middle of legs
@@ -78,7 +78,7 @@ def shortcut(path: npt.ArrayLike, space: VoxelMap, rounds: int = 1000, seed: int
     return prune(pts, space)
 
 
-def tighten(path: npt.ArrayLike, space: VoxelMap, passes: int = 40, tolerance_m: float = 1e-3) -> FloatArray:
+def pull_taut(path: npt.ArrayLike, space: VoxelMap, passes: int = 40, tolerance_m: float = 1e-3) -> FloatArray:
     """Pull the pruned path taut, off the voxel centres: an any-angle shortening.
 
     Each interior waypoint slides toward the nearest point of the segment joining its
@@ -192,22 +192,22 @@ def _lifted(pts: FloatArray, target: FloatArray, space: VoxelMap) -> FloatArray:
     return out
 
 
-def shorten(path: npt.ArrayLike, space: VoxelMap, min_turn_angle_deg: float) -> FloatArray:
+def post_process(path: npt.ArrayLike, space: VoxelMap, min_turn_angle_deg: float) -> FloatArray:
     """The shared post-processing every planner's path goes through, in order: line-of-sight
-    pruning, random shortcuts and tightening; the same for the route at other altitudes, keeping
+    pruning, random shortcuts and pulling taut; the same for the route at other altitudes, keeping
     the shortest; then other ways round (``reroute``), kept only where the result is shorter; then
     chamfers for corners sharper than the limit."""
-    best = _shortened(path, space)
+    best = _shortest_at_any_altitude(path, space)
     rerouted = best
     for variant in rerouted_copies(best, space):  # other ways round, which the grid priced wrongly
-        candidate = tighten(prune(variant, space), space)
+        candidate = pull_taut(prune(variant, space), space)
         if path_length(candidate) < path_length(rerouted) - 1e-6:
             rerouted = candidate
     finished = relieve_sharp_turns(best, space, min_turn_angle_deg)
     if rerouted is best:
         return finished
     # polished as the first path was, and kept only if no longer, with no more sharp turns, than without it
-    other = relieve_sharp_turns(tighten(shortcut(rerouted, space), space), space, min_turn_angle_deg)
+    other = relieve_sharp_turns(pull_taut(random_shortcuts(rerouted, space), space), space, min_turn_angle_deg)
     sharp, length = _sharp_turns(other, min_turn_angle_deg), path_length(other)
     if sharp <= _sharp_turns(finished, min_turn_angle_deg) and length < path_length(finished) - 1e-6:
         return other
@@ -218,17 +218,17 @@ def _sharp_turns(path: FloatArray, min_turn_angle_deg: float) -> int:
     return int((interior_angles_deg(path) < min_turn_angle_deg).sum())
 
 
-def _shortened(path: npt.ArrayLike, space: VoxelMap) -> FloatArray:
-    """Pruning, shortcuts and tightening, and the same for the route at other altitudes: the shortest."""
-    best = tighten(shortcut(prune(path, space), space), space)
+def _shortest_at_any_altitude(path: npt.ArrayLike, space: VoxelMap) -> FloatArray:
+    """Pruning, random shortcuts and pulling taut, and the same for the route at other altitudes: the shortest."""
+    best = pull_taut(random_shortcuts(prune(path, space), space), space)
     moved = False
     for variant in shifted_copies(best, space):
-        candidate = tighten(prune(variant, space), space)
+        candidate = pull_taut(prune(variant, space), space)
         if path_length(candidate) < path_length(best) - 1e-6:
             best, moved = candidate, True
     worse = 0
     for variant in lifted_copies(best, space):
-        candidate = tighten(prune(variant, space), space)
+        candidate = pull_taut(prune(variant, space), space)
         if path_length(candidate) < path_length(best) - 1e-6:
             best, moved, worse = candidate, True, 0
         else:  # once the levels clear the roofs, every higher one is only a longer climb
@@ -236,7 +236,7 @@ def _shortened(path: npt.ArrayLike, space: VoxelMap) -> FloatArray:
             if worse >= LIFTS_WITHOUT_GAIN:
                 break
     if moved:  # polish the winner as the first path was
-        best = tighten(shortcut(best, space), space)
+        best = pull_taut(random_shortcuts(best, space), space)
     return best
 
 

@@ -23,7 +23,7 @@ from geo.terrain.dem import Terrain
 from geo.voxels import Region, build_voxel_map, choose_resolution
 from missionplan.errors import BadInput, Infeasible, NoPath
 from missionplan.planners import NoPathFound, Progress, foreign_options, make_planner
-from missionplan.planning.constraints import shorten, violations
+from missionplan.planning.constraints import post_process, violations
 from missionplan.planning.endpoints import (
     LatLonAlt,
     check_cell_free,
@@ -267,7 +267,7 @@ def plan(
             raise NoPath(f"no path: {leg}{exc} (map {describe_region(region)}; a larger --margin may help)") from None
         planning_time += time.perf_counter() - t0
         t0 = time.perf_counter()
-        paths.append(shorten(output.path, space, params.min_turn_angle))
+        paths.append(post_process(output.path, space, params.min_turn_angle))
         timings["prune_s"] = timings.get("prune_s", 0.0) + time.perf_counter() - t0
         raw_paths.append(output.path)
         stats = stats or dict(output.stats)

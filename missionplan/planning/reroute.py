@@ -10,7 +10,7 @@ cruise level under a gentle ramp out of the start and into the goal, with edges 
 (up to 3 cells away: any heading within 1.3 % of its length) and the route's own points near its
 ends (where the ramp is low and the streets narrow) as nodes too. Every edge is checked on the
 map (``segments_free``) before the search, so what comes back is free; pruning and tightening
-then pull it taut off the lattice, and ``shorten`` keeps it only if it is shorter. Only nodes
+then pull it taut off the lattice, and ``post_process`` keeps it only if it is shorter. Only nodes
 inside the ellipse where a shorter path can lie (foci start and goal, major axis the current
 length) are built, and their number is bounded, so the cost stays small at city scale.
 """

@@ -43,7 +43,7 @@ if TYPE_CHECKING:
     from missionplan.mission.items import MissionItem
     from missionplan.vehicle.link import Home
     from missionplan.vehicle.session import Session
-    from missionplan.vehicle.upload import UploadReport
+    from missionplan.vehicle.verified_upload import UploadReport
     from missionplan.workflow.sequence import MissionOutcome
 
 
@@ -69,7 +69,7 @@ def connect(
     listens, ``udpout:``, ``tcp:``, ``/dev/ttyUSB0,57600``). Raises ``LinkError`` when no
     autopilot heartbeat comes within ``connect_timeout`` seconds."""
     from missionplan.vehicle.connection import signing_key as as_key
-    from missionplan.vehicle.protocol import TransferSettings
+    from missionplan.vehicle.protocol.common import TransferSettings
     from missionplan.vehicle.session import open_session
 
     settings = TransferSettings(timeout=timeout, retries=retries)
@@ -83,7 +83,7 @@ class ConnectedVehicle:
     """One vehicle through an open ``Session`` (either back end, or MAVProxy's link)."""
 
     def __init__(self, session: Session, *, settings: Any = None, warn: Callable[[str], None] | None = None) -> None:
-        from missionplan.vehicle.protocol import TransferSettings
+        from missionplan.vehicle.protocol.common import TransferSettings
 
         self.session = session
         self.settings = settings or TransferSettings()

@@ -11,7 +11,7 @@ from collections.abc import Callable
 
 from missionplan.errors import BadInput
 from missionplan.vehicle.link import Home
-from missionplan.vehicle.protocol import TransferSettings
+from missionplan.vehicle.protocol.common import TransferSettings
 from missionplan.vehicle.session import Session, open_session
 
 

@@ -36,8 +36,8 @@ from missionplan.errors import ExitCode, MissionPlanError
 from missionplan.mission import autopilots
 from missionplan.mission.autopilots import MAV_TYPE_QUADROTOR, fence_params, is_arduplane, vertex_limit
 from missionplan.mission.items import MAV_MISSION_TYPE_FENCE, Autopilot, Frame, MissionItem
-from missionplan.vehicle import transfer
-from missionplan.vehicle.protocol import ProgressFn, TransferError, TransferSettings, UploadOutcome
+from missionplan.vehicle.protocol import transfer
+from missionplan.vehicle.protocol.common import ProgressFn, TransferError, TransferSettings, UploadOutcome
 from missionplan.vehicle.session import Session
 
 UNSUPPORTED = 3  # MAV_MISSION_UNSUPPORTED

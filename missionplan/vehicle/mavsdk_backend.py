@@ -17,7 +17,7 @@ from typing import Any
 from missionplan.mission import autopilots
 from missionplan.mission.items import ITEM_FIELDS, MissionItem
 from missionplan.vehicle.link import Home, LinkError, Vehicle
-from missionplan.vehicle.protocol import ProgressFn, TransferError, TransferSettings, UploadOutcome
+from missionplan.vehicle.protocol.common import ProgressFn, TransferError, TransferSettings, UploadOutcome
 
 
 def mavsdk_url(url: str) -> str:

@@ -13,9 +13,9 @@ from typing import Protocol
 
 from missionplan.errors import MissionPlanError
 from missionplan.mission.items import MissionItem
-from missionplan.vehicle import transfer
 from missionplan.vehicle.link import Home, Link, LinkError, Vehicle
-from missionplan.vehicle.protocol import ProgressFn, Quirks, TransferSettings, UploadOutcome, quirks_for
+from missionplan.vehicle.protocol import transfer
+from missionplan.vehicle.protocol.common import ProgressFn, Quirks, TransferSettings, UploadOutcome, quirks_for
 
 BACKENDS = ("pymavlink", "mavsdk")
 Warn = Callable[[str], None]

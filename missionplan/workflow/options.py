@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from missionplan.errors import BadInput
 from missionplan.mission.autopilots import OPTIONS as AUTOPILOTS
 from missionplan.mission.items import ALT_FRAMES, END_ACTIONS
-from missionplan.vehicle.protocol import TransferSettings
+from missionplan.vehicle.protocol.common import TransferSettings
 
 FENCES = ("corridor",)
 

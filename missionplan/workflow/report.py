@@ -5,7 +5,7 @@ from __future__ import annotations
 from missionplan.planning.pipeline import PlanResult
 from missionplan.planning.terrain import altitudes
 from missionplan.planning.terrain import describe as describe_ground
-from missionplan.vehicle.upload import UploadReport
+from missionplan.vehicle.verified_upload import UploadReport
 
 
 def format_report(result: PlanResult) -> str:

@@ -36,16 +36,16 @@ from missionplan.mission.autopilots import OPTIONS as AUTOPILOTS
 from missionplan.mission.files import plan_document, write_plan, write_waypoints
 from missionplan.mission.items import Autopilot, Mission, MissionError, build_mission
 from missionplan.vehicle.link import Home
-from missionplan.vehicle.protocol import ProgressFn
+from missionplan.vehicle.protocol.common import ProgressFn
 from missionplan.vehicle.session import Session
-from missionplan.vehicle.upload import UploadFailed, UploadReport, upload_mission
+from missionplan.vehicle.verified_upload import UploadFailed, UploadReport, upload_mission
 from missionplan.workflow.options import FENCES as FENCES  # the API has them here too
 from missionplan.workflow.options import MissionOptions as MissionOptions
 from missionplan.workflow.report import format_report, format_upload
 from missionplan.workflow.steps import (
     CORNER_HOLD_S,
-    Run,
     VehicleAccess,
+    WorkflowRecord,
     altitude_frame_step,
     corner_stops_step,
     failsafe_rtl_step,
@@ -104,7 +104,7 @@ def run_mission(
     ``report``: begin with the plan report (``format_report``), as the CLI prints it.
     """
     options = options or MissionOptions()
-    run = Run(
+    record = WorkflowRecord(
         result,
         VehicleAccess(vehicle, options.autopilot if options.autopilot in AUTOPILOTS else "auto", home, warn),
         options,
@@ -117,14 +117,22 @@ def run_mission(
     try:
         options.check()
         if report:
-            run.say(format_report(result))
-        code = max(code, failsafe_rtl_step(run))
-        if run.vehicle.has_vehicle or options.wants_mission:
-            code = max(code, _mission_step(run, progress))
+            record.say(format_report(result))
+        code = max(code, failsafe_rtl_step(record))
+        if record.vehicle.has_vehicle or options.wants_mission:
+            code = max(code, _mission_step(record, progress))
     except MissionPlanError as exc:  # a bad option; or the vehicle link (opened on first use) failing
-        code = max(code, run.fail(exc))
+        code = max(code, record.fail(exc))
     return MissionOutcome(
-        run.doc, code, run.lines, run.errors, run.first_error, run.mission, run.rtl, run.fence, run.upload
+        record.doc,
+        code,
+        record.lines,
+        record.errors,
+        record.first_error,
+        record.mission,
+        record.rtl,
+        record.fence,
+        record.upload,
     )
 
 
@@ -141,7 +149,7 @@ def check_failsafe(
     altitude (as ``run_mission`` does first); nothing is changed on the vehicle."""
     options = options or MissionOptions()
     quiet = MissionOptions(**{**asdict(options), "set_rtl_alt": False})
-    run = Run(
+    record = WorkflowRecord(
         result,
         VehicleAccess(vehicle, options.autopilot if options.autopilot in AUTOPILOTS else "auto", None, warn),
         quiet,
@@ -152,10 +160,10 @@ def check_failsafe(
     )
     code: int = ExitCode.OK if result.ok else ExitCode.INFEASIBLE
     try:
-        code = max(code, failsafe_rtl_step(run))
+        code = max(code, failsafe_rtl_step(record))
     except MissionPlanError as exc:
-        code = max(code, run.fail(exc))
-    return MissionOutcome(run.doc, code, run.lines, run.errors, run.first_error, rtl=run.rtl)
+        code = max(code, record.fail(exc))
+    return MissionOutcome(record.doc, code, record.lines, record.errors, record.first_error, rtl=record.rtl)
 
 
 def mission_for(
@@ -226,80 +234,80 @@ def start_from_home(home: Home, city: Any, default_alt: float, warn: Say | None 
     return [home.lat, home.lon, float(alt)]
 
 
-def _mission_step(run: Run, progress: ProgressFn | None) -> int:
+def _mission_step(record: WorkflowRecord, progress: ProgressFn | None) -> int:
     """Build the mission, write its files, and upload it if there is a vehicle; returns the exit code."""
-    options, result = run.options, run.result
-    stops = corner_stops_step(run)
-    home_amsl = altitude_frame_step(run)
+    options, result = record.options, record.result
+    stops = corner_stops_step(record)
+    home_amsl = altitude_frame_step(record)
     try:
         mission = mission_for(
             result, options.end, options.acceptance_radius, options.speed, stops, options.alt_frame, home_amsl
         )
     except MissionError as exc:
-        return run.fail(BadInput(f"mission: {exc}"))
-    run.mission = mission
-    run.doc["mission"] = {"end": options.end, "items": [asdict(it) for it in mission.items]}
-    outside = fence_step(run) if options.fence else []
+        return record.fail(BadInput(f"mission: {exc}"))
+    record.mission = mission
+    record.doc["mission"] = {"end": options.end, "items": [asdict(it) for it in mission.items]}
+    outside = fence_step(record) if options.fence else []
     autopilot = AUTOPILOTS[options.autopilot]
     layout = autopilot if autopilot is not None else Autopilot.PX4
     for path in (options.plan_out, options.waypoints_out):
         if path:
-            write_mission_file(path, mission, layout, run.vehicle.home_alt, run.fence)
+            write_mission_file(path, mission, layout, record.vehicle.home_alt, record.fence)
     if options.volumes_out:
-        _write_volumes(run, options.volumes_out)
-    code = refuse_fence(run, outside) if outside else ExitCode.OK
-    if not run.vehicle.has_vehicle:
+        _write_volumes(record, options.volumes_out)
+    code = refuse_fence(record, outside) if outside else ExitCode.OK
+    if not record.vehicle.has_vehicle:
         for flag, wanted in (("--set-wp-radius", options.set_wp_radius), ("--fence-enable", options.fence_enable)):
             if wanted:  # never silently ignored
-                return max(code, run.fail(BadInput(f"{flag} needs --upload to an ArduPilot or PX4 vehicle")))
+                return max(code, record.fail(BadInput(f"{flag} needs --upload to an ArduPilot or PX4 vehicle")))
         return code
     if code != ExitCode.OK and not options.force:
         return code
     if not result.ok and not options.force:
-        return run.fail(
+        return record.fail(
             Infeasible("not uploaded: the mission violates its constraints (above); --force uploads it anyway")
         )
     if not result.ok:
-        run.warn("uploading a mission that violates its constraints (--force)")
-    return max(code, _upload_step(run, mission, autopilot, progress))
+        record.warn("uploading a mission that violates its constraints (--force)")
+    return max(code, _upload_step(record, mission, autopilot, progress))
 
 
-def _upload_step(run: Run, mission: Mission, autopilot: int | None, progress: ProgressFn | None) -> int:
-    options = run.options
+def _upload_step(record: WorkflowRecord, mission: Mission, autopilot: int | None, progress: ProgressFn | None) -> int:
+    options = record.options
     report: UploadReport | None = None
     try:
-        session = run.vehicle.session()
-        run.vehicle.learn_home_alt()
-        if options.set_wp_radius and (code := set_wp_radius(run)) != ExitCode.OK:
+        session = record.vehicle.session()
+        record.vehicle.learn_home_alt()
+        if options.set_wp_radius and (code := set_wp_radius(record)) != ExitCode.OK:
             return code
         report = upload_mission(
             session,
             mission,
             autopilot=autopilot,
-            home_alt_amsl=run.vehicle.home_alt,
+            home_alt_amsl=record.vehicle.home_alt,
             settings=options.settings,
             progress=progress,
-            warn=run.warn,
+            warn=record.warn,
         )
     except UploadFailed as exc:
         report = exc.report
-        return run.fail(exc)
+        return record.fail(exc)
     except MissionPlanError as exc:
-        return run.fail(exc)
+        return record.fail(exc)
     finally:
         if report is not None:
-            run.doc["upload"] = report.to_dict()
-            run.upload = report
-    run.say(format_upload(report))
-    return fence_upload_step(run, progress) if run.fence is not None else ExitCode.OK
+            record.doc["upload"] = report.to_dict()
+            record.upload = report
+    record.say(format_upload(report))
+    return fence_upload_step(record, progress) if record.fence is not None else ExitCode.OK
 
 
-def _write_volumes(run: Run, path: str) -> None:
+def _write_volumes(record: WorkflowRecord, path: str) -> None:
     from missionplan.safety.volumes import operational_volumes
 
-    result = run.result
+    result = record.result
     holds = {i: GOAL_HOLD_S for i in result.stops}
-    doc = operational_volumes(result, run.options.speed or CRUISE_MPS, run.options.fence_width, holds=holds)
+    doc = operational_volumes(result, record.options.speed or CRUISE_MPS, record.options.fence_width, holds=holds)
     Path(path).write_text(dumps(doc) + "\n")
 
 

@@ -1,7 +1,7 @@
 """The workflow's vehicle steps: the failsafe-RTL check and the parameters and fence that go with it.
 
 ``workflow.run_mission`` calls these in the CLI's order. Each says what it did through the run
-(``Run.say``, ``Run.warn``), records it in the ``--json`` document, and returns an exit code; a
+(``WorkflowRecord.say``, ``WorkflowRecord.warn``), records it in the ``--json`` document, and returns an exit code; a
 parameter is only ever changed when its option asks for it, and always read back.
 """
 
@@ -26,9 +26,9 @@ if TYPE_CHECKING:
     from missionplan.safety.fence import Fence
     from missionplan.safety.rtl import RTLCheck
     from missionplan.vehicle.link import Home
-    from missionplan.vehicle.protocol import ProgressFn
+    from missionplan.vehicle.protocol.common import ProgressFn
     from missionplan.vehicle.session import Session
-    from missionplan.vehicle.upload import UploadReport
+    from missionplan.vehicle.verified_upload import UploadReport
 
 Say = Callable[[str], None]
 
@@ -40,7 +40,7 @@ class ParamNotSet(MissionPlanError):
 
 
 class VehicleAccess:
-    """The vehicle of one run: a ``Session``, or a function that opens one when a step first needs it."""
+    """The vehicle of one record: a ``Session``, or a function that opens one when a step first needs it."""
 
     def __init__(
         self,
@@ -99,7 +99,7 @@ class VehicleAccess:
 
 
 @dataclass
-class Run:
+class WorkflowRecord:
     """One run of the workflow: what it says, the document it fills, and the first error."""
 
     result: PlanResult
@@ -136,18 +136,18 @@ class Run:
         return exc.exit_code
 
 
-def failsafe_rtl_step(run: Run) -> int:
+def failsafe_rtl_step(record: WorkflowRecord) -> int:
     """Would the autopilot's own RTL, started anywhere on the route, hit a building? Say so; fix it if asked."""
     from missionplan.planning.terrain import rtl_over_ground
     from missionplan.safety.rtl import buildings_in_the_way, check_failsafe_rtl, return_altitude, rtl_path
 
-    result, options, vehicle = run.result, run.options, run.vehicle
+    result, options, vehicle = record.result, record.options, record.vehicle
     buildings, safety = result.buildings, result.params.safety_distance
     alt = return_altitude(vehicle.dialect(), options.rtl_alt, vehicle.read_param if vehicle.has_vehicle else None)
     check = check_failsafe_rtl(result.waypoints, buildings, alt.metres, safety, alt.source)
     check = rtl_over_ground(check, result.waypoints, result.terrain, safety)
-    run.rtl = check
-    run.doc["failsafe_rtl"] = check.to_dict()
+    record.rtl = check
+    record.doc["failsafe_rtl"] = check.to_dict()
     verdict = (
         "clears every building"
         if check.safe
@@ -156,79 +156,79 @@ def failsafe_rtl_step(run: Run) -> int:
             f"{check.worst_point[0]:.0f} m E, {check.worst_point[1]:.0f} m N, {check.worst_point[2]:.0f} m up)"
         )
     )
-    run.say(
+    record.say(
         f"\nfailsafe RTL at {alt.metres:g} m ({alt.source}): {verdict}; a safe return altitude is "
         f"{check.needed_alt_m:.0f} m"
     )
     if options.end == "rtl-direct":
         crossed = buildings_in_the_way(rtl_path(result.goal, alt.metres), buildings, safety)
-        run.warn(
+        record.warn(
             "--end rtl-direct sends the autopilot's blind RTL: from the goal it climbs to "
             f"{alt.metres:g} m and flies straight home"
             + (f", through {'; '.join(crossed)}" if crossed else ", which clears the buildings today")
         )
     if options.set_rtl_alt and not check.safe:
-        return _raise_rtl_alt(run, check.needed_alt_m, alt.param)
+        return _raise_rtl_alt(record, check.needed_alt_m, alt.param)
     return ExitCode.OK
 
 
-def _raise_rtl_alt(run: Run, needed: float, param: tuple[str, float] | None) -> int:
-    if param is None or not run.vehicle.has_vehicle:
-        return run.fail(BadInput("--set-rtl-alt needs --upload to an ArduPilot or PX4 vehicle"))
+def _raise_rtl_alt(record: WorkflowRecord, needed: float, param: tuple[str, float] | None) -> int:
+    if param is None or not record.vehicle.has_vehicle:
+        return record.fail(BadInput("--set-rtl-alt needs --upload to an ArduPilot or PX4 vehicle"))
     target = math.ceil(needed)
-    ceiling = run.result.params.max_alt
+    ceiling = record.result.params.max_alt
     if target > ceiling:
-        return run.fail(
+        return record.fail(
             Infeasible(
                 f"--set-rtl-alt: a safe return needs {target} m, above the {ceiling:g} m "
                 "ceiling; plan the way home instead (--end home)"
             )
         )
     name, scale = param
-    held = run.vehicle.set_param(name, target * scale)
-    run.doc["failsafe_rtl"]["set_to_m"] = held / scale
+    held = record.vehicle.set_param(name, target * scale)
+    record.doc["failsafe_rtl"]["set_to_m"] = held / scale
     if abs(held / scale - target) > 0.01:
-        return run.fail(ParamNotSet(f"{name} reads back {held:g}, not {target * scale:g}"))
-    run.say(f"set {name} to {held:g} (read back): a failsafe RTL now returns at {target} m")
+        return record.fail(ParamNotSet(f"{name} reads back {held:g}, not {target * scale:g}"))
+    record.say(f"set {name} to {held:g} (read back): a failsafe RTL now returns at {target} m")
     return ExitCode.OK
 
 
-def set_wp_radius(run: Run) -> int:
+def set_wp_radius(record: WorkflowRecord) -> int:
     """--set-wp-radius: the vehicle's own radius parameter to --acceptance-radius, set and read back."""
-    autopilot = run.vehicle.session().vehicle.autopilot
-    param = wp_radius_param(autopilot, run.vehicle.vehicle_type() or 0)
-    if run.options.acceptance_radius is None or param is None:
-        return run.fail(
+    autopilot = record.vehicle.session().vehicle.autopilot
+    param = wp_radius_param(autopilot, record.vehicle.vehicle_type() or 0)
+    if record.options.acceptance_radius is None or param is None:
+        return record.fail(
             BadInput("--set-wp-radius needs --acceptance-radius and --upload to an ArduPilot or PX4 vehicle")
         )
     name, scale = param
-    target = float(run.options.acceptance_radius) * scale
-    held = run.vehicle.set_param(name, target)
-    run.doc["wp_radius"] = {"param": name, "set_to_m": held / scale}
+    target = float(record.options.acceptance_radius) * scale
+    held = record.vehicle.set_param(name, target)
+    record.doc["wp_radius"] = {"param": name, "set_to_m": held / scale}
     if abs(held - target) > 1e-3 * max(1.0, target):
-        return run.fail(ParamNotSet(f"{name} reads back {held:g}, not {target:g}"))
-    run.say(f"set {name} to {held:g} (read back): waypoints are reached within {held / scale:g} m")
+        return record.fail(ParamNotSet(f"{name} reads back {held:g}, not {target:g}"))
+    record.say(f"set {name} to {held:g} (read back): waypoints are reached within {held / scale:g} m")
     return ExitCode.OK
 
 
-def fence_step(run: Run) -> list[str]:
+def fence_step(record: WorkflowRecord) -> list[str]:
     """The corridor fence around the route (for the vehicle's vertex limit), in the document and
     the report; returns where the route leaves it (it should not: said, and refused like a
     broken constraint). A width that leaves no room raises BadInput."""
     from missionplan.safety.fence import corridor_fence, fence_violations
 
-    result, options = run.result, run.options
+    result, options = record.result, record.options
     fence = corridor_fence(
         result,
         options.fence_width,
-        autopilot=run.vehicle.autopilot(),
-        vehicle_type=run.vehicle.vehicle_type() or MAV_TYPE_QUADROTOR,
+        autopilot=record.vehicle.autopilot(),
+        vehicle_type=record.vehicle.vehicle_type() or MAV_TYPE_QUADROTOR,
         direct_return=options.end == "rtl-direct",
     )
-    run.fence = fence
+    record.fence = fence
     found = fence_violations(fence, result)
-    run.doc["fence"] = {**fence.to_dict(), "violations": found}
-    run.say(
+    record.doc["fence"] = {**fence.to_dict(), "violations": found}
+    record.say(
         f"\nfence (corridor): {fence.vertices} vertices (limit {fence.vertex_limit}), {fence.width_m:g} m to "
         f"each side of the route, ceiling {fence.ceiling_m:g} m above home"
         + "".join(f"\n  note: {n}" for n in fence.notes)
@@ -236,27 +236,27 @@ def fence_step(run: Run) -> list[str]:
     return found
 
 
-def fence_upload_step(run: Run, progress: ProgressFn | None) -> int:
+def fence_upload_step(record: WorkflowRecord, progress: ProgressFn | None) -> int:
     """After the mission: the fence, read back and compared; ``fence_enable`` switches it on."""
     from missionplan.safety.fence import fence_items
     from missionplan.vehicle.fence_upload import FenceUploadFailed, breach_action_warning, upload_fence
 
-    assert run.fence is not None
-    session = run.vehicle.session()
-    layout = autopilots.OPTIONS[run.options.autopilot]
+    assert record.fence is not None
+    session = record.vehicle.session()
+    layout = autopilots.OPTIONS[record.options.autopilot]
     # the vehicle layer takes mission items, never geometry: the fence is laid out here
-    items = fence_items(run.fence, layout if layout is not None else int(session.vehicle.autopilot))
+    items = fence_items(record.fence, layout if layout is not None else int(session.vehicle.autopilot))
     try:
-        report = upload_fence(session, items, layout, run.options.settings, progress)
+        report = upload_fence(session, items, layout, record.options.settings, progress)
     except FenceUploadFailed as exc:
-        run.doc["fence_upload"] = exc.report.to_dict()
-        return run.fail(exc)
-    run.doc["fence_upload"] = report.to_dict()
-    run.say(f"  fence read back and compared: {report.vehicle_holds}")
+        record.doc["fence_upload"] = exc.report.to_dict()
+        return record.fail(exc)
+    record.doc["fence_upload"] = report.to_dict()
+    record.say(f"  fence read back and compared: {report.vehicle_holds}")
     autopilot = layout if layout is not None else int(session.vehicle.autopilot)
     kind = int(session.vehicle.vehicle_type)
     held: dict[str, float] = {}
-    if run.options.fence_enable and (code := _enable_fence(run, autopilot, kind, held)) != ExitCode.OK:
+    if record.options.fence_enable and (code := _enable_fence(record, autopilot, kind, held)) != ExitCode.OK:
         return code
     names = fence_params(autopilot)
     action = names.action if names is not None else None
@@ -264,45 +264,45 @@ def fence_upload_step(run: Run, progress: ProgressFn | None) -> int:
         held[action] = value
     warning = breach_action_warning(autopilot, held, kind)
     if warning is not None:
-        run.warn(warning)
-    if not run.options.fence_enable and names is not None and names.enable is not None:
-        run.say(f"  the fence is not switched on: {names.enable} is as it was (--fence-enable sets it)")
+        record.warn(warning)
+    if not record.options.fence_enable and names is not None and names.enable is not None:
+        record.say(f"  the fence is not switched on: {names.enable} is as it was (--fence-enable sets it)")
     return ExitCode.OK
 
 
-def _enable_fence(run: Run, autopilot: int, kind: int, held: dict[str, float]) -> int:
+def _enable_fence(record: WorkflowRecord, autopilot: int, kind: int, held: dict[str, float]) -> int:
     from missionplan.vehicle.fence_upload import fence_parameters
 
-    assert run.fence is not None
-    wanted = fence_parameters(autopilot, run.fence.ceiling_m, vehicle_type=kind)
+    assert record.fence is not None
+    wanted = fence_parameters(autopilot, record.fence.ceiling_m, vehicle_type=kind)
     if not wanted:
-        return run.fail(BadInput("--fence-enable needs an ArduPilot or PX4 vehicle"))
+        return record.fail(BadInput("--fence-enable needs an ArduPilot or PX4 vehicle"))
     for name, value in wanted:
-        held[name] = run.vehicle.set_param(name, value)
-        run.doc["fence_params"] = dict(held)
+        held[name] = record.vehicle.set_param(name, value)
+        record.doc["fence_params"] = dict(held)
         if abs(held[name] - value) > 1e-3 * max(1.0, abs(value)):
-            return run.fail(ParamNotSet(f"{name} reads back {held[name]:g}, not {value:g}"))
-    run.say("  fence switched on: " + ", ".join(f"{n} {v:g}" for n, v in held.items()) + " (set and read back)")
+            return record.fail(ParamNotSet(f"{name} reads back {held[name]:g}, not {value:g}"))
+    record.say("  fence switched on: " + ", ".join(f"{n} {v:g}" for n, v in held.items()) + " (set and read back)")
     return ExitCode.OK
 
 
-def refuse_fence(run: Run, found: list[str]) -> int:
+def refuse_fence(record: WorkflowRecord, found: list[str]) -> int:
     """The route leaves its own fence: an error without a vehicle, a refusal (unless forced) with one."""
     shown = "; ".join(found[:3]) + (" ..." if len(found) > 3 else "")
-    if not run.vehicle.has_vehicle:
-        return run.fail(Infeasible(f"the route leaves its corridor fence: {shown}"))
-    if run.options.force:
-        run.warn(f"uploading a route that leaves its corridor fence (--force): {shown}")
+    if not record.vehicle.has_vehicle:
+        return record.fail(Infeasible(f"the route leaves its corridor fence: {shown}"))
+    if record.options.force:
+        record.warn(f"uploading a route that leaves its corridor fence (--force): {shown}")
         return ExitCode.INFEASIBLE
-    return run.fail(
+    return record.fail(
         Infeasible(f"not uploaded: the route leaves its corridor fence: {shown}; --force uploads it anyway")
     )
 
 
 __all__ = [
     "ParamNotSet",
-    "Run",
     "VehicleAccess",
+    "WorkflowRecord",
     "failsafe_rtl_step",
     "fence_step",
     "fence_upload_step",
@@ -319,54 +319,54 @@ CORNER_HOLD_S = 1.0  # the shortest hold ArduPilot stores (whole seconds): a sto
 CORNER_TRACKING_M = 0.3  # a position controller's error about its turn (the emulator's PX4 model: 0.13 m)
 
 
-def flown_radius(run: Run) -> tuple[float, str]:
+def flown_radius(record: WorkflowRecord) -> tuple[float, str]:
     """The acceptance radius the vehicle will fly at each waypoint, and where that comes from.
 
     PX4 multicopters fly the item's radius, else NAV_ACC_RAD; ArduCopter always flies WPNAV_RADIUS
     (it does not store the item's). The parameter is read when there is a vehicle, else the
     autopilot's default is taken; with no autopilot known, the largest of what either would fly.
     """
-    item = run.options.acceptance_radius
-    autopilot = run.vehicle.autopilot()
+    item = record.options.acceptance_radius
+    autopilot = record.vehicle.autopilot()
     if autopilot == Autopilot.PX4 and item:
         return float(item), "the waypoints' radius (--acceptance-radius)"
-    if autopilot == Autopilot.ARDUPILOTMEGA and item and run.options.set_wp_radius:
+    if autopilot == Autopilot.ARDUPILOTMEGA and item and record.options.set_wp_radius:
         return float(item), "--set-wp-radius"
     if autopilot not in DEFAULT_WP_RADIUS:
         radius = max([item or 0.0, *DEFAULT_WP_RADIUS.values()])
         return radius, "the largest either autopilot would fly (autopilot unknown: give --autopilot)"
-    param = wp_radius_param(autopilot, run.vehicle.vehicle_type() or MAV_TYPE_QUADROTOR)
+    param = wp_radius_param(autopilot, record.vehicle.vehicle_type() or MAV_TYPE_QUADROTOR)
     name, scale = param if param is not None else ("", 1.0)
-    if run.vehicle.has_vehicle and name and (held := run.vehicle.read_param(name)) is not None and held > 0:
+    if record.vehicle.has_vehicle and name and (held := record.vehicle.read_param(name)) is not None and held > 0:
         return held / scale, f"{name} read from the vehicle"
     return DEFAULT_WP_RADIUS[autopilot], f"{autopilots.label(autopilot)}'s default {name}"
 
 
-def corner_stops_step(run: Run) -> list[int]:
+def corner_stops_step(record: WorkflowRecord) -> list[int]:
     """The waypoints the vehicle must stop at, so that no corner it cuts at its radius comes
     nearer a building than the safety distance; recorded in the document and said."""
     from missionplan.safety.corners import corners_to_stop
 
-    result = run.result
-    radius, source = flown_radius(run)
+    result = record.result
+    radius, source = flown_radius(record)
     # the hull holds the turn; the controller's error on top of it comes out of the tracking margin
     needed = result.params.safety_distance + min(result.params.tracking_margin, CORNER_TRACKING_M)
     ground = result.terrain.ground if result.terrain is not None else None
     check = corners_to_stop(
-        result.waypoints, radius, source, result.buildings, needed, result.stops, run.vehicle.dialect(), ground
+        result.waypoints, radius, source, result.buildings, needed, result.stops, record.vehicle.dialect(), ground
     )
-    run.doc["corners"] = check.to_dict()
+    record.doc["corners"] = check.to_dict()
     legs = np.linalg.norm(np.diff(result.waypoints, axis=0), axis=1)
     if radius > result.params.min_leg and (short := np.flatnonzero(legs < radius)).size:
         listed = ", ".join(f"{i}-{i + 1} ({legs[i]:.1f} m)" for i in short[:5]) + (" ..." if len(short) > 5 else "")
-        run.warn(
+        record.warn(
             f"leg(s) {listed} are shorter than the {radius:g} m acceptance radius ({source}) the plan did not "
             f"know of (it kept legs of {result.params.min_leg:g} m and more): plan with --acceptance-radius "
             f"{radius:g}"
         )
     if check.stops:
         listed = ", ".join(str(i) for i in check.stops)
-        run.say(
+        record.say(
             f"corners: at a {radius:g} m acceptance radius ({source}) the vehicle would cut waypoint(s) "
             f"{listed} within {check.needed_m:g} m (the safety distance and a tracking allowance); it stops there "
             f"({CORNER_HOLD_S:g} s hold)"
@@ -374,33 +374,33 @@ def corner_stops_step(run: Run) -> list[int]:
     return list(check.stops)
 
 
-def altitude_frame_step(run: Run) -> float | None:
+def altitude_frame_step(record: WorkflowRecord) -> float | None:
     """Home's ground above mean sea level, for the amsl frame and the report: the vehicle's home
     when there is a vehicle (what it flies relative altitudes from), else the DEM's; refuses the
     terrain frame on PX4, which does not fly it."""
-    options, terrain = run.options, run.result.terrain
+    options, terrain = record.options, record.result.terrain
     if options.alt_frame == "terrain":
-        autopilot = run.vehicle.autopilot()
+        autopilot = record.vehicle.autopilot()
         if autopilot == Autopilot.PX4:
             raise BadInput("--alt-frame terrain: PX4 does not fly GLOBAL_TERRAIN_ALT items; use relative or amsl")
         if autopilot is None:
-            run.warn(
+            record.warn(
                 "--alt-frame terrain: only ArduPilot flies GLOBAL_TERRAIN_ALT items (PX4 does not), and only "
                 "with its own terrain data loaded"
             )
-    if run.vehicle.has_vehicle and options.alt_frame == "amsl":
-        run.vehicle.learn_home_alt()
-        if run.vehicle.home is None:  # never guess a sea-level altitude
+    if record.vehicle.has_vehicle and options.alt_frame == "amsl":
+        record.vehicle.learn_home_alt()
+        if record.vehicle.home is None:  # never guess a sea-level altitude
             if terrain is None:
                 raise BadInput(
                     "--alt-frame amsl: the vehicle did not say where its home is (HOME_POSITION); "
                     "give --dem or use the relative frame"
                 )
-            run.warn("--alt-frame amsl: the vehicle did not send its home; altitudes follow the DEM's ground")
+            record.warn("--alt-frame amsl: the vehicle did not send its home; altitudes follow the DEM's ground")
             return terrain.home_amsl
-        home = run.vehicle.home_alt
+        home = record.vehicle.home_alt
         if terrain is not None and abs(home - terrain.home_amsl) > 10.0:
-            run.warn(
+            record.warn(
                 f"the vehicle's home is {home:.1f} m above sea level, the DEM says {terrain.home_amsl:.1f} m: "
                 "amsl altitudes follow the vehicle's (check the DEM's datum and --geoid-offset)"
             )

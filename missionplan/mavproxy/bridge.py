@@ -23,7 +23,7 @@ from typing import Any
 from missionplan.errors import MissionPlanError
 from missionplan.mission.items import MissionItem
 from missionplan.vehicle.link import Home, Link, LinkError, Vehicle, mavlink
-from missionplan.vehicle.protocol import ProgressFn, TransferSettings, UploadOutcome, quirks_for
+from missionplan.vehicle.protocol.common import ProgressFn, TransferSettings, UploadOutcome, quirks_for
 from missionplan.vehicle.session import LinkSession
 
 INBOX_LIMIT = 20_000  # messages kept for a listening job that has stopped reading (then the oldest go)

@@ -16,7 +16,7 @@ from typing import Any
 from missionplan.mission.items import MissionItem
 from missionplan.vehicle.link import Link
 from missionplan.vehicle.opaque_id import opaque_id_of, with_opaque_id
-from missionplan.vehicle.protocol import (
+from missionplan.vehicle.protocol.common import (
     ACCEPTED,
     MIN_RESEND_S,
     NO_QUIRKS,

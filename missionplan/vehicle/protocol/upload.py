@@ -13,7 +13,7 @@ from typing import Any
 from missionplan.mission.items import MissionItem
 from missionplan.vehicle.link import Link
 from missionplan.vehicle.opaque_id import opaque_id_of
-from missionplan.vehicle.protocol import (
+from missionplan.vehicle.protocol.common import (
     ACCEPTED,
     ERROR,
     INVALID_SEQUENCE,

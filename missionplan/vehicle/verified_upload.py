@@ -17,7 +17,7 @@ from missionplan.errors import ExitCode, MissionPlanError
 from missionplan.mission import autopilots
 from missionplan.mission.items import Autopilot, Mission, MissionItem, for_autopilot
 from missionplan.vehicle.advice import storage_warnings
-from missionplan.vehicle.protocol import ProgressFn, TransferError, TransferSettings, UploadOutcome
+from missionplan.vehicle.protocol.common import ProgressFn, TransferError, TransferSettings, UploadOutcome
 from missionplan.vehicle.session import BACKENDS, PymavlinkSession, Session, Warn, open_session
 from missionplan.vehicle.verify import compare
 

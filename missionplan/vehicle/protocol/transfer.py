@@ -1,6 +1,6 @@
 """The MAVLink mission protocol, ground-station side, over a ``Link``: upload, download, clear.
 
-Upload (``uploader.py``): the vehicle pulls (MISSION_COUNT, then it requests each item). Both
+Upload (``upload.py``): the vehicle pulls (MISSION_COUNT, then it requests each item). Both
 MISSION_REQUEST (ArduPilot asks with it) and MISSION_REQUEST_INT are answered with
 MISSION_ITEM_INT; duplicate and out-of-order requests are answered as asked. Not every ACK ends a
 transfer: ArduPilot sends INVALID_SEQUENCE and carries on. A PX4 that is still busy with a stalled
@@ -15,7 +15,7 @@ transfer is cancelled and the upload begins again. After the last item has gone 
 MAV_MISSION_ERROR to a resent item means the ACCEPTED was lost (ArduPilot answers an item outside
 an upload with ERROR, PX4 with "IGN MISSION_ITEM: No transfer"): the read-back decides.
 
-Download (``downloader.py``): we pull. Why a read-back right after an upload stalled on PX4
+Download (``download.py``): we pull. Why a read-back right after an upload stalled on PX4
 (docs/autopilots.md, "The read-back stall"), from PX4/PX4-Autopilot ``src/modules/mavlink/mavlink_mission.cpp``:
 
 - PX4 serves a download as a strict sequence. ``MavlinkMissionManager::handle_mission_request_both``
@@ -54,9 +54,8 @@ from __future__ import annotations
 from typing import Any
 
 from missionplan.mission.items import FLOAT_FIELDS, ITEM_FIELDS, MissionItem, to_e7
-from missionplan.vehicle.downloader import Download
 from missionplan.vehicle.link import Link
-from missionplan.vehicle.protocol import (
+from missionplan.vehicle.protocol.common import (
     ACCEPTED,
     CANCELLED,
     ERROR,
@@ -74,7 +73,8 @@ from missionplan.vehicle.protocol import (
     quirks_for,
     send_item,
 )
-from missionplan.vehicle.uploader import upload
+from missionplan.vehicle.protocol.download import Download
+from missionplan.vehicle.protocol.upload import upload
 
 __all__ = [
     "ACCEPTED",
