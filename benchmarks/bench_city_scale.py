@@ -112,7 +112,7 @@ def run(city: Path, start: list[float], goal: list[float], *extra: str) -> dict[
     cmd = [
         sys.executable,
         "-m",
-        "missionplan.cli.command",
+        "missionplan.frontends.cli.command",
         "--geojson",
         str(city),
         "--max-range",

@@ -67,7 +67,7 @@ def _example_run(city: Path, extra: list[str]) -> dict[str, Any]:
     cmd = [
         sys.executable,
         "-m",
-        "missionplan.cli.command",
+        "missionplan.frontends.cli.command",
         "--geojson",
         str(city),
         "--quiet",

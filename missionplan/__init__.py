@@ -4,12 +4,12 @@ import missionplan
 result = missionplan.plan("city.geojson", start=(47.37, 8.54, 10), goal=(47.371, 8.542, 20))
 result.waypoints_lla, result.metrics, result.ok
 
-with missionplan.connect("udp:127.0.0.1:14550") as vehicle:      # see missionplan.scripting.vehicle
+with missionplan.connect("udp:127.0.0.1:14550") as vehicle:      # see missionplan.frontends.scripting.vehicle
     result = missionplan.plan("city.geojson", start=vehicle.home, goal=(47.371, 8.542, 20))
     report = vehicle.upload(result, end="land")                  # read back and compared
     report.verified, report.vehicle_holds
 
-In MAVProxy: ``module load missionplan`` (see missionplan.mavproxy); MAVProxy is imported only then.
+In MAVProxy: ``module load missionplan`` (see missionplan.frontends.mavproxy); MAVProxy is imported only then.
 """
 
 from typing import Any
@@ -21,9 +21,9 @@ from missionplan.planning.pipeline import PlanParams, PlanResult, load, plan
 __version__ = "0.1.0"
 
 _LAZY = {  # these import the MAVLink layer (pymavlink): only when asked for
-    "ConnectedVehicle": "missionplan.scripting.vehicle",
-    "VehicleWarning": "missionplan.scripting.vehicle",
-    "connect": "missionplan.scripting.vehicle",
+    "ConnectedVehicle": "missionplan.frontends.scripting.vehicle",
+    "VehicleWarning": "missionplan.frontends.scripting.vehicle",
+    "connect": "missionplan.frontends.scripting.vehicle",
     "MissionOptions": "missionplan.workflow.sequence",
     "MissionOutcome": "missionplan.workflow.sequence",
     "run_mission": "missionplan.workflow.sequence",
@@ -43,7 +43,7 @@ def __getattr__(name: str) -> Any:
 
 def init(mpstate: Any, **kwargs: Any) -> Any:
     """MAVProxy's entry point: ``module load missionplan`` imports this package and calls it."""
-    from missionplan.mavproxy.module import init as module_init
+    from missionplan.frontends.mavproxy.module import init as module_init
 
     return module_init(mpstate, **kwargs)
 

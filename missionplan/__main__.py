@@ -1,3 +1,3 @@
-from missionplan.cli.command import main
+from missionplan.frontends.cli.command import main
 
 raise SystemExit(main())

@@ -68,7 +68,7 @@ def _every_json_document_matches_the_schema(monkeypatch: pytest.MonkeyPatch) -> 
     module's save: all through ``jsonio.document_dumps``) is checked against the schema as it is
     written. A mismatch fails there (pytest.fail is no Exception, so no ``except Exception`` in the
     product hides it) and again at teardown (in case a thread swallowed it)."""
-    from missionplan import jsonio
+    from missionplan.document import jsonio
     from tests.document_schema import problems
 
     original = jsonio.document_dumps

@@ -1,7 +1,7 @@
-"""The ``--json`` document against its schema (missionplan/schema/plan-document.schema.json).
+"""The ``--json`` document against its schema (missionplan/document/plan-document.schema.json).
 
 ``check_document`` is what the suite runs on every document it makes: conftest's autouse fixture
-wraps ``missionplan.jsonio.document_dumps`` (the one writer of the document, in this process) and
+wraps ``missionplan.document.jsonio.document_dumps`` (the one writer of the document, in this process) and
 ``tests.helpers.cli_process`` reads back what a fresh ``missionplan`` wrote.
 """
 
@@ -13,7 +13,7 @@ from typing import Any
 
 from jsonschema import Draft202012Validator
 
-from missionplan.jsonio import document_schema
+from missionplan.document.jsonio import document_schema
 
 SCHEMA = document_schema()
 Draft202012Validator.check_schema(SCHEMA)
@@ -35,7 +35,7 @@ def problems(doc: Any) -> list[str]:
 
 def check_document(doc: Any, where: str = "the --json document") -> None:
     found = problems(doc)
-    assert not found, f"{where} does not match missionplan/schema/plan-document.schema.json:\n  " + "\n  ".join(found)
+    assert not found, f"{where} does not match missionplan/document/plan-document.schema.json:\n  " + "\n  ".join(found)
 
 
 def check_text(text: str, where: str = "the --json document") -> Any:

@@ -78,11 +78,12 @@ def check_documents_written(args: tuple[str, ...] | list[str], stdout: str) -> N
 
 
 def cli(*args: str) -> subprocess.CompletedProcess[str]:
-    """``missionplan ARGS`` in this interpreter: ``missionplan.cli.command.main`` with stdout and stderr captured
-    and SystemExit taken as the exit status, so it answers as ``run`` does without a fresh Python
-    importing the stack again (2-4 s a call). An exception the CLI lets escape, which ``run`` shows
-    as a traceback on stderr, fails the test here. Keep ``run`` where a fresh interpreter matters."""
-    from missionplan.cli.command import main
+    """``missionplan ARGS`` in this interpreter: ``missionplan.frontends.cli.command.main`` with
+    stdout and stderr captured and SystemExit taken as the exit status, so it answers as
+    ``cli_process`` does without a fresh Python importing the stack again (2-4 s a call). An
+    exception the CLI lets escape, which ``cli_process`` shows as a traceback on stderr, fails the
+    test here. Keep ``cli_process`` where a fresh interpreter matters."""
+    from missionplan.frontends.cli.command import main
 
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):

@@ -19,18 +19,23 @@ PACKAGES = ("geo", "missionplan", "sitl")
 # the planning side: from a city to mission items, which never talks to a vehicle (with the
 # neutral modules both sides read: errors and the JSON writer)
 PLANNING = ("missionplan.planning", "missionplan.planners", "missionplan.safety", "missionplan.mission")
-NEUTRAL = ("missionplan.errors", "missionplan.jsonio")
+NEUTRAL = ("missionplan.errors", "missionplan.document.jsonio")
 # what drives the layers: the workflow and every way in (commands, MAVProxy, batch, views, scripting)
 FRONT_ENDS = (
     "missionplan.workflow",
-    "missionplan.cli",
-    "missionplan.mavproxy",
+    "missionplan.frontends.cli",
+    "missionplan.frontends.mavproxy",
     "missionplan.batch",
     "missionplan.views",
-    "missionplan.scripting",
+    "missionplan.frontends.scripting",
     "missionplan.study",
 )
-SIDE_BY_SIDE = ("missionplan.cli", "missionplan.mavproxy", "missionplan.views", "missionplan.scripting")
+SIDE_BY_SIDE = (
+    "missionplan.frontends.cli",
+    "missionplan.frontends.mavproxy",
+    "missionplan.views",
+    "missionplan.frontends.scripting",
+)
 
 # (who, what it must not import, even through another module; why)
 RULES: list[tuple[tuple[str, ...], tuple[str, ...], str]] = [
@@ -79,8 +84,8 @@ RULES: list[tuple[tuple[str, ...], tuple[str, ...], str]] = [
         "batch planning and the study plan, they do not fly, and no front end sits under them",
     ),
     (
-        ("missionplan.mavproxy", "missionplan.scripting", "missionplan.views"),
-        ("missionplan.cli",),
+        ("missionplan.frontends.mavproxy", "missionplan.frontends.scripting", "missionplan.views"),
+        ("missionplan.frontends.cli",),
         "the front ends stand side by side: none is built on the command line's",
     ),
 ]
@@ -222,7 +227,7 @@ def test_the_check_sees_every_kind_of_import(tmp_path: Path) -> None:
         "from . import metrics\n"
         "from missionplan.planners import _astar\n"
         "if TYPE_CHECKING:\n    from missionplan.planning.pipeline import PlanResult\n"
-        "def late():\n    from missionplan.cli.command import main\n"
+        "def late():\n    from missionplan.frontends.cli.command import main\n"
     )
     known = modules()
     assert "missionplan.planners._astar" in known
@@ -232,7 +237,7 @@ def test_the_check_sees_every_kind_of_import(tmp_path: Path) -> None:
         "missionplan.planning.metrics",
         "missionplan.planners._astar",
         "missionplan.planning.pipeline",
-        "missionplan.cli.command",
+        "missionplan.frontends.cli.command",
     }
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
     assert chain_to({"a": {"b"}, "b": {"c"}, "c": set()}, "a", ("c",)) == ["a", "b", "c"]

@@ -24,8 +24,8 @@ import missionplan
 from geo.frame import LocalFrame
 from missionplan.batch import Request, RequestError, plan_many, read_requests
 from missionplan.batch.requests import parse_row
-from missionplan.cli.args import PLANNER_DESTS
-from missionplan.cli.batch import batch_parser, main, plan_params
+from missionplan.frontends.cli.args import PLANNER_DESTS
+from missionplan.frontends.cli.batch import batch_parser, main, plan_params
 from missionplan.planning.params import GENERAL
 
 distributed = pytest.importorskip("distributed")
@@ -178,7 +178,7 @@ def test_an_unreadable_requests_file_exits_2(tmp_path: Path, capsys: pytest.Capt
 
 
 def test_the_planning_options_are_the_main_commands() -> None:
-    from missionplan.cli.command import plan_parser
+    from missionplan.frontends.cli.command import plan_parser
 
     ours = {a.dest: a for a in batch_parser()._actions}
     planning = {*GENERAL, *PLANNER_DESTS, "algo", "end"}

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from missionplan.cli import docs as docs_cli
+from missionplan.frontends.cli import docs as docs_cli
 from tests.conftest import ROOT
 
 DOCS = ROOT / "docs"
@@ -58,7 +58,7 @@ def broken_links(path: Path, text: str | None = None) -> list[str]:
 def test_cli_reference_is_current() -> None:
     current = (DOCS / "cli.md").read_text(encoding="utf-8") if (DOCS / "cli.md").exists() else ""
     assert current == docs_cli.render(), (
-        "docs/cli.md differs from the parsers: run `python -m missionplan.cli.docs` and commit docs/cli.md"
+        "docs/cli.md differs from the parsers: run `python -m missionplan.frontends.cli.docs` and commit docs/cli.md"
     )
 
 

@@ -1,4 +1,4 @@
-"""The ``--json`` document and its schema (missionplan/schema/plan-document.schema.json).
+"""The ``--json`` document and its schema (missionplan/document/plan-document.schema.json).
 
 Every document the suite writes is checked by conftest's autouse fixture (and ``helpers.run``);
 here a broad set of options makes one of each kind, each is checked again on its own, together
@@ -18,7 +18,8 @@ from typing import Any
 
 import pytest
 
-from missionplan import jsonio
+from missionplan.document import jsonio
+from missionplan.planners import OPTIONS
 from sitl import Faults, VehicleEmulator
 from tests.conftest import EXAMPLE, ROOT, free_udp_port
 from tests.document_schema import SCHEMA, check_document, check_written, problems
@@ -204,16 +205,28 @@ def test_every_writer_reaches_the_document_through_the_one_hook() -> None:
         for p in (ROOT / "missionplan").rglob("*.py")
         if "jsonio.document_dumps(" in p.read_text()
     }
-    assert callers == {"missionplan/cli/command.py", "missionplan/batch/run.py", "missionplan/mavproxy/plugin.py"}
+    assert callers == {
+        "missionplan/frontends/cli/command.py",
+        "missionplan/batch/run.py",
+        "missionplan/frontends/mavproxy/plugin.py",
+    }
     assert jsonio.document_dumps.__name__ == "checked", "the autouse fixture is in place"
 
 
-def test_the_schema_is_the_package_data_file() -> None:
-    shipped = json.loads((ROOT / "missionplan" / "schema" / "plan-document.schema.json").read_text())
-    assert jsonio.document_schema() == shipped == SCHEMA
+def test_the_schema_is_the_package_data_file_with_the_planners_options() -> None:
+    shipped = json.loads((ROOT / "missionplan" / "document" / "plan-document.schema.json").read_text())
     assert shipped["$schema"] == "https://json-schema.org/draft/2020-12/schema"
+    schema = jsonio.document_schema()
+    assert schema == SCHEMA
+    params, file_params = (s["$defs"]["plan"]["properties"]["params"] for s in (schema, shipped))
+    assert set(params["properties"]) == set(file_params["properties"]) | set(OPTIONS)
+    assert not set(file_params["properties"]) & set(OPTIONS), "a planner option is described where it is declared"
+    assert params["properties"]["heuristic"]["enum"] == ["octile", "euclidean"]
+    assert params["properties"]["step"]["type"] == ["number", "null"]
+    del params["properties"], params["required"], file_params["properties"], file_params["required"]
+    assert schema == shipped, "otherwise the file is the schema"
     text = (ROOT / "pyproject.toml").read_text()
-    assert re.search(r'^missionplan = \[[^\]]*"schema/\*\.json"', text, re.M), "shipped as package data"
+    assert re.search(r'^"missionplan.document" = \[[^\]]*"\*\.json"', text, re.M), "shipped as package data"
 
 
 def _every_property(schema: Any, path: str = "") -> list[tuple[str, Any]]:

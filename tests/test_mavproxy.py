@@ -22,12 +22,12 @@ import pytest
 
 import missionplan
 from missionplan.errors import BadInput
-from missionplan.mavproxy.bridge import MavproxyBridge
-from missionplan.mavproxy.draw import LAYER, buildings_near, draw_plan
-from missionplan.mavproxy.plugin import Plugin
-from missionplan.mavproxy.settings import SETTINGS, Settings
-from missionplan.mavproxy.worker import JobQueue
-from missionplan.mavproxy.wpsync import feed, pause
+from missionplan.frontends.mavproxy.bridge import MavproxyBridge
+from missionplan.frontends.mavproxy.draw import LAYER, buildings_near, draw_plan
+from missionplan.frontends.mavproxy.plugin import Plugin
+from missionplan.frontends.mavproxy.settings import SETTINGS, Settings
+from missionplan.frontends.mavproxy.worker import JobQueue
+from missionplan.frontends.mavproxy.wpsync import feed, pause
 from missionplan.mission.items import Autopilot, Mission, MissionItem, for_autopilot
 from missionplan.vehicle.link import mavlink
 from missionplan.vehicle.verify import compare
@@ -140,7 +140,7 @@ def test_bad_files_and_goals_say_why_and_mavproxy_keeps_running(tmp_path: Path) 
 
 
 def test_missionplan_alone_never_imports_mavproxy() -> None:
-    modules = "missionplan, missionplan.workflow.sequence, missionplan.mavproxy.plugin"
+    modules = "missionplan, missionplan.workflow.sequence, missionplan.frontends.mavproxy.plugin"
     code = f"import sys, {modules}; print('MAVProxy' in sys.modules)"
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert proc.returncode == 0 and proc.stdout.strip() == "False", proc.stderr

@@ -7,9 +7,9 @@ from dataclasses import dataclass
 import pytest
 
 import missionplan
-from missionplan.cli.args import plan_overrides, plan_parser
 from missionplan.errors import BadInput
-from missionplan.mavproxy.settings import SETTINGS
+from missionplan.frontends.cli.args import plan_overrides, plan_parser
+from missionplan.frontends.mavproxy.settings import SETTINGS
 from missionplan.planners import OPTIONS, options_of
 from missionplan.planners.options import declared, option
 from missionplan.planning.params import PlanParams, with_overrides

@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 import missionplan
-import missionplan.cli.command
+import missionplan.frontends.cli.command
 from geo import LocalFrame
 from missionplan.mission.items import ITEM_FIELDS
 from sitl import VehicleEmulator
@@ -84,7 +84,7 @@ def sitl_at(kind: str, lat: float, lon: float, **options: Any) -> Iterator[Runni
 def cli(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, dict[str, Any], str]:
     """``missionplan ARGV --json -`` in this process: the exit code, the document and stderr."""
     capsys.readouterr()  # only what this run prints
-    code = missionplan.cli.command.main([*argv, "--json", "-"])
+    code = missionplan.frontends.cli.command.main([*argv, "--json", "-"])
     out, err = capsys.readouterr()
     return code, json.loads(out), err
 

@@ -22,7 +22,7 @@ from PIL import Image
 import missionplan
 from geo import LocalFrame, load_city
 from geo.geojson import City
-from missionplan.jsonio import dumps
+from missionplan.document.jsonio import dumps
 from missionplan.mission.items import build_mission
 from missionplan.safety.rtl import check_failsafe_rtl
 from missionplan.views import NEAR_M, ViewError, altitude_profile, build_scene, render_html, render_sheet, show_main

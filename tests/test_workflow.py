@@ -17,8 +17,8 @@ from pathlib import Path
 import pytest
 
 import missionplan
+from missionplan.document.jsonio import dumps
 from missionplan.errors import BadInput, Infeasible
-from missionplan.jsonio import dumps
 from missionplan.mission.items import Autopilot, MissionItem, for_autopilot
 from missionplan.safety.rtl import return_altitude
 from missionplan.vehicle.link import Home, LinkError

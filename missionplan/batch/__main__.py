@@ -1,5 +1,5 @@
 """``python -m missionplan.batch``: the batch command on its own (also ``missionplan batch``)."""
 
-from missionplan.cli.batch import main
+from missionplan.frontends.cli.batch import main
 
 raise SystemExit(main())

@@ -20,13 +20,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
-from missionplan import jsonio
 from missionplan.batch.dask_engine import dask_client, import_distributed
 from missionplan.batch.engines import default_workers, plan_many
 from missionplan.batch.requests import check_requests, iter_requests
 from missionplan.batch.task import ENGINE_FAILURE, CitySource, Options, Outcome, options_param
+from missionplan.document import jsonio
+from missionplan.document.jsonio import dumps
 from missionplan.errors import BadInput, ExitCode
-from missionplan.jsonio import dumps
 from missionplan.planning.pipeline import load
 
 RESULTS = "results.jsonl"

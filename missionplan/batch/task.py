@@ -19,8 +19,8 @@ from typing import Any
 
 from geo.geojson import City
 from missionplan.batch.requests import Request
+from missionplan.document.jsonio import json_safe
 from missionplan.errors import BadInput, ExitCode, MissionPlanError
-from missionplan.jsonio import json_safe
 from missionplan.planners import ALGORITHMS
 from missionplan.planning.params import with_overrides
 from missionplan.planning.pipeline import PlanParams, load, plan

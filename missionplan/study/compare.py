@@ -20,8 +20,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from missionplan.document.jsonio import dumps
 from missionplan.errors import BadInput, MissionPlanError
-from missionplan.jsonio import dumps
 from missionplan.study.scenarios import SCENARIOS, scenario_city
 
 METRICS = (

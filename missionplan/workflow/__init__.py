@@ -4,5 +4,5 @@
 ``options`` the mission options (end, fence, RTL altitude, ...).
 
 May import planning, safety, mission and the vehicle layer. Must not import a front end
-(``missionplan.cli``, ``missionplan.mavproxy``, ``missionplan.views``, ``missionplan.scripting``).
+(``missionplan.frontends``, ``missionplan.views``).
 """

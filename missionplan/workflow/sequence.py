@@ -30,8 +30,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from missionplan.document.jsonio import dumps
 from missionplan.errors import BadInput, ExitCode, Infeasible, MissionPlanError
-from missionplan.jsonio import dumps
 from missionplan.mission.autopilots import OPTIONS as AUTOPILOTS
 from missionplan.mission.files import plan_document, write_plan, write_waypoints
 from missionplan.mission.items import Autopilot, Mission, MissionError, build_mission

@@ -12,9 +12,9 @@ from typing import Any
 
 from MAVProxy.modules.lib import mp_module  # type: ignore[import-untyped]
 
-from missionplan.mavproxy.bridge import MavproxyBridge
-from missionplan.mavproxy.plugin import Plugin
-from missionplan.mavproxy.settings import SETTINGS
+from missionplan.frontends.mavproxy.bridge import MavproxyBridge
+from missionplan.frontends.mavproxy.plugin import Plugin
+from missionplan.frontends.mavproxy.settings import SETTINGS
 
 VERBS = "<city|goal|set|plan|upload|save|status|then>"
 

@@ -30,7 +30,7 @@ def dumps(doc: Any, indent: int | None = 2) -> str:
 
 def document_dumps(doc: dict[str, Any], indent: int | None = 2) -> str:
     """The ``--json`` document (a plan, or an error) as text; its keys are described by
-    ``missionplan/schema/plan-document.schema.json``. Every writer of the document calls this, as
+    ``missionplan/document/plan-document.schema.json``. Every writer of the document calls this, as
     ``jsonio.document_dumps`` (never imported by name): the CLI's ``--json``, ``missionplan batch``'s
     results.jsonl and the MAVProxy module's ``missionplan save FILE.json``; so the tests can check
     each document written against the schema in one place."""
@@ -38,8 +38,25 @@ def document_dumps(doc: dict[str, Any], indent: int | None = 2) -> str:
 
 
 def document_schema() -> dict[str, Any]:
-    """The JSON Schema (draft 2020-12) of the ``--json`` document, as shipped with the package."""
+    """The JSON Schema (draft 2020-12) of the ``--json`` document: the file shipped with the package,
+    with each planner's options added to ``params`` as the planner declares them (planners.OPTIONS),
+    so that a new option is described where it is declared."""
     from importlib.resources import files
 
-    schema: dict[str, Any] = json.loads(files("missionplan").joinpath("schema/plan-document.schema.json").read_text())
+    from missionplan.planners import OPTIONS, title_of
+
+    text = files("missionplan.document").joinpath("plan-document.schema.json").read_text()
+    schema: dict[str, Any] = json.loads(text)
+    params = schema["$defs"]["plan"]["properties"]["params"]
+    for name, option in OPTIONS.items():
+        kind: dict[str, Any] = {
+            "type": [JSON_TYPES[option.kind], "null"] if option.optional else JSON_TYPES[option.kind]
+        }
+        if option.spec.choices is not None:
+            kind = {"enum": list(option.spec.choices)}
+        params["properties"][name] = {**kind, "description": f"{title_of(option.planner)}: {option.spec.help}."}
+        params["required"].append(name)
     return schema
+
+
+JSON_TYPES = {"bool": "boolean", "int": "integer", "float": "number", "str": "string"}

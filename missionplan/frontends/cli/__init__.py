@@ -12,7 +12,7 @@ from collections.abc import Sequence
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """The ``missionplan`` console script; ``missionplan.cli.command`` is imported only when it runs."""
-    from missionplan.cli.command import main as run
+    """The ``missionplan`` console script; ``missionplan.frontends.cli.command`` is imported only when it runs."""
+    from missionplan.frontends.cli.command import main as run
 
     return run(argv)

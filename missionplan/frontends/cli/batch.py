@@ -4,7 +4,7 @@
                       [--engine local|dask] [--scheduler tcp://HOST:PORT] [--workers N] [--resume] [--quiet]
 
 The planning options are the main command's own argparse actions (same names, defaults and
-help), taken from ``missionplan.cli.args.plan_parser()``. Exit 0 when every request was planned
+help), taken from ``missionplan.frontends.cli.args.plan_parser()``. Exit 0 when every request was planned
 within its constraints, 4 when some were not, 2 for a bad requests file, city or option.
 """
 
@@ -17,9 +17,9 @@ from typing import Any
 
 from missionplan.batch.engines import default_workers
 from missionplan.batch.run import run_batch_files
-from missionplan.cli.args import PLANNER_DESTS, plan_overrides, plan_parser
-from missionplan.cli.terminal import TerminalProgress
 from missionplan.errors import ExitCode, MissionPlanError
+from missionplan.frontends.cli.args import PLANNER_DESTS, plan_overrides, plan_parser
+from missionplan.frontends.cli.terminal import TerminalProgress
 from missionplan.planning.params import GENERAL
 
 # the main command's options that shape a plan: the plan's parameters and the planners' options, and

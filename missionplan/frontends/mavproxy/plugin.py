@@ -15,13 +15,13 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from missionplan import jsonio
+from missionplan.document import jsonio
+from missionplan.document.jsonio import dumps
 from missionplan.errors import BadInput, MissionPlanError
-from missionplan.jsonio import dumps
-from missionplan.mavproxy.bridge import MavproxyBridge, MavproxySession, open_mavproxy_session
-from missionplan.mavproxy.settings import Settings
-from missionplan.mavproxy.worker import JobQueue
-from missionplan.mavproxy.wpsync import feed, pause
+from missionplan.frontends.mavproxy.bridge import MavproxyBridge, MavproxySession, open_mavproxy_session
+from missionplan.frontends.mavproxy.settings import Settings
+from missionplan.frontends.mavproxy.worker import JobQueue
+from missionplan.frontends.mavproxy.wpsync import feed, pause
 from missionplan.mission import autopilots
 from missionplan.mission.items import Autopilot
 from missionplan.vehicle.link import Home, mavlink
@@ -282,7 +282,7 @@ class Plugin:
             slip = self.slipmap()
         except ImportError:
             return None
-        from missionplan.mavproxy.draw import draw_plan
+        from missionplan.frontends.mavproxy.draw import draw_plan
 
         return int(self.bridge.in_main(lambda: draw_plan(view, slip, result)))
 

@@ -1,7 +1,7 @@
 """What the commands show on a terminal while they work: one status line, rewritten in place.
 
-Shared by the main command (``missionplan.cli.command``) and ``missionplan batch`` (``missionplan.cli.batch``),
-so that neither command's module imports the other.
+Shared by the main command (``command``) and ``missionplan batch`` (``batch``), so that neither
+command's module imports the other.
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@
     missionplan city|scenario|compare|batch|show ...             the other commands
 
 The workflow itself (plan, mission, failsafe-RTL check, upload, verify) is ``missionplan.workflow.sequence``,
-shared with the MAVProxy module and scripts; the arguments are in ``missionplan.cli.args``.
+shared with the MAVProxy module and scripts; the arguments are in ``missionplan.frontends.cli.args``.
 Errors are one line on stderr and an exit code (docs/planning.md): 2 bad input, 3 no path, 4 infeasible
 mission, 5 no vehicle, 6 upload failed; never a traceback for a user's mistake.
 """
@@ -17,11 +17,11 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from missionplan import jsonio
-from missionplan.cli.args import city_parser, compare_parser, plan_overrides, plan_parser, scenario_parser
-from missionplan.cli.terminal import TerminalProgress
+from missionplan.document import jsonio
+from missionplan.document.jsonio import dumps
 from missionplan.errors import BadInput, ExitCode, MissionPlanError
-from missionplan.jsonio import dumps
+from missionplan.frontends.cli.args import city_parser, compare_parser, plan_overrides, plan_parser, scenario_parser
+from missionplan.frontends.cli.terminal import TerminalProgress
 from missionplan.planners import ALGORITHMS
 from missionplan.planning.pipeline import PlanResult, load, plan
 from missionplan.study.citygen import CitySpec, add_end_points, generate_city
@@ -42,7 +42,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args and args[0] == "compare":
             return run_compare(compare_parser().parse_args(args[1:]))
         if args and args[0] == "batch":
-            from missionplan.cli.batch import batch_parser, run_batch
+            from missionplan.frontends.cli.batch import batch_parser, run_batch
 
             return run_batch(batch_parser().parse_args(args[1:]))
         if args and args[0] == "show":
