@@ -17,13 +17,13 @@ from pathlib import Path
 import pytest
 
 import missionplan
+from missionplan.document.jsonio import dumps
 from missionplan.errors import BadInput, Infeasible
-from missionplan.jsonio import dumps
 from missionplan.mission.items import Autopilot, MissionItem, for_autopilot
 from missionplan.safety.rtl import return_altitude
 from missionplan.vehicle.link import Home, LinkError
 from missionplan.vehicle.session import open_session
-from missionplan.vehicle.upload import UploadFailed
+from missionplan.vehicle.verified_upload import UploadFailed
 from missionplan.vehicle.verify import compare
 from missionplan.workflow.sequence import MissionOptions, run_mission
 from sitl import Faults, VehicleEmulator
