@@ -16,10 +16,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("geo", "missionplan", "sitl")
 
-# the planning side: from a city to mission items, which never talks to a vehicle (with the
-# neutral modules both sides read: errors and the JSON writer)
+# the planning side: from a city to mission items, which never talks to a vehicle
 PLANNING = ("missionplan.planning", "missionplan.planners", "missionplan.safety", "missionplan.mission")
-NEUTRAL = ("missionplan.errors", "missionplan.document.jsonio")
+NEUTRAL = ("missionplan.errors",)  # what every layer reads: the error types and the exit-code table
 # what drives the layers: the workflow and every way in (commands, MAVProxy, batch, views, scripting)
 FRONT_ENDS = (
     "missionplan.workflow",
@@ -43,16 +42,13 @@ RULES: list[tuple[tuple[str, ...], tuple[str, ...], str]] = [
     (("sitl",), ("missionplan", "geo"), "the emulator is an independent second opinion: it shares no code"),
     (
         NEUTRAL,
-        (
-            "geo",
-            "missionplan.planning",
-            "missionplan.planners",
-            "missionplan.safety",
-            "missionplan.mission",
-            "missionplan.vehicle",
-            *FRONT_ENDS,
-        ),
-        "the neutral modules are read by both sides and import neither",
+        ("geo", "missionplan.document", *PLANNING, "missionplan.vehicle", *FRONT_ENDS),
+        "the error types are read by every layer and import none",
+    ),
+    (
+        ("missionplan.document",),
+        ("missionplan.planning", "missionplan.safety", "missionplan.mission", "missionplan.vehicle", *FRONT_ENDS),
+        "the --json document's writer and schema read only the planners' option registry",
     ),
     (
         ("missionplan.planners",),

@@ -22,9 +22,9 @@ from tests.helpers import (
     ORACLE_SPACING_M,
     assert_keeps_safety_distance,
     city_file,
+    cli_process,
     collection,
     feature,
-    run,
     sampled_clearance,
     square,
 )
@@ -186,7 +186,7 @@ def test_the_report_and_json_name_each_unreadable_height(
     doc, nearest = planted
     path = city_file(tmp_path, doc)
     tallest = float(load_city(example_doc).buildings.tops.max())
-    text = run("--geojson", path)
+    text = cli_process("--geojson", path)
     assert text.returncode == 0, text.stderr
     assert "3 with unreadable heights (kept)" in text.stdout
     assert "unreadable heights: 3 building(s) kept at a conservative height" in text.stdout
@@ -195,7 +195,7 @@ def test_the_report_and_json_name_each_unreadable_height(
         assert f"height {value}" in lines[i], lines[i]
         assert lines[i].endswith(f"taken as {tallest:.1f} m, the tallest in the file"), lines[i]
     assert "is not above the ground" in lines[nearest[2]]
-    proc = run("--geojson", path, "--json", "-")
+    proc = cli_process("--geojson", path, "--json", "-")
     assert proc.returncode == 0, proc.stderr
     entries = json.loads(proc.stdout)["input"]["height_unreadable"]
     assert sorted(e["feature"] for e in entries) == sorted(nearest)
@@ -281,7 +281,7 @@ def test_a_plan_cannot_pass_through_a_geometry_collection(tmp_path: Path) -> Non
     # the overlap strip in the middle is part of the block: a plan through it would be caught here
     middle = shapely.box(*shapely.bounds(block)).centroid
     assert block.contains(middle)
-    text = run(
+    text = cli_process(
         "--geojson",
         city_file(tmp_path, doc),
         "--start",
@@ -383,7 +383,7 @@ def test_a_plan_across_the_overlap_of_a_multipolygons_parts_keeps_clear_of_their
     clearance = sampled_clearance(result.frame.to_enu(result.waypoints_lla), [block], [0.0], [40.0])
     assert clearance - ORACLE_SPACING_M >= result.params.safety_distance, clearance
     assert result.ok, result.violations
-    text = run(
+    text = cli_process(
         "--geojson",
         city_file(tmp_path, doc),
         "--start",

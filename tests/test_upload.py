@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from missionplan.mission.items import Autopilot, Mission, build_mission
-from missionplan.vehicle import transfer
 from missionplan.vehicle.link import Link, LinkError, Vehicle
+from missionplan.vehicle.protocol import transfer
 from missionplan.vehicle.protocol.common import UploadOutcome
 from missionplan.vehicle.protocol.transfer import TransferError, TransferSettings
 from missionplan.vehicle.verified_upload import UploadFailed, UploadReport, open_session, upload_mission
