@@ -39,7 +39,7 @@ from geo import LocalFrame, load_city  # noqa: E402
 from missionplan.study.citygen import CitySpec, generate_city  # noqa: E402
 
 CACHE = ROOT / "results" / "bench_city"
-BOSTON = ROOT.parent / "shared" / "data" / "cities" / "boston-overture" / "boston_repaired.geojson"
+BOSTON = ROOT / "examples" / "cities" / "boston-overture" / "boston_repaired.geojson"
 SYNTHETIC = CitySpec(width_m=8000, height_m=8000, coverage=0.4, seed=3)
 OLD_DENSE_BUDGET = 16_000_000  # voxels: what the dense map allowed before the column map
 

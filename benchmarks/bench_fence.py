@@ -40,7 +40,7 @@ from missionplan.vehicle.verified_upload import open_session, upload_mission
 from sitl import VehicleEmulator
 from tests.conftest import free_udp_port
 
-CITIES = Path(__file__).resolve().parents[2] / "shared" / "data" / "cities"
+CITIES = Path(__file__).resolve().parents[1] / "examples" / "cities"
 BUSAN = CITIES / "busan-osm" / "export.geojson"
 BOSTON = CITIES / "boston-overture" / "boston_repaired.geojson"
 ROUTES: list[tuple[str, Path, tuple[float, ...], tuple[float, ...], dict[str, Any]]] = [

@@ -3,7 +3,7 @@
     python benchmarks/bench_flight_safety.py
 
 Plans with the defaults (1 m safety distance + 1.5 m tracking margin) over the example city and
-the real cities in ../shared/data/cities, uploads each mission to the emulator in both dialects,
+the real cities in examples/cities, uploads each mission to the emulator in both dialects,
 flies it, and measures the GLOBAL_POSITION_INT track against the buildings. Then the blind-RTL
 case: a mission ending in the autopilot's RTL (ArduPilot, RTL_ALT 15 m) past a 30 m block, and
 the same mission with the planned way home.
@@ -28,7 +28,7 @@ from tests.conftest import free_udp_port  # noqa: E402
 from tests.helpers import fly_and_record  # noqa: E402
 from tests.test_flight_safety import BLOCK  # noqa: E402
 
-CITIES = ROOT.parent / "shared" / "data" / "cities"
+CITIES = ROOT / "examples" / "cities"
 BOSTON = CITIES / "boston-overture/boston_repaired.geojson"
 BUSAN = CITIES / "busan-osm/export.geojson"
 MISSIONS = [

@@ -1,4 +1,4 @@
-"""Shared fixtures: the bundled example city and the real cities in ../shared/data/cities."""
+"""Shared fixtures: the bundled example city and the bundled real cities (examples/cities)."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "city.geojson"
-CITIES = Path(os.environ.get("MISSIONPLAN_CITIES", ROOT.parent / "shared" / "data" / "cities"))
+CITIES = Path(os.environ.get("MISSIONPLAN_CITIES", ROOT / "examples" / "cities"))
 
 
 # Loopback UDP ports for tests, each pytest-xdist worker in its own block below the kernel's ephemeral
