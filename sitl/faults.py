@@ -24,6 +24,11 @@ class Faults:
     delay: float = 0.0  # seconds added to every message to the GCS
     reject_seq: int | None = None  # refuse this upload item ...
     reject_result: int = mav.MAV_MISSION_ERROR  # ... with this MAV_MISSION_RESULT
+    reject_once: bool = False  # ... the first time only (ArduPilot's ERROR for an item outside a transfer)
+    # hear nothing from the GCS for deaf_s seconds once this upload item came (a link that loses what
+    # the GCS sends for longer than ArduPilot's 8 s upload timeout, while the vehicle's requests get out)
+    deaf_after_item: int | None = None
+    deaf_s: float = 9.0
     silent_after_item: int | None = None  # stop answering the mission protocol once this item came
     # store the whole upload, then answer its last item with MAV_MISSION_ERROR instead of ACCEPTED
     # (seen once on real PX4 SIH: its first upload after boot)
@@ -49,6 +54,7 @@ class Radio:
         self.statustexts: list[str] = []
         self._outbox: list[tuple[float, Any]] = []
         self._held: Any = None
+        self.deaf_until = 0.0  # the deaf_after_item fault: hear nothing from the GCS until then
 
     @property
     def mav(self) -> Any:
@@ -56,7 +62,7 @@ class Radio:
         return self.conn.mav
 
     def drops_incoming(self) -> bool:
-        return self.rng.random() < self.faults.loss_in
+        return time.monotonic() < self.deaf_until or self.rng.random() < self.faults.loss_in
 
     def send(self, msg: Any) -> None:
         f = self.faults

@@ -27,6 +27,7 @@ Fences (mission_type 1), from the autopilots' source as stored:
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
@@ -56,6 +57,8 @@ class Missions:
         self.plans: dict[int, list[Item]] = {t: [] for t in PLAN_TYPES}
         self.received_items: list[Item] = []  # every item as it arrived, for tests
         self.silenced = False  # the silent_after_item fault has struck
+        self.deafened = False  # the deaf_after_item fault has struck
+        self.rejected = False  # the reject_seq fault has struck
         self.mission_running: Callable[[], bool] = lambda: False  # set by the emulator (its flight)
 
     # the stored mission, as the vehicle holds it
@@ -129,7 +132,11 @@ class Missions:
         if f.silent_after_item is not None and item.seq >= f.silent_after_item:
             self.silenced = True
             return "silent"
-        if f.reject_seq == item.seq:
+        if f.deaf_after_item == item.seq and not self.deafened:
+            self.deafened = True
+            self.radio.deaf_until = time.monotonic() + f.deaf_s
+        if f.reject_seq == item.seq and not (f.reject_once and self.rejected):
+            self.rejected = True
             return "reject"
         return None
 

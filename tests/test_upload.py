@@ -305,6 +305,26 @@ def test_an_ardupilot_error_is_a_refusal_not_a_busy_wait() -> None:
     assert not any("busy" in t for t in failure.value.report.vehicle_said), "only PX4's ERROR means busy"
 
 
+def test_an_ardupilot_upload_given_up_after_8_s_of_lost_items_is_started_again_and_verifies() -> None:
+    """ArduPilot cancels an upload it has heard nothing of for 8 s (MissionItemProtocol::update):
+    here every item after item 5 is lost for 9 s while the vehicle's requests still get through."""
+    v = Emulated("ardupilot", Faults(deaf_after_item=5, deaf_s=9.0))
+    with v.emulator:
+        report = upload_to(v)
+    assert report.verified
+    assert any("gave the upload up at item" in n and "started again" in n for n in report.notes), report.notes
+    assert "Mission upload timeout" in v.emulator.statustexts
+
+
+def test_an_ardupilot_error_once_mid_transfer_is_started_again_but_twice_at_one_item_is_raised() -> None:
+    """The ERROR ArduPilot gives an item outside a transfer (its cancel lost) is not the item's."""
+    v = Emulated("ardupilot", Faults(reject_seq=4, reject_result=1, reject_once=True))
+    with v.emulator:
+        report = upload_to(v)
+    assert report.verified and report.accepted and len(stored_mission(v)) == report.items_sent - 1  # home is seq 0
+    assert any("item 4 (MAV_MISSION_ERROR" in n for n in report.notes), report.notes
+
+
 class AcceptedButUnreadable:
     """A session whose upload is ACKed (plan 42) and whose read-back always fails."""
 

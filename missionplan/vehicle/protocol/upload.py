@@ -15,6 +15,7 @@ from missionplan.vehicle.link import Link
 from missionplan.vehicle.opaque_id import opaque_id_of
 from missionplan.vehicle.protocol.common import (
     ACCEPTED,
+    CANCELLED,
     ERROR,
     INVALID_SEQUENCE,
     NO_QUIRKS,
@@ -51,7 +52,8 @@ class Upload:
         self.started = link.now()
         self._restart()
         self.busy_since: float | None = None
-        self.start_overs = 0  # uploads begun again because the vehicle was in another transfer
+        self.start_overs = 0  # uploads begun again: the vehicle was in another transfer, or gave this one up
+        self.error_at: int | None = None  # the item a mid-transfer ERROR last came after
 
     def _restart(self) -> None:
         self.current: int | None = None  # the item the vehicle asked for last
@@ -185,6 +187,8 @@ class Upload:
             self._wait_out_busy()
             return False
         last = max(self.requested) if self.requested else None
+        if last is not None and self._given_up(int(msg.type), last):
+            return False
         raise TransferError(
             "the vehicle rejected the upload"
             + (f" at item {last}" if last is not None else "")
@@ -193,14 +197,32 @@ class Upload:
             seq=last,
         )
 
-    def _start_over(self, why: str) -> None:
-        """The vehicle is in a transfer of another length: an unfinished upload with our ids (PX4
-        takes a new MISSION_COUNT before item 0 as a repeat of the old one and keeps the old
-        count), or a late ACK of the previous upload. Cancel it and send the count again."""
+    def _given_up(self, result: int, last: int) -> bool:
+        """The vehicle gave the transfer up mid-way, not the mission: ArduPilot cancels an upload it
+        has heard nothing of for 8 s (``MissionItemProtocol::update``: OPERATION_CANCELLED) and,
+        that ACK lost, answers the next item with ERROR (``GCS_MAVLINK::handle_mission_item``: not
+        receiving). Start again; an ERROR at the same item twice is the item's, and is raised."""
+        if result == CANCELLED or (result == ERROR and last != self.error_at):
+            self.error_at = last if result == ERROR else None
+            given_up = f"the vehicle gave the upload up at item {last} ({describe_result(result)})"
+            self._start_over(given_up, "its link lost what we sent", "the link loses too much")
+            return True
+        return False
+
+    def _start_over(
+        self,
+        why: str,
+        cause: str = "another transfer of another length",
+        exhausted: str = "another transfer keeps the vehicle busy",
+    ) -> None:
+        """Cancel the transfer and send the count again: the vehicle is in a transfer of another
+        length (an unfinished upload with our ids: PX4 takes a new MISSION_COUNT before item 0 as a
+        repeat of the old one and keeps the old count; or a late ACK of the previous upload), or
+        it gave this one up (``_given_up``). At most ``settings.retries`` times."""
         self.start_overs += 1
         if self.start_overs > self.settings.retries:
-            raise TransferError(f"{why}, {self.start_overs} times: another transfer keeps the vehicle busy")
-        self.outcome.notes.append(f"{why} (another transfer of another length); started again")
+            raise TransferError(f"{why}, {self.start_overs} times: {exhausted}")
+        self.outcome.notes.append(f"{why} ({cause}); started again")
         cancel(self.link, self.mission_type)
         self._restart()
         self._send_count()
