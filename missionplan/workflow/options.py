@@ -1,7 +1,7 @@
 """The mission and upload options, ``MissionOptions``: the CLI's names and defaults, one dataclass.
 
-Its own module because both the workflow (``workflow.run_mission``) and its steps
-(``workflow_steps.Run``) hold them: neither has to import the other for them.
+Its own module because both the workflow (``sequence.run_mission``) and its steps
+(``steps.WorkflowRecord``) hold them: neither has to import the other for them.
 """
 
 from __future__ import annotations

@@ -9,8 +9,8 @@ it comes (so a terminal shows the report before a slow link is opened), and the 
 
 The steps, as the CLI takes them:
 
-1. The failsafe RTL (``workflow_steps.failsafe_rtl_step``): the return altitude from ``rtl_alt``,
-   else the vehicle's parameter, else the autopilot's default (``rtl.return_altitude``); an RTL
+1. The failsafe RTL (``steps.failsafe_rtl_step``): the return altitude from ``rtl_alt``,
+   else the vehicle's parameter, else the autopilot's default (``safety.rtl.return_altitude``); an RTL
    from every point of the route is checked at it; ``set_rtl_alt`` raises the parameter.
 2. The mission (``_mission_step``): the items, the corridor fence (``fence="corridor"``), the
    files (``.plan`` with the fence, ``.waypoints``, the operational volumes); with a vehicle,

@@ -1,6 +1,6 @@
 """The workflow's vehicle steps: the failsafe-RTL check and the parameters and fence that go with it.
 
-``workflow.run_mission`` calls these in the CLI's order. Each says what it did through the run
+``sequence.run_mission`` calls these in the CLI's order. Each says what it did through the run
 (``WorkflowRecord.say``, ``WorkflowRecord.warn``), records it in the ``--json`` document, and returns an exit code; a
 parameter is only ever changed when its option asks for it, and always read back.
 """
