@@ -17,6 +17,7 @@ at ``POSITION_HZ`` of the autopilot's clock (sim time on a SITL), and carry its 
 
 from __future__ import annotations
 
+import functools
 import math
 import struct
 import time
@@ -198,21 +199,25 @@ class Pilot:
 
     def param(self, name: str, timeout: float = 5.0) -> float:
         """A parameter's value as the vehicle reports it."""
-        self._params.pop(name, None)
-        for _ in range(3):
-            self.conn.mav.param_request_read_send(*self.target, name.encode(), -1)
-            if self.wait_for(lambda: name in self._params, timeout / 3, "", raise_on_timeout=False):
-                return self._params[name]
-        raise PilotError(f"parameter {name} not read")
+        ask = functools.partial(self.conn.mav.param_request_read_send, *self.target, name.encode(), -1)
+        return self._param_answer(name, ask, lambda: name in self._params, timeout, "not read")
 
     def set_param(self, name: str, value: float, timeout: float = 5.0) -> float:
         """Set a (REAL32 or ArduPilot-encoded) parameter and return the value read back."""
+        real32 = mav.MAV_PARAM_TYPE_REAL32
+        ask = functools.partial(self.conn.mav.param_set_send, *self.target, name.encode(), float(value), real32)
+        return self._param_answer(name, ask, lambda: self._params.get(name) == value, timeout, f"not set to {value:g}")
+
+    def _param_answer(
+        self, name: str, ask: Callable[[], object], answered: Callable[[], bool], timeout: float, failure: str
+    ) -> float:
+        """Ask up to three times, each a third of ``timeout``, until ``answered``; the value the vehicle gave."""
         self._params.pop(name, None)
         for _ in range(3):
-            self.conn.mav.param_set_send(*self.target, name.encode(), float(value), mav.MAV_PARAM_TYPE_REAL32)
-            if self.wait_for(lambda: self._params.get(name) == value, timeout / 3, "", raise_on_timeout=False):
+            ask()
+            if self.wait_for(answered, timeout / 3, "", raise_on_timeout=False):
                 return self._params[name]
-        raise PilotError(f"parameter {name} not set to {value:g}")
+        raise PilotError(f"parameter {name} {failure}")
 
     # ---- flying ----------------------------------------------------------------------------
 

@@ -291,15 +291,19 @@ def _aeqd(lat0: float, lon0: float) -> Any:
     return Transformer.from_crs("EPSG:4326", f"+proj=aeqd +lat_0={lat0} +lon_0={lon0} +ellps=WGS84", always_xy=True)
 
 
+def points_en(lat: Any, lon: Any, lat0: float, lon0: float) -> np.ndarray:  # type: ignore[type-arg]
+    """Latitudes and longitudes in metres east/north of (lat0, lon0), projected with pyproj's own
+    azimuthal equidistant projection (not the product's frame)."""
+    e, n = _aeqd(lat0, lon0).transform(np.asarray(lon, float), np.asarray(lat, float))
+    return np.column_stack([e, n])
+
+
 def track_enu(samples: Any, lat0: float, lon0: float, alt: str = "rel") -> np.ndarray:  # type: ignore[type-arg]
-    """A flown track (``sitl.pilot.Sample``s) in metres east/north/up of (lat0, lon0), projected
-    with pyproj's own azimuthal equidistant projection (not the product's frame); ``alt`` picks
-    the height above home (``rel``) or above mean sea level (``amsl``)."""
-    aeqd = _aeqd(lat0, lon0)
-    lon = np.array([s.lon for s in samples])
-    lat = np.array([s.lat for s in samples])
-    e, n = aeqd.transform(lon, lat)
-    return np.column_stack([e, n, [getattr(s, alt) for s in samples]])
+    """A flown track (``sitl.pilot.Sample``s) in metres east/north/up of (lat0, lon0), as
+    ``points_en`` projects; ``alt`` picks the height above home (``rel``) or above mean sea level
+    (``amsl``)."""
+    en = points_en([s.lat for s in samples], [s.lon for s in samples], lat0, lon0)
+    return np.column_stack([en, [getattr(s, alt) for s in samples]])
 
 
 def flown_clearance(

@@ -16,7 +16,7 @@ import missionplan
 from missionplan.errors import BadInput
 from missionplan.frontends.cli.args import plan_overrides, plan_parser
 from missionplan.frontends.mavproxy.settings import SETTINGS
-from missionplan.planners import OPTIONS, options_of
+from missionplan.planners import OPTIONS
 from missionplan.planners.options import declared, option
 from missionplan.planning.params import PlanParams, with_overrides
 from tests.document_schema import SCHEMA
@@ -50,7 +50,6 @@ def test_every_planner_option_reaches_the_cli_mavproxy_and_the_json_params() -> 
         assert f"--{o.flag}" in flags, name
         assert name in SETTINGS and SETTINGS[name].default == o.default, name
         assert name in params, name
-        assert name in options_of(o.planner)
     assert set(PlanParams().as_dict()) == set(params)
 
 

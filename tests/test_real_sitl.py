@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from shapely.geometry import Point, Polygon
+import shapely
 
 import missionplan
 import missionplan.frontends.cli.command
@@ -47,7 +47,7 @@ from sitl.launch import (
 from sitl.params import DEFAULTS as PARAMETER_DEFAULTS
 from sitl.pilot import Flight, Pilot
 from tests.document_schema import check_written
-from tests.helpers import Mavproxy, city_file, flown_clearance, stray, track_enu
+from tests.helpers import Mavproxy, city_file, flown_clearance, points_en, stray, track_enu
 
 KINDS = ["ardupilot", "px4"]
 HOME_AMSL = 400.0
@@ -258,12 +258,11 @@ def test_the_corridor_fence_is_flown_without_a_breach_and_a_push_outside_meets_t
 
 def _outside_corridor(doc: dict[str, Any], samples: list[Any]) -> float:
     """How far the samples went outside the uploaded corridor fence, metres (negative: inside)."""
-    origin = doc["frame"]["origin"]
-    frame = LocalFrame(origin["lat"], origin["lon"])
-    vertices = frame.to_enu(np.array([[lat, lon, 0.0] for lat, lon in doc["fence"]["polygon"]]))[:, :2]
-    corridor = Polygon(vertices)
-    points = frame.to_enu(np.array([[s.lat, s.lon, s.rel] for s in samples]))[:, :2]
-    return max(corridor.exterior.distance(Point(p)) * (-1 if corridor.contains(Point(p)) else 1) for p in points)
+    lat0, lon0 = doc["frame"]["origin"]["lat"], doc["frame"]["origin"]["lon"]
+    corridor = shapely.Polygon(points_en(*np.array(doc["fence"]["polygon"]).T, lat0, lon0))
+    points = shapely.points(track_enu(samples, lat0, lon0)[:, :2])
+    gap = shapely.distance(corridor.exterior, points)
+    return float(np.where(shapely.contains(corridor, points), -gap, gap).max())
 
 
 def breach_texts(flight: Flight) -> list[str]:

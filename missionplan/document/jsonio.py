@@ -49,11 +49,12 @@ def document_schema() -> dict[str, Any]:
     schema: dict[str, Any] = json.loads(text)
     params = schema["$defs"]["plan"]["properties"]["params"]
     for name, option in OPTIONS.items():
-        kind: dict[str, Any] = {
-            "type": [JSON_TYPES[option.kind], "null"] if option.optional else JSON_TYPES[option.kind]
-        }
+        json_type = JSON_TYPES[option.kind]
+        kind: dict[str, Any]
         if option.spec.choices is not None:
             kind = {"enum": list(option.spec.choices)}
+        else:
+            kind = {"type": [json_type, "null"] if option.optional else json_type}
         params["properties"][name] = {**kind, "description": f"{title_of(option.planner)}: {option.spec.help}."}
         params["required"].append(name)
     return schema

@@ -23,11 +23,6 @@ def title_of(algo: str) -> str:
     return str(_CLASSES[algo].title)
 
 
-def options_of(algo: str) -> set[str]:
-    """The options a planner declares."""
-    return {name for name, o in OPTIONS.items() if o.planner == algo}
-
-
 def foreign_options(algo: str, options: Mapping[str, Any]) -> list[str]:
     """The flags of options set away from their defaults that belong to another planner: they do
     nothing for ``algo``."""
@@ -64,6 +59,5 @@ __all__ = [
     "RRTStar",
     "foreign_options",
     "make_planner",
-    "options_of",
     "title_of",
 ]

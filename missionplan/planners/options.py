@@ -75,8 +75,7 @@ class PlannerOption:
         return None
 
 
-def _kind(annotation: Any) -> tuple[str, bool]:
-    hint = annotation if not isinstance(annotation, str) else eval(annotation, {}, {})
+def _kind(hint: Any) -> tuple[str, bool]:
     args = typing.get_args(hint) if isinstance(hint, types.UnionType) else (hint,)
     base = [a for a in args if a is not type(None)]
     if len(base) != 1 or base[0] not in (bool, int, float, str):
@@ -86,9 +85,10 @@ def _kind(annotation: Any) -> tuple[str, bool]:
 
 def declared(cls: type, planner: str) -> Iterator[PlannerOption]:
     """The options a planner class declares, in declaration order."""
+    hints = typing.get_type_hints(cls)
     for f in fields(cls):
         spec = f.metadata.get(OPTION)
         if spec is not None:
-            kind, optional = _kind(f.type)
+            kind, optional = _kind(hints[f.name])
             default = f.default if f.default is not MISSING else None
             yield PlannerOption(f.name, planner, default, kind, optional, spec)

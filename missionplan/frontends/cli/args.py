@@ -76,6 +76,10 @@ def _by_flag(algo: str) -> dict[str, list[PlannerOption]]:
     return found
 
 
+# each planner's options by CLI flag, worked out once
+PLANNER_FLAGS = {algo: _by_flag(algo) for algo in ALGORITHMS}
+
+
 def _dest(flag: str, options: list[PlannerOption]) -> str:
     return options[0].name if len(options) == 1 else flag.replace("-", "_")
 
@@ -84,7 +88,7 @@ def add_planner_options(p: argparse.ArgumentParser) -> None:
     """Every planner's options, a group a planner, as the planners declare them (planners.OPTIONS)."""
     for algo in ALGORITHMS:
         group = p.add_argument_group(f"{title_of(algo)} (--algo {algo})")
-        for flag, options in _by_flag(algo).items():
+        for flag, options in PLANNER_FLAGS[algo].items():
             o = options[0]
             if len(options) > 1:
                 defaults = tuple(x.default for x in options)
@@ -112,14 +116,14 @@ def add_planner_options(p: argparse.ArgumentParser) -> None:
 
 
 # the parsed options' names that carry planner options (a shared flag's, for its options together)
-PLANNER_DESTS = tuple(_dest(flag, opts) for algo in ALGORITHMS for flag, opts in _by_flag(algo).items())
+PLANNER_DESTS = tuple(_dest(flag, opts) for flags in PLANNER_FLAGS.values() for flag, opts in flags.items())
 
 
 def plan_overrides(args: argparse.Namespace) -> dict[str, Any]:
     """``plan()`` keywords from parsed options: the plan's own parameters and every planner's options."""
     params = {name: getattr(args, name) for name in GENERAL if hasattr(args, name)}
-    for algo in ALGORITHMS:
-        for flag, options in _by_flag(algo).items():
+    for flags in PLANNER_FLAGS.values():
+        for flag, options in flags.items():
             value = getattr(args, _dest(flag, options))
             if len(options) == 1:
                 params[options[0].name] = value
