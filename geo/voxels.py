@@ -253,8 +253,14 @@ def build_voxel_map(
     min_alt: float,
     max_alt: float,
     ground: GroundGrid | None = None,
+    overhangs: Buildings | None = None,
 ) -> VoxelMap:
     """Rasterise projected buildings (footprints in metres) over ``region`` up to ``max_alt``.
+
+    ``overhangs`` are solids that reach above the grid (a zone with a floor and no ceiling below
+    the map's): each blocks its columns from its bottom up, and over a gap above a building's
+    interval it becomes the column's ceiling, so the gap stays free where a building's hull
+    would have closed it.
 
     With ``ground`` the altitude limits are above the ground under each point, the terrain is
     an obstacle kept at the safety distance, and buildings' bottoms and tops are taken as
@@ -276,14 +282,19 @@ def build_voxel_map(
     # a micrometre more than asked: the traversal may clip a cell corner by 1e-9 cells (_raycast.c)
     d = float(safety_distance) + 1e-6
     extent = Region(region.xmin, region.ymin, region.xmin + nx * r, region.ymin + ny * r)
-    coords, ring_start, part_ring, bottoms, tops = _polygon_arrays(buildings, extent, d)
-    if oz != 0.0:
-        bottoms, tops = bottoms - oz, tops - oz  # heights from the map's origin
-    _raster.rasterise(lo, hi, shape, (region.xmin, region.ymin), r, d, coords, ring_start, part_ring, bottoms, tops)
+    over, _ = _empty_columns(nx, ny)
+    for part, lo_k, hi_k in ((buildings, lo, hi), (overhangs, over, _)):
+        if part is None or not len(part):
+            continue
+        coords, ring_start, part_ring, bottoms, tops = _polygon_arrays(part, extent, d)
+        if oz != 0.0:
+            bottoms, tops = bottoms - oz, tops - oz  # heights from the map's origin
+        corner = (region.xmin, region.ymin)
+        _raster.rasterise(lo_k, hi_k, shape, corner, r, d, coords, ring_start, part_ring, bottoms, tops)
     limits = (r, float(safety_distance), float(min_alt), float(max_alt))
     if ground is None:
         floor = min(nz, max(0, math.ceil(min_alt / r - 1e-9)))
-        return VoxelMap(lo, hi, nz, floor, origin, *limits)
+        return VoxelMap(lo, hi, nz, floor, origin, *limits, top=_ceiling(lo, hi, over, None, nz))
     below, ceilings = terrain_columns(ground, region.xmin, region.ymin, oz, r, shape, *limits[1:])
     # the lowest floor stays the scalar rule; what each column's floor adds joins its interval
     floor = int(below.min())
@@ -291,7 +302,30 @@ def build_voxel_map(
     np.minimum(lo, floor, out=lo, where=raised)
     np.maximum(hi, below - 1, out=hi, where=raised)
     top = None if int(ceilings.min()) >= nz - 1 else ceilings
-    return VoxelMap(lo, hi, nz, floor, origin, *limits, top=top, terrain=ground)
+    return VoxelMap(lo, hi, nz, floor, origin, *limits, top=_ceiling(lo, hi, over, top, nz), terrain=ground)
+
+
+def _empty_columns(nx: int, ny: int) -> tuple[npt.NDArray[np.uint16], npt.NDArray[np.uint16]]:
+    return np.full((nx, ny), EMPTY, np.uint16), np.zeros((nx, ny), np.uint16)
+
+
+def _ceiling(
+    lo: ColumnArray, hi: ColumnArray, over: ColumnArray, top: ColumnArray | None, nz: int
+) -> ColumnArray | None:
+    """The overhangs' blocked cells (from ``over`` up) brought into the columns. Over an empty
+    column, or one whose interval reaches them, they join the interval, as any solid does; above a
+    gap they become the column's ceiling (the highest allowed cell is the one below), so the gap
+    stays free."""
+    covered = (over != EMPTY) & (over < nz)  # a solid wholly above the grid blocks none of it
+    gap = covered & (lo != EMPTY) & (hi.astype(np.int32) + 1 < over)
+    joins = covered & ~gap
+    lo[joins] = np.minimum(lo[joins], over[joins])
+    hi[joins] = nz - 1
+    if not gap.any():
+        return top
+    ceiling = np.full(lo.shape, nz - 1, np.uint16) if top is None else top.copy()
+    np.minimum(ceiling, over - 1, out=ceiling, where=gap)
+    return ceiling
 
 
 def _polygon_arrays(
