@@ -81,6 +81,7 @@ FENCE_PARAMETERS = {
     "FENCE_ALT_MAX": 100.0,
     "FENCE_RADIUS": 300.0,
     "FENCE_MARGIN": 2.0,
+    "FENCE_ALT_MIN": -10.0,  # the floor (FENCE_TYPE bit 8), only once the vehicle is above it
 }
 UPLOAD_TIMEOUT_S = 8.0  # MissionItemProtocol::upload_timeout_ms
 REREQUEST_S = 1.0  # wp_recv_timeout_ms without stream slowdown

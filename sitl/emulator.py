@@ -9,13 +9,18 @@ in the product shows up on read-back instead of cancelling out. The parts:
   frame it comes back; the transfer state machines; PX4's storage being busy after an upload.
 - ``sitl.protocol``: what both share, and the handler table that routes each message.
 - ``sitl.params``: RTL altitude and acceptance radius parameters. ``sitl.flight``: the flight.
+- ``sitl.geofence``: the stored fence enforced in flight, each autopilot's breach rule and action.
 - ``sitl.faults``: loss, duplication, reordering, delay, refused items, silence, bad storage.
 
 Both dialects send HEARTBEAT and HOME_POSITION (also on MAV_CMD_REQUEST_MESSAGE), stream
 GLOBAL_POSITION_INT, and fly the stored mission on MAV_CMD_MISSION_START, sending
-MISSION_CURRENT and MISSION_ITEM_REACHED. Over UDP a PX4 answers only the first ground station
-it heard from. Messages are handled in the order they came; while PX4's storage is busy none
-is, as in PX4's MAVLink receiver blocked on a dataman read.
+MISSION_CURRENT and MISSION_ITEM_REACHED. The HEARTBEAT carries the mode flown in custom_mode
+(ArduCopter's mode number, ``ArduCopter/mode.h``; PX4's main and sub mode, ``get_px4_custom_mode`` in
+``px4_custom_mode.h``), 0 before the first flight, and the armed flag while it flies. ArduPilot streams
+FENCE_STATUS at 1 Hz while a fence is enabled (its EXTENDED_STATUS stream; MAV_CMD_SET_MESSAGE_INTERVAL
+changes the rate) and takes MAV_CMD_DO_FENCE_ENABLE; PX4 has no FENCE_STATUS stream. Over UDP a PX4
+answers only the first ground station it heard from. Messages are handled in the order they came;
+while PX4's storage is busy none is, as in PX4's MAVLink receiver blocked on a dataman read.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ from typing import Any
 from sitl.ardupilot import ArduPilotMissions
 from sitl.faults import Faults, Radio
 from sitl.flight import FlightModel, FlightState
+from sitl.geofence import FENCE_STATUS_ID, Breach, FenceMonitor
 from sitl.params import Parameters
 from sitl.protocol import MISSION_MESSAGES, Missions, handler_table
 from sitl.px4 import Px4Missions
@@ -38,6 +44,8 @@ from sitl.wire import Item, mav, mavutil
 DIALECTS = ("ardupilot", "px4")
 VEHICLES = ("copter", "plane")  # ArduPilot's NAV_WAYPOINT storage differs; both fly as a multicopter here
 PX4_STORAGE_BUSY_S = 0.1  # seen on PX4 SIH right after storing a new mission (docs/autopilots.md)
+ARDUCOPTER_MODES = {"AUTO": 3, "RTL": 6, "LAND": 9, "BRAKE": 17}  # ArduCopter/mode.h Mode::Number
+PX4_MODES = {"MISSION": (4, 4), "LOITER": (4, 3), "RTL": (4, 5), "LAND": (4, 6), "TERMINATION": (1, 0)}
 
 
 class VehicleEmulator:
@@ -99,6 +107,17 @@ class VehicleEmulator:
             ground=ground,
         )
         self.missions.mission_running = lambda: self.flight_model.state.active
+        self.fence = FenceMonitor(
+            dialect,
+            self.radio,
+            self.parameters,
+            self.flight_model.frame,
+            lambda: self.missions.fence,
+            self.flight_model.take_over,
+            self.flight_model.landing,
+        )
+        self.flight_model.monitor = self.fence.step
+        self.fence_status_interval: float | None = 1.0 if dialect == "ardupilot" else None  # sim seconds
         self.handlers = handler_table(self.missions, self.parameters, self._on_command)
         self._inbox: deque[Any] = deque()
         self._stalled_until = 0.0
@@ -162,6 +181,27 @@ class VehicleEmulator:
         return self.flight_model.reached
 
     @property
+    def fence_breaches(self) -> int:
+        """Fresh fence breaches this vehicle counted (ArduPilot's FENCE_STATUS breach_count; PX4 alike)."""
+        return self.fence.breach_count
+
+    @property
+    def breach_action(self) -> str | None:
+        """The mode a breach switched to (BRAKE, RTL, LAND / LOITER, RTL, LAND, TERMINATION), or None."""
+        return self.fence.mode
+
+    @property
+    def breach_log(self) -> list[Breach]:
+        """Every fresh breach: sim time, position (east, north, up), what was breached, the mode taken."""
+        with self._lock:
+            return list(self.fence.breaches)
+
+    @property
+    def mode(self) -> str:
+        """The mode flown (AUTO or MISSION, then RTL, LAND, BRAKE, LOITER ...); "" before any flight."""
+        return self.flight.mode
+
+    @property
     def sim_time(self) -> float:
         return self.flight_model.sim_time
 
@@ -195,7 +235,7 @@ class VehicleEmulator:
         self.stop()
 
     def run(self) -> None:
-        next_heartbeat = next_home = next_position = 0.0
+        next_heartbeat = next_home = next_position = next_fence = 0.0
         last = time.monotonic()
         while not self._stop.is_set():
             now = time.monotonic()
@@ -207,6 +247,8 @@ class VehicleEmulator:
             with self._lock:
                 self._handle_inbox(now)
                 self.missions.tick(now)
+                f = self.flight_model.state
+                self.fence.refresh((f.e, f.n) if f.active else None)
                 self.flight_model.step(dt)
             if now >= next_heartbeat:
                 self._heartbeat()
@@ -217,6 +259,10 @@ class VehicleEmulator:
             if now >= next_position:
                 self._send_position()
                 next_position = now + max(0.1 / max(self.speedup, 1.0), 0.02)
+            if self.fence_status_interval is not None and now >= next_fence:
+                if self.fence.enabled:  # send_fence_status: nothing while no fence is enabled
+                    self.radio.send(self.fence.fence_status())
+                next_fence = now + max(self.fence_status_interval / max(self.speedup, 1.0), 0.02)
             self.radio.flush(now)
             time.sleep(0.002)
 
@@ -260,17 +306,45 @@ class VehicleEmulator:
             self._send_home()
         elif msg.command == mav.MAV_CMD_MISSION_START:
             result = self.flight_model.start()
+            if result == mav.MAV_RESULT_ACCEPTED:
+                self.fence.reset()
+        elif msg.command == mav.MAV_CMD_DO_FENCE_ENABLE and self.dialect == "ardupilot":
+            result = self.fence.do_fence_enable(msg.param1, msg.param2)
+        elif msg.command == mav.MAV_CMD_SET_MESSAGE_INTERVAL and self.dialect == "ardupilot":
+            result = self._set_message_interval(int(msg.param1), float(msg.param2))
         elif msg.command == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             result = self.flight_model.return_to_launch()
         else:
             result = int(mav.MAV_RESULT_UNSUPPORTED)
         self.radio.send(self.radio.mav.command_ack_encode(msg.command, result, 0, 0, src[0], src[1]))
 
+    def _set_message_interval(self, message_id: int, interval_us: float) -> int:
+        """GCS_MAVLINK::set_message_interval, for the one message streamed here that a GCS may tune."""
+        if message_id != FENCE_STATUS_ID:
+            return int(mav.MAV_RESULT_UNSUPPORTED)
+        if interval_us < 0:  # -1: stop it
+            self.fence_status_interval = None
+        else:  # 0: the default rate
+            self.fence_status_interval = interval_us / 1e6 if interval_us > 0 else 1.0
+        return int(mav.MAV_RESULT_ACCEPTED)
+
+    def custom_mode(self) -> int:
+        """HEARTBEAT custom_mode of the mode flown: ArduCopter's number, PX4's main mode << 16 | sub << 24."""
+        mode = self.flight.mode
+        if self.dialect == "ardupilot":
+            return ARDUCOPTER_MODES.get(mode, 0)
+        main, sub = PX4_MODES.get(mode, (0, 0))
+        return (main << 16) | (sub << 24)
+
     def _heartbeat(self) -> None:
         autopilot = mav.MAV_AUTOPILOT_ARDUPILOTMEGA if self.dialect == "ardupilot" else mav.MAV_AUTOPILOT_PX4
         kind = mav.MAV_TYPE_FIXED_WING if self.vehicle == "plane" else mav.MAV_TYPE_QUADROTOR
         state = mav.MAV_STATE_ACTIVE if self.flight.active else mav.MAV_STATE_STANDBY
-        self.radio.send(self.radio.mav.heartbeat_encode(kind, autopilot, 0, 0, state))
+        custom = self.custom_mode()
+        base = (mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED if custom else 0) | (
+            mav.MAV_MODE_FLAG_SAFETY_ARMED if self.flight.active else 0
+        )
+        self.radio.send(self.radio.mav.heartbeat_encode(kind, autopilot, base, custom, state))
 
     def _send_home(self) -> None:
         if not self.sends_home:

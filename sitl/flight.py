@@ -11,6 +11,9 @@ strays about 1.1 m (PX4) and 1.25 m (ArduPilot) from the legs, passing 1.35 and 
 corner; the real SITLs strayed 1.3 and 1.0 m. Waypoint legs accelerate at MPC_ACC_HOR or
 WPNAV_ACCEL; takeoff, landing and RTL are a point mass at ``max_accel`` steering at its target.
 RTL climbs to the return-altitude parameter, flies straight home and lands, as both autopilots do.
+A failsafe (``take_over``, the fence's breach action from ``sitl.geofence``) first stops the vehicle at
+the mode's deceleration, then holds there, lands there or returns; the mission no longer advances.
+The mode flown is ``FlightState.mode`` (the emulator's HEARTBEAT custom_mode).
 
 It flies what the vehicle stored, so a value the autopilot dropped is not flown: ArduPilot
 Copter keeps no acceptance radius in NAV_WAYPOINT and flies WPNAV_RADIUS; PX4 flies the item's
@@ -30,6 +33,8 @@ from sitl.params import Parameters
 from sitl.wire import Item, mav
 
 ABSOLUTE_FRAMES = {mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_INT}
+MISSION_MODES = ("AUTO", "MISSION")  # ArduCopter's and PX4's name of the mode that flies the mission
+HOLD_MODES = ("BRAKE", "LOITER")  # stop and hover where it is
 
 
 @dataclass
@@ -43,6 +48,7 @@ class FlightState:
     finished: bool = False
     speed: float = 5.0
     rtl: bool = False  # flying a commanded or failsafe RTL
+    mode: str = ""  # the autopilot's mode: "" before any flight, then AUTO / MISSION, RTL, BRAKE ...
 
 
 @dataclass
@@ -61,6 +67,7 @@ class Leg:
     # the acceptance radius; it keeps braking onto the waypoint meanwhile (mission.cpp's
     # brake_for_hold leaves the triplet's next invalid) and flies on from wherever it is at the end
     hold_inside: bool = False
+    brake: float = 0.0  # a failsafe's stop: decelerate at this many m/s² to rest, then fly what follows
 
 
 class FlightModel:
@@ -99,13 +106,18 @@ class FlightModel:
         self._track = ArduPilotTrack(0.0, 0.0)  # ArduPilot: the legs AC_WPNav blends
         self._guidance: Px4Guidance | None = None  # PX4: PositionSmoothing's turn state
         self._last_waypoint: Vec | None = None  # where the previous waypoint leg ended
+        self._after_brake: Callable[[], list[Leg]] | None = None  # a failsafe's legs from where it stopped
+        # called after every integration step with (sim time, e, n, u): the fence check (sitl.geofence)
+        self.monitor: Callable[[float, float, float, float], None] | None = None
 
     def start(self) -> int:
         """MAV_CMD_MISSION_START: the MAV_RESULT."""
         if len(self.mission()) <= self.first_item or self.state.active:
             return int(mav.MAV_RESULT_DENIED)
-        self.state = FlightState(speed=self.cruise_speed, active=True, index=self.first_item)
+        mode = MISSION_MODES[0] if self.params.dialect == "ardupilot" else MISSION_MODES[1]
+        self.state = FlightState(speed=self.cruise_speed, active=True, index=self.first_item, mode=mode)
         self._track, self._guidance, self._last_waypoint = ArduPilotTrack(0.0, 0.0), None, None
+        self._after_brake = None
         self._legs = self._legs_of(self.state.index)
         self.track = [(self.sim_time, 0.0, 0.0, 0.0)]
         self.reached = []
@@ -117,8 +129,41 @@ class FlightModel:
         if not self.state.active:
             return int(mav.MAV_RESULT_DENIED)
         self._legs = self._rtl_legs()
-        self.state.rtl = True
+        self.state.rtl, self.state.mode = True, "RTL"
         return int(mav.MAV_RESULT_ACCEPTED)
+
+    def take_over(self, mode: str, decel: float) -> None:
+        """A failsafe switches to ``mode`` wherever the vehicle is: it stops at ``decel`` m/s², then holds
+        (BRAKE, LOITER), lands (LAND) or returns (RTL) from there; TERMINATION drops it where it is."""
+        f = self.state
+        if not f.active or f.mode == mode:  # set_mode to the mode it is in changes nothing
+            return
+        f.mode, f.rtl = mode, mode == "RTL"
+        if mode == "TERMINATION":  # motors off: it falls (the fall itself is not modelled)
+            f.u, f.vel = self._floor(f.e, f.n), (0.0, 0.0, 0.0)
+            f.active, f.finished = False, True
+            self._legs = []
+            self.send_current()
+            return
+
+        def after() -> list[Leg]:
+            here = (f.e, f.n, f.u)
+            if mode in HOLD_MODES:
+                return [Leg(here, 0.05, stop=True, hold=math.inf)]
+            if mode == "LAND":
+                return [Leg((f.e, f.n, self._floor(f.e, f.n)), 0.02, stop=True, vertical=True)]
+            return self._rtl_legs()
+
+        self._after_brake = after
+        self._legs = [Leg((f.e, f.n, f.u), 0.0, stop=True, brake=max(decel, 0.1))]
+
+    def landing(self) -> bool:
+        """Landing or landed (ArduCopter's is_landing_or_landed): LAND, or a vertical leg down to the ground."""
+        f = self.state
+        if not f.active or f.mode == "LAND":
+            return True
+        leg = self._legs[0] if self._legs else None
+        return leg is not None and leg.vertical and leg.target[2] <= self._floor(leg.target[0], leg.target[1]) < f.u
 
     def send_current(self) -> None:
         total = len(self.mission()) - self.first_item  # ArduPilot does not count home
@@ -137,6 +182,8 @@ class FlightModel:
             self._integrate(step)
             self.sim_time += step
             self.track.append((self.sim_time, f.e, f.n, f.u))
+            if self.monitor is not None and f.active:
+                self.monitor(self.sim_time, f.e, f.n, f.u)
         self.sim_time = end
 
     # ---- legs ----------------------------------------------------------------------------
@@ -223,6 +270,9 @@ class FlightModel:
             self._item_done()
             return
         leg = self._legs[0]
+        if leg.brake > 0:
+            self._brake(leg, dt)
+            return
         if leg.holding > 0:
             leg.holding -= dt
             if leg.hold_inside:  # PX4: still braking onto the waypoint while the hold runs
@@ -250,6 +300,19 @@ class FlightModel:
         braking = math.sqrt(2 * self.max_accel * max(0.0, dist - leg.radius))
         speed = min(cruise, max(braking, 0.3))  # never stall short of the target
         self._accelerate((d[0] / dist * speed, d[1] / dist * speed, d[2] / dist * speed), self.max_accel, dt)
+
+    def _brake(self, leg: Leg, dt: float) -> None:
+        """Decelerate to rest at the leg's rate; then the failsafe's own legs, from where it stopped."""
+        f = self.state
+        speed = math.sqrt(sum(v * v for v in f.vel))
+        if speed > leg.brake * dt:
+            self._accelerate((0.0, 0.0, 0.0), leg.brake, dt)
+            return
+        f.vel = (0.0, 0.0, 0.0)
+        self._legs.pop(0)
+        if self._after_brake is not None:
+            self._legs = self._after_brake()
+            self._after_brake = None
 
     def _arrive(self, leg: Leg) -> None:
         f = self.state
@@ -304,7 +367,7 @@ class FlightModel:
 
     def _item_done(self) -> None:
         f = self.state
-        if f.rtl:
+        if f.rtl or f.mode not in MISSION_MODES:  # a commanded or failsafe mode has done its job
             f.active, f.finished = False, True
             self.send_current()
             return
