@@ -3,6 +3,8 @@
 import missionplan
 result = missionplan.plan("city.geojson", start=(47.37, 8.54, 10), goal=(47.371, 8.542, 20))
 result.waypoints_lla, result.metrics, result.ok
+zones = missionplan.load_airspace("zones.json")                   # ED-269 or GeoJSON, read and indexed once
+result = missionplan.plan("city.geojson", airspace=zones, authorised=["LSZH-H"], depart="2027-03-01T09:00Z")
 
 with missionplan.connect("udp:127.0.0.1:14550") as vehicle:      # see missionplan.frontends.scripting.vehicle
     result = missionplan.plan("city.geojson", start=vehicle.home, goal=(47.371, 8.542, 20))
@@ -15,6 +17,7 @@ In MAVProxy: ``module load missionplan`` (see missionplan.frontends.mavproxy); M
 from typing import Any
 
 from missionplan.errors import BadInput, Infeasible, MissionPlanError, NoPath
+from missionplan.planning.airspace import load_airspace
 from missionplan.planning.metrics import Metrics
 from missionplan.planning.pipeline import PlanParams, PlanResult, load, plan
 
@@ -67,6 +70,7 @@ __all__ = [
     "connect",
     "init",
     "load",
+    "load_airspace",
     "plan",
     "run_mission",
 ]

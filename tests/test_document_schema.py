@@ -24,6 +24,7 @@ from sitl import Faults, VehicleEmulator
 from tests.conftest import EXAMPLE, ROOT, free_udp_port
 from tests.document_schema import SCHEMA, check_document, check_written, problems
 from tests.helpers import cli, collection, feature, square
+from tests.test_airspace import circle_zone, zone_file
 from tests.test_terrain import HILL, OPEN, write_dem
 
 START, GOAL = (47.3754249, 8.5395284), (47.3761984, 8.5410379)  # the example city's end points
@@ -106,6 +107,12 @@ def documents(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, A
         "--plan-out",
         str(tmp / "hill.plan"),
     )
+    # a prohibited zone on the route and one beside it: planned round, fenced with the corridor
+    across = circle_zone("ACROSS", 47.3758, 8.54029, 8.0)
+    beside = circle_zone("BESIDE", 47.3753, 8.5410, 10.0, restriction="REQ_AUTHORISATION")
+    zones = zone_file(tmp, across, beside, {"identifier": "BROKEN", "restriction": "PROHIBITED", "geometry": []})
+    fence_args = ("--fence", "zones", "--fence", "corridor", "--plan-out", str(tmp / "zones.plan"))
+    docs["airspace"] = _json("--geojson", city, "--airspace", zones, *fence_args)
     docs["odd input"] = _json("--geojson", _odd_city(tmp))
     docs["bad input"] = _json("--geojson", str(tmp / "missing.geojson"), code=2)
     tight = str(docs["plain"]["metrics"]["path_length_m"] - 1)  # the straight line fits, the path does not
@@ -132,6 +139,12 @@ def test_each_kind_of_document_matches_the_schema_and_has_its_steps(documents: d
         check_document(doc, name)
     assert documents["round trip"]["stops"], "a round trip holds at the goal"
     assert {"corners", "mission", "fence"} <= set(documents["fence and files"])
+    zoned = documents["airspace"]
+    assert {z["identifier"]: z["status"] for z in zoned["airspace"]["zones"]} == {
+        "ACROSS": "avoided",
+        "BESIDE": "avoided",
+    }
+    assert zoned["airspace"]["malformed"] and zoned["zone_fence"]["exclusions"] and zoned["fence"]["polygon"]
     uploaded = documents["upload"]
     assert uploaded["upload"]["verified"] and uploaded["fence_upload"]["verified"]
     assert uploaded["failsafe_rtl"]["set_to_m"] >= 5 and uploaded["wp_radius"]["set_to_m"] == 2.5

@@ -177,11 +177,11 @@ def test_a_loop_route_fills_its_hole_and_says_so(example: PlanResult) -> None:
 
 
 def test_vertices_are_stored_clockwise_whatever_the_input(example: PlanResult) -> None:
-    from missionplan.safety.fence import _clockwise_lla
+    from missionplan.safety.fence import clockwise_lla
 
     square = Polygon([(0, 0), (50, 0), (50, 50), (0, 50)])  # counter-clockwise
     for polygon in (square, Polygon(square.exterior.coords[::-1])):
-        lla = _clockwise_lla(polygon, example.frame)
+        lla = clockwise_lla(polygon, example.frame)
         ring = Polygon([(lon, lat) for lat, lon in lla])
         assert not shapely.is_ccw(ring.exterior) and len(lla) == 4
 

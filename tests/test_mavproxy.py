@@ -90,6 +90,31 @@ def test_unattended_city_goal_plan_upload_save_in_a_real_mavproxy(tmp_path: Path
     assert listed and shown[-len(held) :] == [it.command for it in held], "`wp list` shows what the vehicle holds"
 
 
+def test_the_module_plans_round_the_zones_it_is_set_and_fences_them(tmp_path: Path) -> None:
+    from tests.test_airspace import circle_zone, zone_file
+
+    zones = zone_file(tmp_path, circle_zone("ACROSS", 47.3758, 8.54029, 8.0))
+    out = tmp_path / "out.json"
+    commands = [
+        f"missionplan city {EXAMPLE}",
+        f"missionplan goal {GOAL[0]} {GOAL[1]} 12",
+        f"missionplan set airspace {zones}",
+        "missionplan set fence corridor,zones",
+        "missionplan plan",
+        "missionplan upload",
+        f"missionplan save {out}",
+    ]
+    with session("ardupilot", commands, tmp_path) as (mavproxy, emulator):
+        saved = mavproxy.wait_for(out.exists)
+        fence = list(emulator.missions.fence)
+    assert saved, mavproxy.output
+    doc = check_written(out)
+    assert [z["status"] for z in doc["airspace"]["zones"]] == ["avoided"], doc["airspace"]
+    assert doc["fence_upload"]["verified"] and doc["zone_fence"]["exclusions"]
+    assert 5001 in {it.command for it in fence} and 5004 in {it.command for it in fence}, "the corridor and the zone"
+    assert "airspace" in mavproxy.output and "1 zones" in mavproxy.output
+
+
 def test_bad_files_and_goals_say_why_and_mavproxy_keeps_running(tmp_path: Path) -> None:
     not_json = tmp_path / "notes.geojson"
     not_json.write_text("buildings, somewhere")
@@ -170,7 +195,7 @@ def test_settings_have_the_clis_names_and_defaults_and_refuse_bad_values() -> No
     assert settings.plan_params()["return_home"] is True and settings.plan_params()["max_range"] == 400.0
     assert settings.plan_params()["dem"] == "hills.tif"
     options = settings.mission_options()
-    assert options.set_rtl_alt and options.fence == "corridor" and options.end == "home"
+    assert options.set_rtl_alt and options.fence == ("corridor",) and options.end == "home"
     assert options.alt_frame == "amsl"
     table = settings.table()
     assert all(name in table for name in SETTINGS) and "max_range" in table.split("*")[0]

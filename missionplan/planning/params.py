@@ -39,9 +39,22 @@ class PlanParams:
     column_budget: int = DEFAULT_COLUMN_BUDGET  # the map's (nx * ny): 4 bytes a column
     dem: str | None = None  # a ground elevation raster (GeoTIFF, VRT...); None: the ground is flat at home's
     geoid_offset: float = 0.0  # metres added to the DEM's heights (an ellipsoidal DEM: minus the geoid height)
+    # the sky's rules (planning.airspace): zones named here may be flown through though they require
+    # an authorisation; the flight's departure (ISO 8601, None: now) and the speed its duration is
+    # estimated at (None: 5 m/s) say which zones apply; AMSL and WGS84 zone limits need home's
+    # elevation (a DEM gives it too) and the geoid's height there
+    authorised: tuple[str, ...] = ()
+    depart: str | None = None
+    speed: float | None = None
+    home_amsl: float | None = None
+    geoid_height: float | None = None
     # the planners' own options that were set, by name; each planner declares its options and their
     # defaults itself (planners.OPTIONS), so a new planner's reach plan() without a line here
     planner_options: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        named = (self.authorised,) if isinstance(self.authorised, str) else tuple(self.authorised)
+        object.__setattr__(self, "authorised", named)  # a list or one name from a front end, kept as a tuple
 
     def check(self) -> None:
         positive = {"safety distance": self.safety_distance >= 0, "max range": self.max_range > 0}
@@ -51,6 +64,7 @@ class PlanParams:
         positive["default height"] = self.default_height > 0
         positive["margin"] = self.margin >= 0
         positive["min leg"] = self.min_leg >= 0
+        positive["speed"] = self.speed is None or self.speed > 0
         for what, ok in positive.items():
             if not ok:
                 raise BadInput(f"{what} must be positive")

@@ -15,7 +15,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from geo.clearance import Clearance, path_clearance
+from geo.airspace.solids import Heights, with_zones
+from geo.clearance import Clearance, path_clearance, point_clearance
 from geo.frame import LocalFrame
 from geo.geojson import Buildings, City, GeoJSONError, load_city
 from geo.heights import HeightRules
@@ -23,6 +24,15 @@ from geo.terrain.dem import Terrain
 from geo.voxels import Region, build_voxel_map, choose_resolution
 from missionplan.errors import BadInput, Infeasible, NoPath
 from missionplan.planners import NoPathFound, Progress, foreign_options, make_planner
+from missionplan.planning.airspace import (
+    AirspaceInput,
+    AirspaceUse,
+    flight_window,
+    judge_route,
+    load_airspace,
+    zones_for,
+)
+from missionplan.planning.airspace import violations as airspace_violations
 from missionplan.planning.constraints import post_process, violations
 from missionplan.planning.endpoints import (
     LatLonAlt,
@@ -86,6 +96,13 @@ class PlanResult:
     ground_clearance: GroundClearance = field(default_factory=lambda: GroundClearance(math.inf, -1))
     short_legs: list[ShortLeg] = field(default_factory=list)  # legs kept under params.min_leg, each with why
     merged_legs: int = 0  # legs under params.min_leg merged away (two waypoints replaced by one)
+    airspace: AirspaceUse | None = None  # the UAS zones near the route and what it did with each
+    obstacles: Buildings | None = None  # the buildings and the zones kept out of, as the checks take them
+
+    @property
+    def solids(self) -> Buildings:
+        """Everything the route keeps the clearance from: the buildings, and the zones it avoids."""
+        return self.obstacles if self.obstacles is not None else self.buildings
 
     @property
     def ok(self) -> bool:
@@ -93,8 +110,9 @@ class PlanResult:
 
     @property
     def min_clearance(self) -> float:
-        """The route's smallest distance to a building or (with a DEM) the ground."""
-        return min(self.clearance.distance, self.ground_clearance.distance)
+        """The route's smallest distance to a building, a zone it keeps out of or (with a DEM) the ground."""
+        zone = self.airspace.clearance.distance if self.airspace is not None else math.inf
+        return min(self.clearance.distance, self.ground_clearance.distance, zone)
 
     @property
     def waypoints_lla(self) -> FloatArray:
@@ -107,6 +125,11 @@ class PlanResult:
         building = self.clearance.building
         amsl, agl = altitudes(self.waypoints, self.terrain)
         ground_nearer = self.ground_clearance.distance < self.clearance.distance
+        zone = self.airspace.clearance if self.airspace is not None else Clearance(math.inf, -1, -1)
+        nearest = "ground" if ground_nearer else "building"
+        if zone.distance < min(self.clearance.distance, self.ground_clearance.distance):
+            nearest = "zone"
+        segment = {"ground": self.ground_clearance.segment, "zone": zone.segment}.get(nearest, self.clearance.segment)
         return {
             "algorithm": self.algorithm,
             "params": self.params.as_dict(),
@@ -128,18 +151,19 @@ class PlanResult:
             ],
             "clearance": {
                 "min_m": round(self.min_clearance, 6),
-                "nearest": "ground" if ground_nearer else "building",
+                "nearest": nearest,
                 "nearest_building": self.city.buildings.describe(building) if building >= 0 else None,
                 "building_m": round(self.clearance.distance, 6),
                 # with a DEM: None when the route stays farther than the clearance + 10 m everywhere
                 "ground_m": None
                 if not math.isfinite(self.ground_clearance.distance)
                 else round(self.ground_clearance.distance, 6),
-                "segment": self.ground_clearance.segment if ground_nearer else self.clearance.segment,
+                "segment": segment,
                 "safety_distance_m": self.params.safety_distance,
                 "tracking_margin_m": self.params.tracking_margin,
                 "left_for_tracking_m": round(self.min_clearance - self.params.safety_distance, 6),
             },
+            "airspace": self.airspace.to_dict() if self.airspace is not None else None,
             "stops": list(self.stops),
             "min_leg_m": self.params.min_leg,
             "merged_short_legs": self.merged_legs,
@@ -188,6 +212,7 @@ def plan(
     *,
     params: PlanParams | None = None,
     progress: Progress | None = None,
+    airspace: AirspaceInput = None,
     **overrides: Any,
 ) -> PlanResult:
     """Plan a verified path over a GeoJSON city (file path, parsed dict, or a City from ``load``:
@@ -198,6 +223,8 @@ def plan(
     come from Point features with ``"role": "start"`` / ``"goal"``. Keyword overrides
     set ``PlanParams`` fields or a planner's options (``planners.OPTIONS``), e.g.
     ``plan(city, s, g, resolution=2, max_range=400)`` or ``plan(city, s, g, "pso", particles=60)``.
+    ``airspace`` is UAS zones to respect: a file (ED-269 or GeoJSON), several, or an ``Airspace``
+    read once with ``load_airspace`` to plan many missions with.
     Raises ``BadInput`` (exit 2), ``NoPath`` (3) or ``Infeasible`` (4, when no path can
     be tried at all); a path that breaks a constraint comes back with ``result.ok`` False.
     """
@@ -222,6 +249,13 @@ def plan(
         s[2], g[2] = s[2] + grounds[0], g[2] + grounds[1]
         buildings = on_the_ground(buildings, terrain.ground)
     timings["load_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    zones = _airspace(load_airspace(airspace), frame, region, terrain, params)
+    obstacles = buildings if zones is None else with_zones(buildings, zones.obstacles)
+    if zones is not None:
+        timings["airspace_s"] = time.perf_counter() - t0
+        for name, p in (("start", s), ("goal", g)):
+            _outside_zones(name, p, zones, params.clearance_needed)
 
     warnings: list[str] = []
     for name, p, under in (("start", s, grounds[0]), ("goal", g, grounds[1])):
@@ -237,8 +271,11 @@ def plan(
     ground = terrain.ground if terrain is not None else None
     try:
         resolution = params.resolution or choose_resolution(region, params.max_alt, params.column_budget, ground=ground)
+        # zones that reach above the map are its ceiling where they are; the rest are solids as buildings are
+        highest = params.max_alt + (float(ground.z.max()) if ground is not None else 0.0)
+        below, overhangs = (buildings, None) if zones is None else zones.for_map(buildings, highest)
         space = build_voxel_map(
-            buildings, region, resolution, params.clearance_needed, params.min_alt, params.max_alt, ground=ground
+            below, region, resolution, params.clearance_needed, params.min_alt, params.max_alt, ground, overhangs
         )
     except ValueError as exc:
         raise BadInput(str(exc)) from None
@@ -278,7 +315,7 @@ def plan(
     # with a DEM the altitude limits hold above the ground all along the route (agl_violations)
     limits = params.limits if terrain is None else replace(params.limits, min_alt_m=-math.inf, max_alt_m=math.inf)
     t0 = time.perf_counter()
-    checks = [map_and_clearance(space, buildings, limits), *_ground_checks(terrain, params)]
+    checks = [map_and_clearance(space, obstacles, limits), *_ground_checks(terrain, params)]
     merged = merge_short_legs(waypoints, params.min_leg, checks, limits, stops)
     waypoints, stops = merged.waypoints, merged.stops
     timings["prune_s"] += time.perf_counter() - t0
@@ -297,6 +334,11 @@ def plan(
     if not space.path_free(waypoints):
         found.append("map: a waypoint leg crosses an occupied voxel")
     found += ground_column_violations(s, g, buildings, params.safety_distance, (grounds[0], grounds[1]))
+    if zones is not None:
+        judge_route(zones, waypoints, params.clearance_needed)
+        found += airspace_violations(zones, params.clearance_needed)
+        nearest = min(nearest, zones.clearance.distance)
+        warnings += zones.notes
     timings["verify_s"] = time.perf_counter() - t0
     beyond = max(outside_data(covered, p) for p in waypoints)
     if beyond > 0.5:
@@ -329,7 +371,34 @@ def plan(
         ground_clearance=on_ground,
         short_legs=merged.kept,
         merged_legs=merged.merged,
+        airspace=zones,
+        obstacles=obstacles if zones is not None else None,
     )
+
+
+def _airspace(
+    airspace: Any, frame: LocalFrame, region: Region, terrain: Terrain | None, params: PlanParams
+) -> AirspaceUse | None:
+    """The zones near the map's region and what applies in the flight's window; None without zones."""
+    if airspace is None:
+        return None
+    longest = params.max_range * (2 if params.return_home else 1)
+    window = flight_window(params.depart, params.speed, longest)
+    home_amsl = terrain.home_amsl if terrain is not None else params.home_amsl
+    heights = Heights(home_amsl, params.geoid_height, terrain.ground if terrain is not None else None)
+    return zones_for(airspace, frame, region, window, params.authorised, heights)
+
+
+def _outside_zones(name: str, p: FloatArray, zones: AirspaceUse, needed: float) -> None:
+    """A start or goal inside a zone the route must keep out of cannot be planned: say which zone."""
+    if not len(zones.obstacles):
+        return
+    d, i = point_clearance(p, zones.obstacles.solids)
+    if d[0] < needed:
+        where = "is inside" if d[0] <= 0 else f"is {d[0]:.1f} m from"
+        zone = zones.obstacles.zone(int(i[0]))
+        hint = " (--authorised names a zone you may enter)" if zone.restriction == "REQ_AUTHORISATION" else ""
+        raise Infeasible(f"{name} {where} {zone.describe()}, closer than the {needed:g} m to keep{hint}")
 
 
 def _ground_checks(terrain: Terrain | None, params: PlanParams) -> list[LegCheck]:

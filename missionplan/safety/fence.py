@@ -147,7 +147,7 @@ def corridor_fence(
             f"{keep:g} m clearance"
         )
     return Fence(
-        polygon_lla=_clockwise_lla(polygon, result.frame),
+        polygon_lla=clockwise_lla(polygon, result.frame),
         width_m=width,
         ceiling_m=float(params.max_alt),
         vertices_before=before,
@@ -256,7 +256,7 @@ def _count(polygon: Polygon) -> int:
     return len(polygon.exterior.coords) - 1
 
 
-def _tolerances() -> list[float]:
+def tolerances() -> list[float]:
     """0, then 5 cm growing by half each step, up to past 10 km."""
     out, t = [0.0], 0.05
     while t < 20_000:
@@ -282,20 +282,20 @@ def _fit(
 ) -> tuple[Polygon, float, float]:
     """The simplest polygon within ``limit`` vertices that still keeps ``keep`` around the track,
     as the vehicle will hold it (vertices rounded to 1e-7 degree): (polygon, tolerance, widened by)."""
-    for t in _tolerances():
+    for t in tolerances():
         # simplify as is (may cut inward, so checked), else widen by t first so that it cannot
         tries = [(outer, 0.0)] if t == 0 else [(outer, 0.0), (outer.buffer(t), t)]
         for shape, grown in tries:
             candidate = shape if t == 0 else shapely.simplify(shape, t, preserve_topology=True)
             if candidate.geom_type != "Polygon" or _count(candidate) > limit:
                 continue
-            held = _as_held(candidate, frame)
+            held = as_held(candidate, frame)
             if held.is_valid and _count(held) >= 3 and _keeps(held, track, keep):
                 return held, t, grown
     raise ValueError(f"no polygon of {limit} vertices covers the route")  # a convex blob always fits
 
 
-def _as_held(polygon: Polygon, frame: LocalFrame) -> Polygon:
+def as_held(polygon: Polygon, frame: LocalFrame) -> Polygon:
     """The polygon after its vertices go through lat/lon at 1e-7 degree."""
     ring = np.asarray(polygon.exterior.coords)[:-1]
     lon, lat = frame.en_to_lonlat(ring[:, 0], ring[:, 1])
@@ -304,7 +304,7 @@ def _as_held(polygon: Polygon, frame: LocalFrame) -> Polygon:
     return Polygon(np.column_stack([e, n]))
 
 
-def _clockwise_lla(polygon: Polygon, frame: LocalFrame) -> list[tuple[float, float]]:
+def clockwise_lla(polygon: Polygon, frame: LocalFrame) -> list[tuple[float, float]]:
     ring = np.asarray(polygon.exterior.coords)[:-1]
     lon, lat = frame.en_to_lonlat(ring[:, 0], ring[:, 1])
     pts = [(round(float(a) * _E7) / _E7, round(float(o) * _E7) / _E7) for a, o in zip(lat, lon, strict=True)]

@@ -24,6 +24,7 @@ import numpy as np
 import numpy.typing as npt
 import shapely
 
+from geo.airspace.solids import UNLIMITED_M
 from geo.clearance import (
     FIRST_RADIUS_M,
     GROWTH,
@@ -50,6 +51,39 @@ ANGLE_SLACK = 1e-9  # radians added to each side of a box's directions, for the 
 
 
 @dataclass(frozen=True)
+class ZoneCrossing:
+    """A zone that a straight way home from the route comes closer to than the safety distance."""
+
+    zone: str
+    return_alt_m: float
+    from_point: FloatArray  # the route point (ENU) whose way home comes nearest it
+    clearance_m: float
+    clear_above_m: float | None  # a return altitude that passes over it; None: none does (no ceiling,
+    # or the way home starts under it)
+
+    def describe(self) -> str:
+        p = self.from_point
+        over = (
+            f"a return at {self.clear_above_m:.0f} m would pass over it"
+            if self.clear_above_m is not None
+            else "no return altitude passes over it: plan the way home (--end home)"
+        )
+        return (
+            f"at {self.return_alt_m:g} m the way home from the route point at {p[0]:.0f} m E, {p[1]:.0f} m N, "
+            f"{p[2]:.0f} m up crosses {self.zone} ({self.clearance_m:.1f} m); {over}"
+        )
+
+    def to_dict(self) -> dict[str, object]:
+        return {
+            "zone": self.zone,
+            "return_alt_m": self.return_alt_m,
+            "from_point_enu": [round(float(v), 2) for v in self.from_point],
+            "clearance_m": round(self.clearance_m, 3),
+            "clear_above_m": None if self.clear_above_m is None else round(self.clear_above_m, 1),
+        }
+
+
+@dataclass(frozen=True)
 class RTLCheck:
     return_alt_m: float
     source: str  # where the return altitude came from
@@ -58,6 +92,8 @@ class RTLCheck:
     worst_clearance_m: float
     building: str | None  # the building it would come closest to
     needed_alt_m: float  # the lowest return altitude clearing every building on every way home
+    # the zones a way home crosses (comes closer than the safety distance to), each with its figures
+    zones: tuple[ZoneCrossing, ...] = ()
 
     def to_dict(self) -> dict[str, object]:
         return {
@@ -68,6 +104,7 @@ class RTLCheck:
             "worst_clearance_m": round(self.worst_clearance_m, 3),
             "building": self.building,
             "needed_return_alt_m": round(self.needed_alt_m, 1),
+            "zones": [z.to_dict() for z in self.zones],
         }
 
 
@@ -127,6 +164,43 @@ def check_failsafe_rtl(
         building=buildings.describe(c.building) if c.building >= 0 else None,
         needed_alt_m=_needed_alt(points, buildings, safety),
     )
+
+
+def zones_on_the_way_home(
+    route: npt.ArrayLike, zones: Buildings, return_alt: float, safety: float, spacing: float = 5.0
+) -> list[ZoneCrossing]:
+    """Each zone solid that the autopilot's RTL, started every ``spacing`` metres along the route,
+    comes closer to than ``safety``: the climb where it is, the level leg home, the descent at home.
+
+    For a vertical or a level segment the distance to a prism is exactly the 2D distance combined
+    with the height gap, so every way home is measured exactly, all at once for each zone.
+    """
+    points = resampled(route, spacing)
+    if not len(zones) or not len(points):
+        return []
+    xy, z = points[:, :2], points[:, 2]
+    h = np.maximum(z, return_alt)
+    columns = shapely.points(xy)
+    legs = shapely.linestrings(np.stack([xy, np.zeros_like(xy)], axis=1))
+    flat = np.hypot(xy[:, 0], xy[:, 1]) < TINY
+    legs[flat] = columns[flat]
+    home = shapely.Point(0.0, 0.0)
+    found = []
+    for k in range(len(zones)):
+        fp, bottom, top = zones.footprints[k], zones.bottoms[k : k + 1], zones.tops[k : k + 1]
+        column = shapely.distance(columns, fp)
+        climb = np.hypot(column, height_gap(z, h, bottom, top))
+        level = np.hypot(shapely.distance(legs, fp), height_gap(h, h, bottom, top))
+        descent = np.hypot(shapely.distance(home, fp), height_gap(np.zeros_like(h), h, bottom, top))
+        d = np.minimum(np.minimum(climb, level), descent)
+        worst = int(np.argmin(d))
+        if d[worst] >= safety:
+            continue
+        # over it: above its top by the safety distance, if it has one and no way home starts under it
+        under = bool((column < safety).any()) or shapely.distance(home, fp) < safety
+        above = float(top[0]) + safety if top[0] < UNLIMITED_M and not under else None
+        found.append(ZoneCrossing(zones.describe(k), return_alt, points[worst], float(d[worst]), above))
+    return found
 
 
 def buildings_in_the_way(path: npt.ArrayLike, buildings: Buildings, safety: float) -> list[str]:

@@ -96,9 +96,11 @@ def upload_fence(
         vertices=vertices,
         items_sent=len(items),
     )
-    if vertices < 3:  # both refuse it (validate_fence; "Fence: too few vertices")
+    small = [n for n in _polygon_sizes(items) if n < 3]
+    if small or not items:  # both refuse it (validate_fence; "Fence: too few vertices")
         report.vehicle_holds = "unchanged: nothing was sent"
-        raise FenceUploadFailed(f"a fence polygon needs at least 3 vertices, this one has {vertices}", report)
+        has = small[0] if small else 0
+        raise FenceUploadFailed(f"a fence polygon needs at least 3 vertices, this one has {has}", report)
     limit = vertex_limit(dialect, vehicle.vehicle_type)
     if vertices > limit:
         report.warnings.append(f"the fence has {vertices} vertices; {report.autopilot} stores at most {limit}")
@@ -132,6 +134,27 @@ def upload_fence(
     return report
 
 
+POLYGON_VERTICES = (5001, 5002)  # MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, _EXCLUSION
+
+
+def _polygon_sizes(items: Sequence[MissionItem]) -> list[int]:
+    """The vertex count of each polygon in the fence items: a run of vertices of one command."""
+    sizes: list[int] = []
+    previous = None
+    left = 0
+    for it in items:
+        if it.command in POLYGON_VERTICES and (left == 0 or it.command != previous):
+            sizes.append(0)
+            left = max(round(it.param1), 1)
+        if it.command in POLYGON_VERTICES:
+            sizes[-1] += 1
+            left -= 1
+        else:
+            left = 0
+        previous = it.command
+    return sizes
+
+
 def compare_fence(sent: Sequence[MissionItem], held: Sequence[MissionItem], autopilot: int) -> list[str]:
     """Every difference in what this vehicle keeps of a fence vertex, as sentences."""
     if len(sent) != len(held):
@@ -144,7 +167,7 @@ def compare_fence(sent: Sequence[MissionItem], held: Sequence[MissionItem], auto
             if getattr(a, name) != getattr(b, name):
                 problems.append(f"{where}: {name} sent {getattr(a, name)}, held {getattr(b, name)}")
         if round(a.param1) != round(b.param1):
-            problems.append(f"{where}: vertex count (param1) sent {a.param1:g}, held {b.param1:g}")
+            problems.append(f"{where}: param1 (vertex count or radius) sent {a.param1:g}, held {b.param1:g}")
         if _frame_kind(a.frame, autopilot) != _frame_kind(b.frame, autopilot):
             problems.append(f"{where}: frame sent {a.frame}, held {b.frame}")
         if autopilot != Autopilot.ARDUPILOTMEGA and abs(a.z - b.z) > 1e-3:  # ArduPilot keeps no altitude

@@ -13,7 +13,7 @@ from missionplan.mission.autopilots import OPTIONS as AUTOPILOTS
 from missionplan.mission.items import ALT_FRAMES, END_ACTIONS
 from missionplan.vehicle.protocol.common import TransferSettings
 
-FENCES = ("corridor",)
+FENCES = ("corridor", "zones")
 
 
 @dataclass
@@ -27,7 +27,9 @@ class MissionOptions:
     rtl_alt: float | None = None  # the failsafe RTL's altitude; None: the vehicle's parameter, else the default
     set_rtl_alt: bool = False
     set_wp_radius: bool = False
-    fence: str | None = None  # None or "corridor"
+    # what the vehicle is sent as its fence: () none, "corridor" the route's corridor, "zones" the
+    # zones' exclusions, or both; a name, "corridor,zones" or a sequence of names
+    fence: tuple[str, ...] | str | None = ()
     fence_width: float | None = None  # metres each side; None: the clearance kept plus 5 m
     fence_enable: bool = False
     volumes_out: str | None = None  # GeoJSON of the operational volumes
@@ -38,17 +40,25 @@ class MissionOptions:
     plan_out: str | None = None
     waypoints_out: str | None = None
 
+    def __post_init__(self) -> None:
+        self.fence = fence_parts(self.fence)
+
     def check(self) -> None:
         if self.end not in END_ACTIONS:
             raise BadInput(f"end must be one of {', '.join(END_ACTIONS)}, not {self.end!r}")
-        if self.fence is not None and self.fence not in FENCES:
-            raise BadInput(f"fence must be none or {', '.join(FENCES)}, not {self.fence!r}")
+        self.fence = fence_parts(self.fence)
+        if unknown := [f for f in self.fence if f not in FENCES]:
+            raise BadInput(f"fence must be none, {' or '.join(FENCES)} or both, not {', '.join(map(repr, unknown))}")
         if self.alt_frame not in ALT_FRAMES:
             raise BadInput(f"alt frame must be one of {', '.join(ALT_FRAMES)}, not {self.alt_frame!r}")
         if self.autopilot not in AUTOPILOTS:
             raise BadInput(f"autopilot must be one of {', '.join(AUTOPILOTS)}, not {self.autopilot!r}")
         if not self.timeout > 0 or self.retries < 0:
             raise BadInput("timeout must be positive and retries at least 0")
+
+    @property
+    def fences(self) -> tuple[str, ...]:
+        return fence_parts(self.fence)
 
     @property
     def settings(self) -> TransferSettings:
@@ -70,3 +80,10 @@ class MissionOptions:
             or self.set_wp_radius
             or self.fence_enable
         )
+
+
+def fence_parts(fence: tuple[str, ...] | list[str] | str | None) -> tuple[str, ...]:
+    """``--fence`` as a tuple of names: None and "none" are none, "corridor,zones" is both."""
+    names = [fence] if isinstance(fence, str) else list(fence or ())
+    parts = [p.strip() for name in names for p in name.replace("+", ",").split(",")]
+    return tuple(dict.fromkeys(p for p in parts if p and p != "none"))

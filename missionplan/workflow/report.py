@@ -17,6 +17,10 @@ def format_report(result: PlanResult) -> str:
     how = "chosen automatically" if info.resolution_chosen else "as given"
     stats = result.planner_stats
     nearest = "ground" if result.ground_clearance.distance < result.clearance.distance else "buildings"
+    if result.airspace is not None and result.airspace.clearance.distance < min(
+        result.clearance.distance, result.ground_clearance.distance
+    ):
+        nearest = f"zone {result.airspace.nearest}"
     limits = "AGL" if result.terrain is not None else "above home"
     lines = [
         f"missionplan: {result.algorithm} over {result.city.source}",
@@ -51,6 +55,8 @@ def format_report(result: PlanResult) -> str:
     else:
         lines.append("constraints: VIOLATED, the mission is infeasible:")
         lines += [f"  - {v}" for v in result.violations]
+    if result.airspace is not None:
+        lines += ["", *_airspace_lines(result)]
     if result.short_legs:
         lines += ["", f"short legs kept (under the {p.min_leg:g} m acceptance radius; the path needs them)"]
         lines += [f"  - leg {s.leg}-{s.leg + 1}, {s.length_m:.2f} m: {s.reason}" for s in result.short_legs]
@@ -88,6 +94,27 @@ def format_report(result: PlanResult) -> str:
         if len(load.ignored_members) > 20:
             lines.append(f"  ... and {len(load.ignored_members) - 20} more (all in --json)")
     return "\n".join(lines)
+
+
+def _airspace_lines(result: PlanResult) -> list[str]:
+    """Each zone near the route with what the route did there; the malformed ones by file and index."""
+    use = result.airspace
+    assert use is not None
+    w = use.window
+    lines = [
+        f"airspace: {len(use.near)} zone(s) near the route, {use.elsewhere} elsewhere; flight window "
+        f"{w.depart:%Y-%m-%d %H:%M} to {w.until:%H:%M} UTC at {w.speed:g} m/s"
+        + (f"; authorised {', '.join(use.authorised)}" if use.authorised else "")
+    ]
+    if use.nearest is not None:
+        lines.append(f"  nearest kept-out zone: {use.nearest}, {use.clearance.distance:.2f} m (exact solid)")
+    for v in use.verdicts:
+        far = "" if v.distance_m is None or v.distance_m == float("inf") else f", {v.distance_m:.1f} m"
+        lines.append(f"  {v.status:<15} {v.zone.describe()}{far}")
+    lines += [f"  malformed: {m}" for m in use.malformed[:20]]
+    if len(use.malformed) > 20:
+        lines.append(f"  ... and {len(use.malformed) - 20} more malformed (all in --json)")
+    return lines
 
 
 def _stats(stats: dict[str, float | int | str]) -> str:

@@ -57,7 +57,7 @@ from missionplan.workflow.steps import (
 
 if TYPE_CHECKING:
     from missionplan.planning.pipeline import PlanResult
-    from missionplan.safety.fence import Fence
+    from missionplan.safety.geofence import Geofence
     from missionplan.safety.rtl import RTLCheck
 
 GOAL_HOLD_S = 2.0  # a round trip hovers this long at the goal before it turns back
@@ -74,7 +74,7 @@ class MissionOutcome:
     first_error: MissionPlanError | None = None  # the first error, for callers that raise
     mission: Mission | None = None
     rtl: RTLCheck | None = None
-    fence: Fence | None = None
+    fence: Geofence | None = None
     upload: UploadReport | None = None
 
     @property
@@ -203,7 +203,7 @@ def mission_for(
 
 
 def write_mission_file(
-    path: str | Path, mission: Mission, layout: int, home_alt: float = 0.0, fence: Fence | None = None
+    path: str | Path, mission: Mission, layout: int, home_alt: float = 0.0, fence: Geofence | None = None
 ) -> None:
     """``.plan`` (with the fence's geoFence) or ``.waypoints`` by the file's extension."""
     if str(path).endswith(".waypoints"):
@@ -211,10 +211,8 @@ def write_mission_file(
     elif fence is None:
         write_plan(path, mission, layout, home_alt)
     else:
-        from missionplan.safety.fence import plan_geofence
-
         doc = plan_document(mission, layout, home_alt)
-        doc["geoFence"] = plan_geofence(fence)
+        doc["geoFence"] = fence.plan_section()
         Path(path).write_text(json.dumps(doc, indent=4) + "\n")
 
 

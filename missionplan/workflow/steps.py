@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -23,7 +23,7 @@ from missionplan.workflow.options import MissionOptions
 if TYPE_CHECKING:
     from missionplan.mission.items import Mission
     from missionplan.planning.pipeline import PlanResult
-    from missionplan.safety.fence import Fence
+    from missionplan.safety.geofence import Geofence
     from missionplan.safety.rtl import RTLCheck
     from missionplan.vehicle.link import Home
     from missionplan.vehicle.protocol.common import ProgressFn
@@ -113,7 +113,7 @@ class WorkflowRecord:
     errors: list[str] = field(default_factory=list)
     first_error: MissionPlanError | None = None
     rtl: RTLCheck | None = None
-    fence: Fence | None = None
+    fence: Geofence | None = None
     mission: Mission | None = None
     upload: UploadReport | None = None
 
@@ -139,33 +139,57 @@ class WorkflowRecord:
 def failsafe_rtl_step(record: WorkflowRecord) -> int:
     """Would the autopilot's own RTL, started anywhere on the route, hit a building? Say so; fix it if asked."""
     from missionplan.planning.terrain import rtl_over_ground
-    from missionplan.safety.rtl import buildings_in_the_way, check_failsafe_rtl, return_altitude, rtl_path
+    from missionplan.safety.rtl import (
+        buildings_in_the_way,
+        check_failsafe_rtl,
+        return_altitude,
+        rtl_path,
+        zones_on_the_way_home,
+    )
 
     result, options, vehicle = record.result, record.options, record.vehicle
     buildings, safety = result.buildings, result.params.safety_distance
     alt = return_altitude(vehicle.dialect(), options.rtl_alt, vehicle.read_param if vehicle.has_vehicle else None)
     check = check_failsafe_rtl(result.waypoints, buildings, alt.metres, safety, alt.source)
     check = rtl_over_ground(check, result.waypoints, result.terrain, safety)
+    zones = result.airspace.obstacles.solids if result.airspace is not None else None
+    if zones is not None and len(zones):
+        crossed = zones_on_the_way_home(result.waypoints, zones, alt.metres, safety)
+        needed = max([check.needed_alt_m, *(c.clear_above_m for c in crossed if c.clear_above_m is not None)])
+        check = replace(check, zones=tuple(crossed), safe=check.safe and not crossed, needed_alt_m=needed)
     record.rtl = check
     record.doc["failsafe_rtl"] = check.to_dict()
     verdict = (
         "clears every building"
-        if check.safe
+        if check.worst_clearance_m >= safety
         else (
             f"would pass {check.worst_clearance_m:.1f} m from {check.building} (from the route point at "
             f"{check.worst_point[0]:.0f} m E, {check.worst_point[1]:.0f} m N, {check.worst_point[2]:.0f} m up)"
         )
     )
+    unclearable = [c.zone for c in check.zones if c.clear_above_m is None]
+    safe_alt = (
+        f"no return altitude clears {'; '.join(unclearable)}"
+        if unclearable
+        else f"a safe return altitude is {check.needed_alt_m:.0f} m"
+    )
     record.say(
-        f"\nfailsafe RTL at {alt.metres:g} m ({alt.source}): {verdict}; a safe return altitude is "
-        f"{check.needed_alt_m:.0f} m"
+        f"\nfailsafe RTL at {alt.metres:g} m ({alt.source}): {verdict}; {safe_alt}"
+        + "".join(f"\n  zone: {c.describe()}" for c in check.zones)
     )
     if options.end == "rtl-direct":
-        crossed = buildings_in_the_way(rtl_path(result.goal, alt.metres), buildings, safety)
+        way = rtl_path(result.goal, alt.metres)
+        crossed_here = buildings_in_the_way(way, buildings, safety)
+        if zones is not None and len(zones):
+            crossed_here += [c.zone for c in zones_on_the_way_home(result.goal[None, :], zones, alt.metres, safety)]
         record.warn(
             "--end rtl-direct sends the autopilot's blind RTL: from the goal it climbs to "
             f"{alt.metres:g} m and flies straight home"
-            + (f", through {'; '.join(crossed)}" if crossed else ", which clears the buildings today")
+            + (f", through {'; '.join(crossed_here)}" if crossed_here else ", which clears the buildings today")
+        )
+    if options.set_rtl_alt and not check.safe and unclearable:
+        return record.fail(
+            Infeasible(f"--set-rtl-alt: {safe_alt}; plan the way home instead (--end home), which goes round it")
         )
     if options.set_rtl_alt and not check.safe:
         return _raise_rtl_alt(record, check.needed_alt_m, alt.param)
@@ -212,40 +236,66 @@ def set_wp_radius(record: WorkflowRecord) -> int:
 
 
 def fence_step(record: WorkflowRecord) -> list[str]:
-    """The corridor fence around the route (for the vehicle's vertex limit), in the document and
-    the report; returns where the route leaves it (it should not: said, and refused like a
-    broken constraint). A width that leaves no room raises BadInput."""
+    """The fence the options ask for: the corridor around the route and the zones' exclusions, for
+    the vehicle's storage, in the document and the report; returns where the route breaks it (it
+    should not: said, and refused like a broken constraint). A width that leaves no room raises BadInput."""
     from missionplan.safety.fence import corridor_fence, fence_violations
+    from missionplan.safety.geofence import Geofence
+    from missionplan.safety.zone_fence import corridor_vertices, zone_fence, zone_fence_violations
 
     result, options = record.result, record.options
-    fence = corridor_fence(
-        result,
-        options.fence_width,
-        autopilot=record.vehicle.autopilot(),
-        vehicle_type=record.vehicle.vehicle_type() or MAV_TYPE_QUADROTOR,
-        direct_return=options.end == "rtl-direct",
-    )
-    record.fence = fence
-    found = fence_violations(fence, result)
-    record.doc["fence"] = {**fence.to_dict(), "violations": found}
-    record.say(
-        f"\nfence (corridor): {fence.vertices} vertices (limit {fence.vertex_limit}), {fence.width_m:g} m to "
-        f"each side of the route, ceiling {fence.ceiling_m:g} m above home"
-        + "".join(f"\n  note: {n}" for n in fence.notes)
-    )
+    autopilot, kind = record.vehicle.autopilot(), record.vehicle.vehicle_type() or MAV_TYPE_QUADROTOR
+    found: list[str] = []
+    zones = None
+    if "zones" in options.fences:
+        if result.airspace is None:
+            raise BadInput("--fence zones needs --airspace: there are no zones to fence")
+        zones = zone_fence(result, autopilot=autopilot, vehicle_type=kind, with_corridor="corridor" in options.fences)
+        found += zone_fence_violations(zones, result)
+        record.doc["zone_fence"] = {**zones.to_dict(), "violations": list(found)}
+        record.say(
+            f"\nfence (zones): {len(zones.exclusions)} exclusion(s), {zones.cost} of {zones.limit} slots; held in "
+            "2-D (each zone's whole column, not its floor or ceiling)"
+            + "".join(
+                f"\n  {e.zone}: {'circle' if e.circle else f'{len(e.polygon_lla)} vertices'}" for e in zones.exclusions
+            )
+            + "".join(f"\n  not uploaded: {why}" for why in zones.skipped)
+        )
+    corridor = None
+    if "corridor" in options.fences:
+        room = corridor_vertices(zones) if zones is not None and zones.exclusions else None
+        corridor = corridor_fence(
+            result,
+            options.fence_width,
+            room,
+            autopilot=autopilot,
+            vehicle_type=kind,
+            direct_return=options.end == "rtl-direct",
+        )
+        outside = fence_violations(corridor, result)
+        found += outside
+        record.doc["fence"] = {**corridor.to_dict(), "violations": outside}
+        record.say(
+            f"\nfence (corridor): {corridor.vertices} vertices (limit {corridor.vertex_limit}), {corridor.width_m:g} m "
+            f"to each side of the route, ceiling {corridor.ceiling_m:g} m above home"
+            + "".join(f"\n  note: {n}" for n in corridor.notes)
+        )
+    record.fence = Geofence(corridor, zones, float(result.params.max_alt))
     return found
 
 
 def fence_upload_step(record: WorkflowRecord, progress: ProgressFn | None) -> int:
     """After the mission: the fence, read back and compared; ``fence_enable`` switches it on."""
-    from missionplan.safety.fence import fence_items
     from missionplan.vehicle.fence_upload import FenceUploadFailed, breach_action_warning, upload_fence
 
     assert record.fence is not None
+    if record.fence.empty:
+        record.say("  no fence to upload: no zone could be fenced (see above)")
+        return ExitCode.OK
     session = record.vehicle.session()
     layout = autopilots.OPTIONS[record.options.autopilot]
     # the vehicle layer takes mission items, never geometry: the fence is laid out here
-    items = fence_items(record.fence, layout if layout is not None else int(session.vehicle.autopilot))
+    items = record.fence.items(layout if layout is not None else int(session.vehicle.autopilot))
     try:
         report = upload_fence(session, items, layout, record.options.settings, progress)
     except FenceUploadFailed as exc:
@@ -290,13 +340,11 @@ def refuse_fence(record: WorkflowRecord, found: list[str]) -> int:
     """The route leaves its own fence: an error without a vehicle, a refusal (unless forced) with one."""
     shown = "; ".join(found[:3]) + (" ..." if len(found) > 3 else "")
     if not record.vehicle.has_vehicle:
-        return record.fail(Infeasible(f"the route leaves its corridor fence: {shown}"))
+        return record.fail(Infeasible(f"the route breaks its own fence: {shown}"))
     if record.options.force:
-        record.warn(f"uploading a route that leaves its corridor fence (--force): {shown}")
+        record.warn(f"uploading a route that breaks its own fence (--force): {shown}")
         return ExitCode.INFEASIBLE
-    return record.fail(
-        Infeasible(f"not uploaded: the route leaves its corridor fence: {shown}; --force uploads it anyway")
-    )
+    return record.fail(Infeasible(f"not uploaded: the route breaks its own fence: {shown}; --force uploads it anyway"))
 
 
 __all__ = [

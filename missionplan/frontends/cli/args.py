@@ -20,6 +20,7 @@ from missionplan.planning.params import GENERAL, PlanParams
 from missionplan.study.citygen import DEFAULT_ORIGIN, CitySpec
 from missionplan.vehicle.protocol.common import TransferSettings
 from missionplan.vehicle.session import BACKENDS
+from missionplan.workflow.options import FENCES
 
 
 def _point(text: str) -> list[float]:
@@ -187,6 +188,37 @@ def plan_parser() -> argparse.ArgumentParser:
         help="added to the DEM's heights: for an ellipsoidal DEM, minus the geoid height at home (default 0)",
     )
     p.add_argument("--seed", type=int, help="random seed for RRT* and PSO (runs with a seed repeat exactly)")
+    a = p.add_argument_group("airspace (UAS zones, ED-269)")
+    a.add_argument(
+        "--airspace",
+        action="append",
+        metavar="FILE",
+        help="UAS zones to respect (ED-269 JSON, or GeoJSON with lower_m/upper_m/reference); repeatable",
+    )
+    a.add_argument(
+        "--authorised",
+        action="append",
+        default=[],
+        metavar="ZONE_ID",
+        help="a REQ_AUTHORISATION zone the flight may enter; repeatable",
+    )
+    a.add_argument(
+        "--depart",
+        metavar="ISO8601",
+        help="departure time, for the zones' schedules (default: now; without an offset: UTC)",
+    )
+    a.add_argument(
+        "--home-amsl",
+        type=float,
+        metavar="M",
+        help="home's ground above mean sea level, for AMSL zone limits (--dem gives it)",
+    )
+    a.add_argument(
+        "--geoid-height",
+        type=float,
+        metavar="M",
+        help="the geoid's height above the WGS 84 ellipsoid at home, for WGS84 zone limits",
+    )
     add_planner_options(p)
     p.add_argument("--json", metavar="PATH|-", help="write the result as JSON ('-' for stdout, report suppressed)")
     p.add_argument("--quiet", action="store_true", help="no report or progress, only errors")
@@ -267,8 +299,12 @@ def plan_parser() -> argparse.ArgumentParser:
     f = p.add_argument_group("geofence and operational volumes")
     f.add_argument(
         "--fence",
-        choices=("corridor",),
-        help="upload an inclusion fence around the flown route (verified by read-back; into --plan-out too)",
+        choices=FENCES,
+        action="append",
+        default=[],
+        help="upload a fence, verified by read-back (into --plan-out too): corridor, an inclusion polygon around "
+        "the flown route; zones, the --airspace zones the route goes round as exclusion polygons and circles; "
+        "repeat it for both",
     )
     f.add_argument(
         "--fence-width", type=_positive, metavar="M", help="to each side (default: safety + tracking margin + 5 m)"

@@ -23,6 +23,7 @@ from missionplan.errors import BadInput, ExitCode, MissionPlanError
 from missionplan.frontends.cli.args import city_parser, compare_parser, plan_overrides, plan_parser, scenario_parser
 from missionplan.frontends.cli.terminal import TerminalProgress
 from missionplan.planners import ALGORITHMS
+from missionplan.planning.airspace import load_airspace
 from missionplan.planning.pipeline import PlanResult, load, plan
 from missionplan.study.citygen import CitySpec, add_end_points, generate_city
 from missionplan.vehicle.connection import VehicleConnection, signing_key
@@ -81,7 +82,10 @@ def run_plan(args: argparse.Namespace) -> int:
             if start is None and args.upload:
                 home = vehicle.read_home(5.0)
                 start = start_from_home(home, city, args.default_alt, warn)
-            result = plan(city, start, args.goal, args.algo, progress=progress, **params)
+                if params.get("home_amsl") is None:
+                    params["home_amsl"] = home.alt_amsl  # the vehicle's home, for AMSL zone limits
+            airspace = load_airspace(args.airspace)
+            result = plan(city, start, args.goal, args.algo, progress=progress, airspace=airspace, **params)
         except MissionPlanError as exc:
             if progress:
                 progress.done()

@@ -162,6 +162,21 @@ class Plugin:
         chosen = self.settings.set(name, value)
         self.say(f"missionplan: {name} = {'none' if chosen is None else chosen}")
 
+    def _airspace(self) -> Any:
+        """The zones of ``set airspace``, read once for as long as the setting names the same files."""
+        from missionplan.planning.airspace import load_airspace
+
+        files = self.settings["airspace"]
+        if files is None:
+            return None
+        cached = getattr(self, "_zones", None)
+        if cached is None or cached[0] != files:
+            zones = load_airspace([f.strip() for f in str(files).split(",") if f.strip()])
+            self._zones = (files, zones)
+            if zones is not None:
+                self.say(f"missionplan: airspace {files}: {len(zones)} zones, {len(zones.malformed)} malformed")
+        return self._zones[1]
+
     def _plan(self) -> None:
         from missionplan.planning.pipeline import load, plan
         from missionplan.workflow.report import format_report
@@ -180,7 +195,10 @@ class Plugin:
             self.say(f"missionplan: waiting up to {self.settings['home_timeout']:g} s for the vehicle's home")
         home = session.read_home(float(self.settings["home_timeout"]), self._warn)
         start = start_from_home(home, self.city, float(self.settings["default_alt"]), self._warn)
-        result = plan(self.city, start, self.goal, self.settings["algo"], **self.settings.plan_params())
+        params = self.settings.plan_params()
+        if params.get("home_amsl") is None:
+            params["home_amsl"] = home.alt_amsl  # the vehicle's home, for AMSL zone limits
+        result = plan(self.city, start, self.goal, self.settings["algo"], airspace=self._airspace(), **params)
         self.say(format_report(result))
         check = check_failsafe(
             result, session, self.settings.mission_options(), say=self.say, warn=self._warn, error=self._error

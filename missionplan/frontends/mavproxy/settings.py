@@ -27,7 +27,7 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "algo": tuple(ALGORITHMS),
     **{name: o.spec.choices for name, o in PLANNER_OPTIONS.items() if o.spec.choices is not None},
     "end": END_ACTIONS,
-    "fence": ("none", *FENCES),
+    "fence": ("none", *FENCES, ",".join(FENCES)),
     "autopilot": tuple(AUTOPILOTS),
     "alt_frame": tuple(ALT_FRAMES),
 }
@@ -91,6 +91,8 @@ def _table() -> dict[str, Setting]:
                 continue
             kind, optional = _kind(f.type)
             table[f.name] = Setting(f.name, kind, optional, _default(f), group)
+    # UAS zone files, comma-separated (ED-269 or GeoJSON): read once, and again when changed
+    table["airspace"] = Setting("airspace", "str", True, None, "module")
     table["home_timeout"] = Setting("home_timeout", "float", False, 30.0, "module")  # plan: wait for home
     table["vehicle_timeout"] = Setting("vehicle_timeout", "float", False, 30.0, "module")  # upload: heartbeat
     return table
@@ -121,6 +123,7 @@ class Settings:
         """``plan()`` keyword arguments: the planner's settings, and the way home when ``end`` plans it."""
         chosen = {s.name: self.values[s.name] for s in SETTINGS.values() if s.group == "planner" and s.name != "algo"}
         chosen["return_home"] = self.values["end"] in ("home", "rtl")
+        chosen["speed"] = self.values["speed"]  # a mission option the zones' flight window is timed with too
         return chosen
 
     def mission_options(self) -> MissionOptions:
