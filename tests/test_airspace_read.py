@@ -663,3 +663,15 @@ def test_sample_file() -> None:
         for v in zone.volumes:
             x0, y0, x1, y1 = v.outline.bounds
             assert -71.09 < x0 < x1 < -71.04 and 42.34 < y0 < y1 < 42.38
+
+
+def test_limits_and_schedules_read_out_in_words() -> None:
+    sample = read_airspace(Path(__file__).parent / "data" / "airspace" / "ed269_sample.json")
+    by_id = {z.identifier: z for z in sample.zones if z.identifier != "BOS-DUP"}
+    weekly = by_id["BOS-WEEKLY"].when()
+    assert weekly.startswith("from 2020-01-01 00:00 UTC: ") and "MON 08:00-12:00 UTC" in weekly
+    assert "FRI 22:00-02:00 UTC" in weekly
+    assert by_id["BOS-R1"].when() == "always"
+    ft = by_id["BOS-FT"].volumes[0]
+    assert ft.lower.describe(lower=True) == "30.48 m AGL" and ft.upper.describe(lower=False) == "121.92 m AMSL"
+    assert by_id["BOS-P1"].volumes[0].upper.describe(lower=False) == "unlimited"

@@ -55,6 +55,11 @@ class Slot:
         length = _seconds(self.end) - _seconds(self.start)
         return timedelta(seconds=length if length > 0 else length + 86400)
 
+    def describe(self) -> str:
+        """E.g. "MON, FRI 08:00-12:00 UTC" (every day: "daily")."""
+        days = "daily" if self.days == ANY else ", ".join(DAY_NAMES[d] for d in sorted(self.days))
+        return f"{days} {self.start:%H:%M}-{self.end:%H:%M} UTC"
+
     def meets(self, start: datetime, end: datetime) -> bool:
         """True if an occurrence of the slot shares an instant with [start, end] (aware, UTC)."""
         if end - start >= _WEEK:
@@ -79,6 +84,18 @@ class Applicability:
     start: datetime | None = None  # aware, UTC; None: open
     end: datetime | None = None
     schedule: tuple[Slot, ...] = ()  # weekly slots; empty = the whole of [start, end]
+
+    def describe(self) -> str:
+        """E.g. "permanent", or "from 2020-01-01 00:00 UTC: MON 08:00-12:00 UTC"."""
+        if self.permanent:
+            return "permanent"
+        bounds = []
+        if self.start is not None:
+            bounds.append(f"from {self.start:%Y-%m-%d %H:%M}")
+        if self.end is not None:
+            bounds.append(f"until {self.end:%Y-%m-%d %H:%M}")
+        window = " ".join(bounds) + " UTC" if bounds else "always"
+        return window + (": " + "; ".join(slot.describe() for slot in self.schedule) if self.schedule else "")
 
     def applies(self, start: datetime, end: datetime) -> bool:
         """True if the entry applies at any instant of [start, end]; a naive datetime is taken as UTC."""

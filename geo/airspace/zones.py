@@ -35,6 +35,12 @@ class Limit:
     metres: float | None
     reference: str  # "AGL", "AMSL" or "WGS84"; a null limit keeps its stated reference, or "AGL" if none
 
+    def describe(self, lower: bool) -> str:
+        """E.g. "30 m AGL"; a null limit is "the ground" (lower) or "unlimited" (upper)."""
+        if self.metres is None:
+            return "the ground" if lower else "unlimited"
+        return f"{self.metres:g} m {self.reference}"
+
 
 @dataclass(frozen=True)
 class Volume:
@@ -77,6 +83,10 @@ class Zone:
     def applies(self, start: datetime, end: datetime) -> bool:
         """True if the zone applies at any instant of [start, end]: while any of its entries applies."""
         return not self.applicability or any(entry.applies(start, end) for entry in self.applicability)
+
+    def when(self) -> str:
+        """When it applies, in words: "always", "permanent", or its windows and weekly slots."""
+        return "; ".join(entry.describe() for entry in self.applicability) if self.applicability else "always"
 
     def describe(self) -> str:
         """For messages: 'zone "LSZH-CTR" (Zurich airport, PROHIBITED)'."""

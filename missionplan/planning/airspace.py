@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from geo.airspace import Airspace, AirspaceError, Zone, combine, read_airspace
+from geo.airspace import Airspace, AirspaceError, Volume, Zone, combine, read_airspace
 from geo.airspace.solids import Heights, ZoneSolids, with_zones, zone_solids
 from geo.clearance import Clearance, path_clearance
 from geo.frame import LocalFrame
@@ -98,7 +98,20 @@ class ZoneVerdict:
             "distance_m": None if self.distance_m is None or math.isinf(self.distance_m) else round(self.distance_m, 3),
             "source": z.source,
             "index": z.index,
+            "when": z.when(),
+            "message": z.message,
+            "volumes": [_volume_dict(v) for v in z.volumes],
         }
+
+
+def _volume_dict(v: Volume) -> dict[str, Any]:
+    ring = np.round(np.asarray(v.outline.exterior.coords), 7)
+    return {
+        "lower": v.lower.describe(lower=True),
+        "upper": v.upper.describe(lower=False),
+        "outline": ring.tolist(),
+        "circle": None if v.circle is None else {"lon": v.circle[0], "lat": v.circle[1], "radius_m": v.circle[2]},
+    }
 
 
 @dataclass
