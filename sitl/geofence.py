@@ -39,7 +39,7 @@ PX4, from PX4/PX4-Autopilot as stored:
   (GF_MAX_HOR_DIST).
 - ``src/modules/navigator/navigator_main.cpp`` ``geofence_breach_check``: every 200 ms, only with
   GF_ACTION not 0. ``src/modules/commander/HealthAndArmingChecks/checks/geofenceCheck.cpp``: the
-  STATUSTEXTs ("Geofence: approaching or outside geofence", "... exceeding maximum altitude above
+  STATUSTEXTs ("Geofence violation: approaching or outside geofence", "... exceeding maximum altitude above
   Home", "... exceeding maximum distance to Home"). ``src/modules/commander/failsafe/failsafe.cpp``
   ``fromGfActParam``: 1 warning, 2 Hold (AUTO.LOITER), 3 RTL, 4 flight termination, 5 Land. Hold and
   the others stop first at MPC_ACC_HOR.
@@ -433,13 +433,13 @@ class FenceMonitor:
         self.breach_count += 1
         self.breach_time_ms = int(t * 1000)
         texts = [
-            (max_dist, "Geofence: exceeding maximum distance to Home"),
-            (max_alt, "Geofence: exceeding maximum altitude above Home"),
-            (custom, "Geofence: approaching or outside geofence"),
+            (max_dist, "Geofence violation: exceeding maximum distance to Home"),
+            (max_alt, "Geofence violation: exceeding maximum altitude above Home"),
+            (custom, "Geofence violation: approaching or outside geofence"),
         ]
         for _, text in filter(lambda x: x[0], texts):
             self.radio.status(text, CRITICAL)
-        what = ", ".join(text.removeprefix("Geofence: ") for hit, text in texts if hit)
+        what = ", ".join(text.removeprefix("Geofence violation: ") for hit, text in texts if hit)
         mode = {2: "LOITER", 3: "RTL", 4: "TERMINATION", 5: "LAND"}.get(int(v["GF_ACTION"]))  # 1: warning only
         self._act(t, (e, n, u), what, mode)
 

@@ -256,7 +256,8 @@ def test_the_failsafe_rtl_check_names_a_zone_on_the_straight_way_home(
     rtl = outcome.document["failsafe_rtl"]
     assert not rtl["safe"]
     crossing = rtl["zones"][0]
-    assert "ONWAYHOME" in crossing["zone"] and crossing["return_alt_m"] == 15.0 and crossing["clearance_m"] < 1.0
+    assert crossing["zone"].startswith('zone "ONWAYHOME"') and crossing["return_alt_m"] == 15.0
+    assert crossing["clearance_m"] < 1.0
     assert crossing["clear_above_m"] == pytest.approx(120.0 + result.params.safety_distance)
     said = "\n".join(outcome.lines)
     assert "at 15 m the way home" in said and "ONWAYHOME" in said

@@ -228,7 +228,9 @@ def assert_reported(emulator: VehicleEmulator, gcs: Gcs, dialect: str, text: str
         assert status.breach_type == mav.FENCE_BREACH_BOUNDARY and status.breach_count == emulator.fence_breaches
         gcs.wait(lambda: text in gcs.seen.texts, 5, f"STATUSTEXT {text!r}")
     else:
-        gcs.wait(lambda: "Geofence: approaching or outside geofence" in gcs.seen.texts, 5, "the geofence STATUSTEXT")
+        # PX4 b765769f50's text, cut at STATUSTEXT's 50 characters as the real SITL sends it
+        texted = "Geofence violation: approaching or outside geofenc"
+        gcs.wait(lambda: texted in gcs.seen.texts, 5, "the geofence STATUSTEXT")
     assert emulator.fence_breaches >= 1 and emulator.breach_action == HOLD[dialect]
 
 
@@ -367,7 +369,7 @@ def test_px4_drops_a_zone_that_home_breaks_and_warns_only_with_action_1() -> Non
         finished(emulator, gcs)
         gcs.recv([], 0.3)
     assert "Geofence invalid, doesn't contain Home position" in gcs.seen.texts
-    assert "Geofence: approaching or outside geofence" in gcs.seen.texts
+    assert "Geofence violation: approaching or outside geofenc" in gcs.seen.texts
     assert emulator.fence_breaches == 1 and emulator.breach_action is None
     assert emulator.breach_log[0].at[0] == pytest.approx(25.0, abs=1.2), "the square was kept, the circle not"
 

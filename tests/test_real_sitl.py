@@ -281,6 +281,81 @@ def _away_from_route(doc: dict[str, Any], distance: float) -> tuple[float, float
     return float(lat), float(lon)
 
 
+def _boston_zone(tmp_path: Path) -> tuple[str, dict[str, Any]]:
+    """A prohibited zone, a 12 m circle from the ground up, across the straight line of the Boston route."""
+    (s, g) = BOSTON
+    lat, lon = (s[0] + g[0]) / 2, (s[1] + g[1]) / 2
+    volume = {
+        "uomDimensions": "M",
+        "lowerLimit": None,
+        "lowerVerticalReference": "AGL",
+        "upperLimit": None,
+        "upperVerticalReference": "AGL",
+        "horizontalProjection": {"type": "Circle", "center": [lon, lat], "radius": 12.0},
+    }
+    zone = {"identifier": "BOS-NFZ", "restriction": "PROHIBITED", "geometry": [volume]}
+    path = tmp_path / "zones.json"
+    path.write_text(json.dumps({"features": [zone]}))
+    return str(path), {"lat": lat, "lon": lon, "radius": 12.0}
+
+
+def _zone_distance(samples: np.ndarray, origin: dict[str, float], zone: dict[str, float]) -> float:  # type: ignore[type-arg]
+    """Horizontal distance from ENU samples to the circle (the zone is the whole column), by the tests' projection."""
+    centre = points_en([zone["lat"]], [zone["lon"]], origin["lat"], origin["lon"])[0]
+    return float((np.hypot(samples[:, 0] - centre[0], samples[:, 1] - centre[1]) - zone["radius"]).min())
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_boston_round_a_prohibited_zone_with_its_exclusion_fence_and_a_push_into_it_meets_the_breach_action(
+    kind: str, boston: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (s, g) = BOSTON
+    zones, zone = _boston_zone(tmp_path)
+    where = ["--geojson", str(boston), "--start", ",".join(map(str, s)), "--goal", ",".join(map(str, g))]
+    options = ["--airspace", zones, "--fence", "zones", "--fence-enable", "--end", "home", "--max-range", "400"]
+    with sitl_at(kind, s[0], s[1]) as sitl:
+        doc = upload(sitl, [*where, *options], capsys)
+        origin = doc["frame"]["origin"]
+        planned = np.array([[w["e"], w["n"], w["u"]] for w in doc["waypoints"]])
+        kept = _zone_distance(planned, origin, zone)
+        assert kept >= doc["clearance"]["safety_distance_m"] + doc["clearance"]["tracking_margin_m"] - 0.01, kept
+        assert [z["status"] for z in doc["airspace"]["zones"]] == ["avoided"]
+        assert doc["fence_upload"]["verified"], doc["fence_upload"]
+        assert [e["kind"] for e in doc["zone_fence"]["exclusions"]] == ["circle"]
+        with Pilot(sitl.url, kind) as pilot:
+            flight = pilot.fly_mission()
+            assert flight.fence_breaches == 0 and not breach_texts(flight), (flight.fence_breaches, flight.texts)
+            assert "BRAKE" not in flight.modes, flight.modes
+            flown = track_enu([p for p in flight.track if p.rel > 0.5], origin["lat"], origin["lon"])
+            flown_off = _zone_distance(flown, origin, zone)
+            judge(boston, doc, flight, kind, "Boston round trip round a prohibited zone")
+            landed_at(flight, doc, where="home")
+            # now a push into the zone from home: take off and steer at its centre
+            pilot.take_off(10.0)
+            if kind == "ardupilot":  # AC_Avoid would stop it at the fence (the corridor test shows it): off
+                assert pilot.set_param("AVOID_ENABLE", 0) == 0
+            modes_before = len(flight.modes)
+            pushing = ("GUIDED", "OFFBOARD")
+            pilot.push_towards(
+                zone["lat"],
+                zone["lon"],
+                until=lambda: len(flight.modes) > modes_before and pilot.mode not in pushing,
+                timeout=60.0,
+            )
+            pilot.pump(3.0)
+    action = flight.modes[modes_before:]
+    print(
+        f"[real-sitl] {kind} zone fence: route {kept:.2f} m from the zone, flown {flown_off:.2f} m; push into it: "
+        f"modes {action}, breaches {flight.fence_breaches}, texts {breach_texts(flight)}"
+    )
+    assert flown_off >= SAFETY, f"{kind} flew {flown_off:.2f} m from the zone"
+    assert action[-1] == ("BRAKE" if kind == "ardupilot" else "LOITER"), action
+    if kind == "ardupilot":
+        assert flight.fence_breaches >= 1, "FENCE_STATUS counted the breach"
+    else:
+        assert breach_texts(flight), "PX4 said so (STATUSTEXT)"
+
+
 @pytest.mark.parametrize("kind", KINDS)
 def test_a_failsafe_rtl_at_the_plans_worst_point_flies_home_clear_after_set_rtl_alt(
     kind: str, example_city: Path, capsys: pytest.CaptureFixture[str]

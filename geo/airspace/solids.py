@@ -112,12 +112,13 @@ def zone_solids(
                 assumed = "the ground" if side == "floor" else "unlimited"
                 notes.append(f"{zones[z].describe()} volume {v}: {why}; its {side} is taken as {assumed}")
         bottoms[k], tops[k] = bottom, top
-    solids = Buildings(
+    solids = Obstacles(  # every solid a zone, described by its zone's name
         footprints=outlines,
         bottoms=bottoms,
         tops=tops,
         feature_index=np.array([zones[z].index for z, _ in kept], np.int64),
         names=[zones[z].describe() for z, _ in kept],
+        first_zone=0,
     )
     return ZoneSolids(
         zones=zones,
