@@ -334,3 +334,17 @@ def test_the_geojson_form_of_zones_is_planned_round(
     legs = resampled(result.waypoints, STEP_M)
     planar = shapely.distance(shapely.points(legs[:, :2]), exact)
     assert float(planar.min()) >= result.params.clearance_needed - STEP_M
+
+
+def test_the_readmes_airspace_example_runs_as_it_says(tmp_path: Path) -> None:
+    readme = (EXAMPLE.parents[1] / "README.md").read_text()
+    command = next(line for line in readme.splitlines() if line.startswith("missionplan ") and "--airspace" in line)
+    args = command.split()[1:]
+    run = cli(*args, "--json", str(tmp_path / "doc.json"))
+    assert run.returncode == 0, run.stderr
+    doc = json.loads((tmp_path / "doc.json").read_text())
+    statuses = {z["identifier"]: z["status"] for z in doc["airspace"]["zones"]}
+    # a Monday morning: the school needs its authorisation, the stadium's Saturday slot does not apply
+    assert statuses == {"HOSPITAL": "avoided", "SCHOOL": "avoided", "PARK": "clear", "STADIUM": "not applicable"}
+    assert [e["identifier"] for e in doc["zone_fence"]["exclusions"]] == ["HOSPITAL", "SCHOOL"]
+    assert doc["fence"]["polygon"], "--fence corridor beside the zones"

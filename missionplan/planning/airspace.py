@@ -74,8 +74,7 @@ def flight_window(depart: str | dt.datetime | None, speed: float | None, longest
             start = dt.datetime.fromisoformat(depart.replace("Z", "+00:00"))
         except ValueError:
             raise BadInput(f"--depart {depart!r} is not an ISO 8601 date and time (e.g. 2027-03-01T14:30Z)") from None
-    if start.tzinfo is None:
-        start = start.replace(tzinfo=dt.UTC)
+    start = start.replace(tzinfo=dt.UTC) if start.tzinfo is None else start.astimezone(dt.UTC)
     pace = speed if speed is not None and speed > 0 else DEFAULT_SPEED
     return FlightWindow(start, start + dt.timedelta(seconds=longest_m / pace), pace)
 

@@ -103,7 +103,7 @@ def _airspace_lines(result: PlanResult) -> list[str]:
     w = use.window
     lines = [
         f"airspace: {len(use.near)} zone(s) near the route, {use.elsewhere} elsewhere; flight window "
-        f"{w.depart:%Y-%m-%d %H:%M} to {w.until:%H:%M} UTC at {w.speed:g} m/s"
+        f"{w.depart:%Y-%m-%d %H:%M:%S} to {w.until:%Y-%m-%d %H:%M:%S} UTC (the longest route at {w.speed:g} m/s)"
         + (f"; authorised {', '.join(use.authorised)}" if use.authorised else "")
     ]
     if use.nearest is not None:
