@@ -328,3 +328,41 @@ def test_the_views_draw_the_ground_and_the_buildings_standing_on_it(tmp_path: Pa
     gone = {**doc, "params": {**doc["params"], "dem": str(tmp_path / "moved.tif")}}
     with pytest.raises(BadInput, match="DEM that cannot be read now"):
         build_scene(gone, load_city(OVER))
+
+
+def test_zone_limits_over_a_hill_follow_the_ground_or_the_sea(tmp_path: Path) -> None:
+    """An AGL floor over the whole hillside (30 m above the ground, 45 m of rise along the route)
+    is flown under all the way; an AMSL ceiling (430 m, 30 m above home's ground) across the
+    route is flown over, at home's elevation from the DEM."""
+    dem = write_dem(tmp_path / "hill.tif", HILL)
+    lon, lat = FRAME.en_to_lonlat(np.array([150.0]), np.array([0.0]))
+
+    def zone(identifier: str, radius: float, lower: float | None, upper: float | None, ref: str) -> dict:
+        volume = {
+            "uomDimensions": "M",
+            "lowerLimit": lower,
+            "lowerVerticalReference": ref,
+            "upperLimit": upper,
+            "upperVerticalReference": ref,
+            "horizontalProjection": {"type": "Circle", "center": [float(lon[0]), float(lat[0])], "radius": radius},
+        }
+        return {"identifier": identifier, "restriction": "PROHIBITED", "geometry": [volume]}
+
+    floor = tmp_path / "floor.json"
+    floor.write_text(json.dumps({"features": [zone("FLOOR", 600.0, 30.0, None, "AGL")]}))
+    under = missionplan.plan(OPEN, dem=str(dem), max_range=1000, airspace=str(floor))
+    assert under.ok, under.violations
+    pts = sampled(under.waypoints)
+    agl = pts[:, 2] - ground_above_home(HILL, pts)
+    assert agl.max() <= 30.0 - under.params.clearance_needed + 0.05, "under the floor, which climbs with the hill"
+    assert agl.min() >= under.params.min_alt - 1e-6
+
+    ceiling = tmp_path / "ceiling.json"
+    ceiling.write_text(json.dumps({"features": [zone("CEILING", 15.0, None, 430.0, "AMSL")]}))
+    over = missionplan.plan(OPEN, dem=str(dem), max_range=1000, airspace=str(ceiling))
+    assert over.ok, over.violations
+    pts = sampled(over.waypoints)
+    inside = np.hypot(pts[:, 0] - 150.0, pts[:, 1]) <= 15.0 + over.params.clearance_needed
+    assert inside.any(), "over it, not round it"
+    assert (pts[inside, 2] >= 430.0 - BASE + over.params.clearance_needed - 0.05).all()
+    assert not over.warnings or all("AMSL" not in w for w in over.warnings), "home's elevation came from the DEM"

@@ -4,9 +4,10 @@ The solids are ``Buildings``, so the voxel map, the exact clearance and everythi
 take a zone as they take a building, with the same safety distance. Heights are metres above
 home's ground, the map's vertical:
 
-- AGL limits follow the ground. Over a DEM a prism cannot, so its bottom is the limit over the
-  lowest ground under the outline and its top the limit over the highest: the solid contains the
-  zone (it may be taller, never shorter). Without a DEM the ground is flat at home's level.
+- AGL limits follow the ground. Over a DEM a prism cannot, so the zone is cut into 50 m squares,
+  each a prism whose bottom is the limit over the lowest ground under it and whose top the limit
+  over the highest: together they contain the zone (taller, never shorter). Without a DEM the
+  ground is flat at home's level.
 - AMSL limits need home's height above the sea: the DEM's, or the one given (``home_amsl``).
 - WGS84 (ellipsoidal) limits need the geoid's height above the ellipsoid there too.
 - A limit that cannot be placed (no home elevation, no geoid height) is taken as the ground (a
@@ -36,6 +37,7 @@ IntArray = npt.NDArray[np.int64]
 GROUND_M = -1000.0  # a floor at the ground: below any ground a map holds (the voxel map clips it)
 UNLIMITED_M = 100_000.0  # a ceiling without a limit
 CIRCLE_SIDES = 64
+TILE_M = 50.0  # over a DEM, zones with AGL limits are cut into squares this size (see _tiled)
 
 
 @dataclass
@@ -101,6 +103,8 @@ def zone_solids(
     keep = np.flatnonzero(shapely.area(outlines) > 0) if len(outlines) else np.zeros(0, np.int64)
     outlines = outlines[keep]
     kept = [pairs[k] for k in keep]
+    if heights.ground is not None:  # AGL limits follow the ground tile by tile, not over the whole zone
+        outlines, kept = _tiled(outlines, kept, [zones[z].volumes[v] for z, v in kept])
     low, high = _ground_under(outlines, heights.ground)
     bottoms, tops, notes = np.empty(len(kept)), np.empty(len(kept)), []
     for k, (z, v) in enumerate(kept):
@@ -125,8 +129,34 @@ def zone_solids(
         solids=solids,
         zone_of=np.array([z for z, _ in kept], np.int64),
         volume_of=np.array([v for _, v in kept], np.int64),
-        notes=notes,
+        notes=list(dict.fromkeys(notes)),  # once a volume, not once a tile
     )
+
+
+def _tiled(
+    outlines: npt.NDArray[np.object_], kept: list[tuple[int, int]], volumes: list[Volume]
+) -> tuple[npt.NDArray[np.object_], list[tuple[int, int]]]:
+    """Volumes with an AGL limit cut into TILE_M squares, each its own solid: over a DEM a solid's
+    floor stands on the lowest ground under it, which for a large zone over hills would bring the
+    floor down to the valley everywhere; a tile's follows the ground near it."""
+    pieces: list[shapely.Geometry] = []
+    owners: list[tuple[int, int]] = []
+    for outline, pair, volume in zip(outlines, kept, volumes, strict=True):
+        if "AGL" not in {lim.reference for lim in (volume.lower, volume.upper) if lim.metres is not None}:
+            pieces.append(outline)
+            owners.append(pair)
+            continue
+        xmin, ymin, xmax, ymax = outline.bounds
+        xs = np.arange(math.floor(xmin / TILE_M), math.ceil(xmax / TILE_M)) * TILE_M
+        ys = np.arange(math.floor(ymin / TILE_M), math.ceil(ymax / TILE_M)) * TILE_M
+        gx, gy = (a.ravel() for a in np.meshgrid(xs, ys))
+        cut = shapely.get_parts(shapely.intersection(outline, shapely.box(gx, gy, gx + TILE_M, gy + TILE_M)))
+        cut = cut[(shapely.get_type_id(cut) == shapely.GeometryType.POLYGON) & (shapely.area(cut) > 0)]
+        pieces.extend(cut)
+        owners.extend([pair] * len(cut))
+    out = np.empty(len(pieces), dtype=object)
+    out[:] = pieces
+    return out, owners
 
 
 def _outline_enu(volume: Volume, frame: LocalFrame) -> shapely.Geometry:
