@@ -33,6 +33,7 @@ from missionplan.views.scene import (
     height_range,
     place_labels,
 )
+from missionplan.views.zones import map_zone_fence, map_zones
 
 STATIC = Path(__file__).parent / "static"
 LEAFLET_VERSION = "1.9.4"
@@ -138,6 +139,9 @@ def payload(scene: Scene, tiles_url: str | None = None, tiles_attribution: str |
         "rtl": _rtl(scene),
         "fence": _fence(doc.get("fence")),
         "volumes": _volumes(doc.get("volumes")),
+        # null without --airspace (and without --fence zones): the page draws nothing new then
+        "zones": map_zones(doc),
+        "zoneFence": map_zone_fence(doc),
     }
     if scene.closest is not None:
         c = scene.closest

@@ -6,6 +6,7 @@ from collections.abc import Mapping
 from html import escape
 from typing import Any
 
+from missionplan.views import zones as airspace
 from missionplan.views.scene import Scene
 
 HEIGHT_COLOURS = "viridis"  # the buildings' colour map: no red in it, red is the route's
@@ -19,6 +20,7 @@ COLOURS = {
     "rejected": REJECTED,
     "fence": FENCE,
     "volume": VOLUME,
+    "zoneFence": airspace.ZONE_FENCE,
 }
 
 
@@ -33,6 +35,7 @@ def side_panel(scene: Scene, data: Mapping[str, Any]) -> str:
             '<p id="mp-tile-note" class="mp-warnings" hidden>base tiles could not be loaded (offline?); '
             "the buildings are drawn all the same</p>",
             _legend(data),
+            _zones(scene),
             '<p class="mp-hint">Hover a building for its height and where it came from; click a waypoint for its '
             "position. Layers: top right. The strip below is the altitude profile along the route.</p>",
         ]
@@ -87,6 +90,12 @@ def info_rows(scene: Scene) -> list[tuple[str, str]]:
                 + ("verified" if upload.get("verified") else "NOT verified"),
             )
         )
+    zone_row = airspace.summary(doc)
+    if zone_row is not None:
+        rows.append(("airspace", zone_row))
+    fence_row = airspace.fence_summary(doc)
+    if fence_row is not None:
+        rows.append(("zone fence", fence_row))
     source = (doc.get("input") or {}).get("source", scene.city.source)
     rows.append(("city", f"{source}: {len(scene.city.buildings)} buildings"))
     rows.append(("drawn", f"{len(scene.near)} buildings within {scene.near_m:g} m of the route"))
@@ -111,6 +120,7 @@ def warning_lines(scene: Scene) -> list[str]:
             f"{len(rejected)} feature(s) of the file were rejected and are no obstacle to the planner "
             f"({len(scene.rejected)} near the route, outlined)"
         )
+    out += airspace.warnings(doc)
     unreadable = (doc.get("input") or {}).get("height_unreadable") or []
     if unreadable:
         out.append(
@@ -140,6 +150,7 @@ def _legend(data: Mapping[str, Any]) -> str:
         ("volumes", _box(VOLUME), "operational volume"),
     ]
     keys += [(sym, text) for key, sym, text in optional if data.get(key)]
+    keys += _zone_keys(data)
     items = "".join(f'<div class="mp-key">{sym}<span>{escape(text)}</span></div>' for sym, text in keys)
     scale = data["heightScale"]
     return (
@@ -147,6 +158,65 @@ def _legend(data: Mapping[str, Any]) -> str:
         f'highest)</span><div class="mp-gradient" style="background:linear-gradient(to right,{grad})"></div>'
         f'<div class="mp-gradient-labels"><span id="mp-height-min">{scale["min"]:g} m</span>'
         f'<span id="mp-height-max">{scale["max"]:g} m</span></div>{items}</div>'
+    )
+
+
+def _zone_keys(data: Mapping[str, Any]) -> list[tuple[str, str]]:
+    """A key for each restriction the zones have, in the schema's order, and for the looks they take."""
+    drawn = data.get("zones") or []
+    present = {z["restriction"] for z in drawn}
+    keys = [
+        (_fill(colour), f"UAS zone: {airspace.RESTRICTION_WORDS[r]} ({r})")
+        for r, colour in airspace.RESTRICTION_COLOURS.items()
+        if r in present
+    ]
+    if any(not z["applies"] for z in drawn):
+        keys.append((_fill("#999999", "dashed", 0.25), "zone that does not apply at the flight's time"))
+    if any(z["crossed"] for z in drawn):
+        keys.append(('<span class="mp-zone-mark mp-key-mark">!</span>', "zone the route crosses"))
+    if data.get("zoneFence"):
+        keys.append((_box(airspace.ZONE_FENCE, "dashed"), "zone fence exclusion (uploaded)"))
+    return keys
+
+
+def _zones(scene: Scene) -> str:
+    """The zones near the route, one row each, and what the reading of the zone files left out."""
+    section = airspace.airspace(scene.doc)
+    if section is None:
+        return ""
+    rows = []
+    for z in airspace.zones(scene.doc):
+        status = str(z.get("status", ""))
+        swatch = _fill(
+            airspace.colour(z.get("restriction")), "dashed" if status == airspace.NOT_APPLICABLE else "solid"
+        )
+        rows.append(
+            f'<tr class="mp-zone-row mp-zone-status-{airspace.css_name(status)}" '
+            f'data-zone="{escape(str(z.get("identifier", "")))}">'
+            f"<td>{swatch}{escape(airspace.label(z))}</td><td>{escape(str(z.get('restriction', '')))}</td>"
+            f"<td>{escape(status)}</td><td>{escape(airspace.distance_text(z))}</td></tr>"
+        )
+    table = (
+        '<table id="mp-zones"><tr><th>zone</th><th>restriction</th><th>status</th><th>distance</th></tr>'
+        + "".join(rows)
+        + "</table>"
+        if rows
+        else '<p class="mp-hint">no zone near the route</p>'
+    )
+    malformed = section.get("malformed") or []
+    extra = [airspace.window_text(scene.doc), f"{len(malformed)} malformed zone(s) left out"]
+    extra += [str(n) for n in section.get("notes") or []]
+    notes = "".join(f"<li>{escape(n)}</li>" for n in extra if n)
+    return (
+        f'<div id="mp-airspace"><b>UAS zones</b> <span class="mp-hint">(hover a zone on the map for its limits and '
+        f'when it applies)</span>{table}<ul id="mp-zone-notes" class="mp-hint">{notes}</ul></div>'
+    )
+
+
+def _fill(colour: str, style: str = "solid", opacity: float = 0.45) -> str:
+    return (
+        f'<span class="mp-key-box" style="border:2px {style} {colour};background:{colour}'
+        f'{round(opacity * 255):02x}"></span>'
     )
 
 

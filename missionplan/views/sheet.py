@@ -23,10 +23,14 @@ from matplotlib.collections import PolyCollection
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 from matplotlib.layout_engine import ConstrainedLayoutEngine
+from matplotlib.patches import Circle, Patch
+from matplotlib.patches import Polygon as PolygonPatch
+from matplotlib.transforms import ScaledTranslation
 from shapely.geometry import shape
 
 from geo.geojson import City
 from missionplan import __version__
+from missionplan.views import zones as airspace
 from missionplan.views.panel import (
     BACK,
     CLOSEST,
@@ -54,6 +58,16 @@ from missionplan.views.scene import (
 FORMATS = (".png", ".svg", ".pdf")
 A4_LANDSCAPE = (11.69, 8.27)
 MAX_LABELS = 40  # waypoint numbers are written up to this many waypoints
+ZONE_LINE_PT = 8.0  # a 6.5 pt line of the zone table, with its spacing
+MAX_ZONE_LINES = 22  # the zone table's lines at most; the map lists every zone
+# the zone table's columns: where each starts (axes fraction) and how many characters it wraps at
+ZONE_COLUMNS = (
+    ("zone", 0.015, 40),
+    ("restriction", 0.2, 22),
+    ("status", 0.32, 30),
+    ("limits", 0.47, 52),
+    ("when", 0.72, 62),
+)
 
 
 def render_sheet(
@@ -83,7 +97,13 @@ def render_sheet(
 def sheet_figure(scene: Scene) -> Figure:
     fig = Figure(figsize=A4_LANDSCAPE)
     fig.set_layout_engine(ConstrainedLayoutEngine(rect=(0, 0.02, 1, 0.98)))  # the footer line below
-    grid = fig.add_gridspec(2, 2, height_ratios=(1.55, 1.0), width_ratios=(1.25, 1.0))
+    rows = _zone_rows(scene) if airspace.airspace(scene.doc) is not None else None
+    if rows is None:  # without --airspace the sheet is as it always was
+        grid = fig.add_gridspec(2, 2, height_ratios=(1.55, 1.0), width_ratios=(1.25, 1.0))
+    else:  # the zones get a full-width row of their own, as tall as their lines (the figures column is full)
+        lines = min(MAX_ZONE_LINES, 3 + sum(max(len(c) for c in r) for r in rows))
+        share = (lines * ZONE_LINE_PT + 24.0) / (A4_LANDSCAPE[1] * 72 * 0.9)
+        grid = fig.add_gridspec(3, 2, height_ratios=(1.55, 1.0, 2.55 * share / (1 - share)), width_ratios=(1.25, 1.0))
     top, table, prof = fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[0, 1]), fig.add_subplot(grid[1, :])
     doc = scene.doc
     fig.suptitle(
@@ -94,6 +114,8 @@ def sheet_figure(scene: Scene) -> Figure:
     _top_view(top, scene)
     _table(table, scene)
     _profile(prof, scene, altitude_profile(scene.route, scene.near_enu, scene.band_m, ground=scene.ground))
+    if rows is not None:
+        _zone_table(fig.add_subplot(grid[2, :]), scene, rows)
     origin = doc["frame"]["origin"]
     fig.text(
         0.005,
@@ -143,6 +165,7 @@ def _top_view(ax: Axes, scene: Scene) -> None:
             g = shapely.transform(r.geometry, scene.frame.transform_coords)
             for xy in _outlines(g):
                 ax.plot(xy[:, 0], xy[:, 1], color=REJECTED, lw=1.2, ls="--", zorder=2)
+    _zones_top(ax, scene)
     _overlays(ax, scene)
     (line,) = ax.plot(out[:, 0], out[:, 1], color=ROUTE, lw=2.2, zorder=5, label="route")
     line.set_gid("mp-top-route")
@@ -335,6 +358,7 @@ def _profile(ax: Axes, scene: Scene, prof: Profile) -> None:
             zorder=8,
             bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "none", "alpha": 0.85},
         )
+    _zone_bands(ax, scene, prof, top)
     for k in scene.stops:
         if 0 < k < len(prof.waypoint_s) - 1:
             ax.axvline(prof.waypoint_s[k], color=BACK, lw=1, ls="--", zorder=3, label="goal: the way back starts")
@@ -363,6 +387,201 @@ def _table(ax: Axes, scene: Scene) -> None:
     if warnings:
         text = "\n".join(textwrap.fill(w, 80, initial_indent="• ", subsequent_indent="  ") for w in warnings)
         ax.text(0.0, y - 0.01, "Warnings\n" + text, fontsize=7, color="#a00000", va="top", transform=ax.transAxes)
+
+
+def _zones_top(ax: Axes, scene: Scene) -> None:
+    """Each zone volume as a filled outline, coloured by restriction; the zone fence's exclusions as outlines."""
+    frame = scene.frame
+    labelled: set[str] = set()
+    for i, z in enumerate(airspace.zones(scene.doc)):
+        status = str(z.get("status", ""))
+        applies = status != airspace.NOT_APPLICABLE
+        colour = airspace.colour(z.get("restriction"))
+        key = str(z.get("restriction")) if applies else airspace.NOT_APPLICABLE
+        for k, v in enumerate(z.get("volumes") or []):
+            ring = np.asarray(v.get("outline") or [], float).reshape(-1, 2)
+            if len(ring) < 3:
+                continue
+            e, n = frame.lonlat_to_en(ring[:, 0], ring[:, 1])
+            patch = PolygonPatch(
+                np.column_stack([e, n]),
+                closed=True,
+                facecolor=colour if applies else "none",
+                edgecolor=colour,
+                alpha=0.35 if applies else 0.7,
+                hatch=None if applies else "////",
+                linestyle="-" if applies else "--",
+                linewidth=2.0 if status == "crossed" else 1.0,
+                zorder=2,
+                label=None if key in labelled else _zone_key(key),
+            )
+            labelled.add(key)
+            patch.set_gid(f"mp-top-zone-{i}-{k}")
+            ax.add_patch(patch)
+            mark = " (crossed)" if status == "crossed" else ""
+            ax.annotate(
+                f"{z.get('identifier', '?')}{mark}",
+                (float(np.mean(e[:-1])), float(np.mean(n[:-1]))),
+                ha="center",
+                va="center",
+                fontsize=6,
+                color="#222",
+                zorder=7,
+                annotation_clip=True,  # a zone beyond the frame is not labelled in the margin
+                bbox={"boxstyle": "round,pad=0.1", "fc": "white", "ec": colour, "lw": 0.6, "alpha": 0.8},
+            )
+    for k, x in enumerate(airspace.exclusions(scene.doc)):
+        style = {"edgecolor": airspace.ZONE_FENCE, "facecolor": "none", "linestyle": ":", "linewidth": 1.4, "zorder": 3}
+        style["label"] = "zone fence exclusion" if k == 0 else None
+        if x.circle is not None:
+            ce, cn = frame.lonlat_to_en(np.array([x.circle[1]]), np.array([x.circle[0]]))
+            fence: Patch = Circle((float(ce[0]), float(cn[0])), x.circle[2], **style)
+        else:
+            lat, lon = np.asarray(x.polygon, float).T
+            e, n = frame.lonlat_to_en(lon, lat)
+            fence = PolygonPatch(np.column_stack([e, n]), closed=True, **style)
+        fence.set_gid(f"mp-top-zone-fence-{k}")
+        ax.add_patch(fence)
+
+
+def _zone_key(key: str) -> str:
+    if key == airspace.NOT_APPLICABLE:
+        return "zone not applicable at the flight's time"
+    return f"zone: {airspace.RESTRICTION_WORDS.get(key, key)}"
+
+
+def _zone_bands(ax: Axes, scene: Scene, prof: Profile, top: float) -> None:
+    """Where the route's ground track runs through an applicable zone: the zone's band, floor to ceiling.
+
+    The band is what the route must stay out of (or may fly in, for a zone it may cross) there.
+    """
+    params = scene.doc.get("params") or {}
+    cum = ground_distance(scene.route)
+    segments = [shapely.LineString(scene.route[j : j + 2, :2]) for j in range(len(scene.route) - 1)]
+    unplaced: list[str] = []
+    for i, z in enumerate(airspace.zones(scene.doc)):
+        if z.get("status") == airspace.NOT_APPLICABLE:
+            continue
+        for k, v in enumerate(z.get("volumes") or []):
+            ring = np.asarray(v.get("outline") or [], float).reshape(-1, 2)
+            if len(ring) < 3:
+                continue
+            outline = shapely.Polygon(np.column_stack(scene.frame.lonlat_to_en(ring[:, 0], ring[:, 1])))
+            spans = _spans(segments, cum, outline)
+            if not spans:
+                continue
+            lower, lower_agl, why_lower = airspace.limit_above_home(str(v.get("lower", "")), params)
+            upper, upper_agl, why_upper = airspace.limit_above_home(str(v.get("upper", "")), params)
+            unplaced += [f"{z.get('identifier')}: {why}" for why in (why_lower, why_upper) if why]
+            for m, (s0, s1) in enumerate(spans):
+                xs = np.concatenate([[s0], prof.s[(prof.s > s0) & (prof.s < s1)], [s1]])
+                ground = np.interp(xs, prof.s, prof.ground)
+                lo = ground + (lower or 0.0) if lower_agl else np.full(len(xs), lower or 0.0)
+                hi = (
+                    np.full(len(xs), 10 * top)
+                    if upper is None
+                    else ground + upper
+                    if upper_agl
+                    else np.full(len(xs), upper)
+                )
+                band = ax.fill_between(
+                    xs,
+                    lo,
+                    hi,
+                    color=airspace.colour(z.get("restriction")),
+                    alpha=0.18,
+                    lw=0.8,
+                    zorder=0,
+                    label=f"zone {z.get('identifier')}: {v.get('lower')} - {v.get('upper')}" if m == 0 else None,
+                )
+                band.set_gid(f"mp-profile-zone-{i}-{k}-{m}")
+    if unplaced:
+        ax.text(
+            0.995,
+            0.03,
+            "zone limits not drawn where unknown: " + "; ".join(unplaced),
+            transform=ax.transAxes,
+            ha="right",
+            fontsize=6.5,
+            color="#444",
+        )
+
+
+def _spans(segments: list[shapely.LineString], cum: FloatArray, outline: shapely.Polygon) -> list[tuple[float, float]]:
+    """The stretches (distance along the route over the ground) that run inside an outline, per segment
+    so that a way back over the same ground counts again."""
+    out: list[tuple[float, float]] = []
+    for j, seg in enumerate(segments):
+        if seg.length == 0:
+            continue
+        inside = shapely.intersection(seg, outline)
+        for part in getattr(inside, "geoms", [inside]):
+            if part.geom_type != "LineString" or part.length == 0:
+                continue
+            a, b = (float(cum[j]) + seg.project(shapely.Point(c)) for c in (part.coords[0], part.coords[-1]))
+            out.append((min(a, b), max(a, b)))
+    return out
+
+
+def _zone_rows(scene: Scene) -> list[list[list[str]]]:
+    """Per zone, its cells (identifier, restriction, status, limits, when) wrapped to their columns."""
+    rows = []
+    for z in airspace.zones(scene.doc):
+        distance = airspace.distance_text(z)
+        cells = [
+            airspace.label(z),
+            str(z.get("restriction", "")),
+            str(z.get("status", "")) + (f", {distance}" if distance != "-" else ""),
+            "; ".join(airspace.limits(z)),
+            str(z.get("when") or ""),
+        ]
+        rows.append([textwrap.wrap(c, w) or [""] for c, (_, _, w) in zip(cells, ZONE_COLUMNS, strict=True)])
+    return rows
+
+
+def _zone_table(ax: Axes, scene: Scene, rows: list[list[list[str]]]) -> None:
+    """The zones, one row each: identifier, restriction, status, limits, when it applies."""
+    ax.axis("off")
+    ax.set_title("UAS zones", fontsize=10, loc="left")
+    listed = airspace.zones(scene.doc)
+    section = airspace.airspace(scene.doc) or {}
+    head = [airspace.window_text(scene.doc)]
+    if section.get("malformed"):
+        head.append(f"{len(section['malformed'])} malformed zone(s) left out")
+    head.append("no zone near the route" if not listed else "")
+    # rows are placed in points down from the top, whatever height the layout gives the cell
+    fig = ax.get_figure()
+    assert fig is not None
+
+    def at(down_pt: float) -> Any:
+        return ax.transAxes + ScaledTranslation(0, -down_pt / 72, fig.dpi_scale_trans)
+
+    def write(x: float, down: float, text: str, fontsize_pt: float = 6.5, **style: Any) -> None:
+        t = ax.text(x, 1.0, text, fontsize=fontsize_pt, va="top", transform=at(down), linespacing=1.1, **style)
+        t.set_in_layout(False)  # the cell is sized for its lines; a long one must not squeeze the views
+
+    down = 0.0
+    write(0.0, down, "; ".join(h for h in head if h), color="#444")
+    down += ZONE_LINE_PT * 1.3
+    for name, x, _ in ZONE_COLUMNS:
+        write(x, down, name, fontweight="bold")
+    down += ZONE_LINE_PT
+    used = 3
+    for shown, (z, cells) in enumerate(zip(listed, rows, strict=True)):
+        height = max(len(c) for c in cells)
+        if used + height > MAX_ZONE_LINES:
+            write(ZONE_COLUMNS[0][1], down, f"... and {len(listed) - shown} more zone(s): the map lists them all")
+            return
+        status = str(z.get("status", ""))
+        applies = status != airspace.NOT_APPLICABLE
+        colour = airspace.colour(z.get("restriction"))
+        # a filled square in the restriction's colour; an open one for a zone that does not apply then
+        write(0.0, down, "\u25a0" if applies else "\u25a1", color=colour, fontsize_pt=8.0)
+        weight = "bold" if status == "crossed" else "normal"
+        for lines, (_, x, _) in zip(cells, ZONE_COLUMNS, strict=True):
+            write(x, down, "\n".join(lines), fontweight=weight, color="#222" if applies else "#777")
+        down += ZONE_LINE_PT * height + 1.5
+        used += height
 
 
 def _parts(geom: shapely.Geometry) -> list[Any]:

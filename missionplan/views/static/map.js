@@ -66,6 +66,38 @@
     overlays["Rejected features"] = rejected;
   }
 
+  /* UAS zones: above the buildings, so that a zone over a building still answers a hover; a zone that does not
+     apply at the flight's time is dashed and pale, one the route crosses outlined heavier and marked */
+  if (data.zones && data.zones.length) {
+    var zones = L.featureGroup();
+    data.zones.forEach(function (z) {
+      var limits = z.volumes.map(function (v) { return esc(v.lower) + " – " + esc(v.upper); });
+      var tip = "<b>zone " + esc(z.id) + (z.name ? " (" + esc(z.name) + ")" : "") + "</b><br>" + esc(z.restriction) +
+        " (" + esc(z.restrictionText) + ")<br>status: " + esc(z.status) + (z.distance !== "-" ? ", " + esc(z.distance) +
+        " from the route" : "") + "<br>limits: " + limits.join("; ") + "<br>applies: " + esc(z.when) +
+        (z.message ? "<br>" + esc(z.message) : "");
+      var style = {
+        renderer: renderer, className: z.className, color: z.colour, weight: z.crossed ? 3.5 : 1.8,
+        opacity: z.applies ? 0.95 : 0.6, fillColor: z.colour, fillOpacity: z.applies ? 0.22 : 0.06,
+        dashArray: z.applies ? null : "5 5",
+      };
+      z.volumes.forEach(function (v) {
+        var layer = v.latlngs.length >= 3 ? L.polygon(v.latlngs, style) : v.circle ?
+          L.circle([v.circle[0], v.circle[1]], Object.assign({ radius: v.circle[2] }, style)) : null;
+        if (!layer) return;
+        zones.addLayer(layer.bindTooltip(tip, { sticky: true, className: "mp-tip" }));
+        if (z.crossed) {
+          zones.addLayer(L.marker(layer.getBounds().getCenter(), {
+            icon: L.divIcon({ className: "mp-zone-mark", html: "!", iconSize: [18, 18], iconAnchor: [9, 9] }),
+            title: "the route crosses zone " + z.id, keyboard: false,
+          }).bindTooltip(tip, { className: "mp-tip" }));
+        }
+      });
+    });
+    zones.addTo(map);
+    overlays["UAS zones"] = zones;
+  }
+
   if (data.volumes) {
     var volumes = L.featureGroup();
     data.volumes.forEach(function (v) {
@@ -83,6 +115,20 @@
     }).bindTooltip(esc(data.fence.label), { sticky: true, className: "mp-tip" });
     fence.addTo(map);
     overlays["Geofence"] = fence;
+  }
+
+  if (data.zoneFence) {
+    var zoneFence = L.featureGroup();
+    data.zoneFence.forEach(function (x) {
+      var style = {
+        renderer: renderer, className: "mp-zone-fence", color: C.zoneFence, weight: 2, dashArray: "3 4", fill: false,
+      };
+      var layer = x.circle ? L.circle([x.circle[0], x.circle[1]], Object.assign({ radius: x.circle[2] }, style)) :
+        L.polygon(x.polygon, style);
+      zoneFence.addLayer(layer.bindTooltip(esc(x.label), { sticky: true, className: "mp-tip" }));
+    });
+    zoneFence.addTo(map);
+    overlays["Zone fence exclusions"] = zoneFence;
   }
 
   var route = L.featureGroup();
