@@ -49,7 +49,7 @@ def free_udp_port() -> int:
 # Modules whose tests run on one xdist worker, in order (--dist loadgroup): the real SITLs share fixed
 # ports (5760, 14550); the Dask worker-death tests wait on worker restarts that a flight on the other
 # core slowed past the cluster's 120 s patience, so they take turns with the flights instead
-SERIAL_MODULES = ("test_real_sitl", "test_batch_chunks")
+SERIAL_MODULES = ("test_real_sitl", "test_batch_chunks", "test_real_sitl_fleet", "test_real_sitl_timing")
 
 
 def pytest_configure(config: pytest.Config) -> None:

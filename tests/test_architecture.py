@@ -17,7 +17,13 @@ ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("geo", "missionplan", "sitl")
 
 # the planning side: from a city to mission items, which never talks to a vehicle
-PLANNING = ("missionplan.planning", "missionplan.planners", "missionplan.safety", "missionplan.mission")
+PLANNING = (
+    "missionplan.planning",
+    "missionplan.planners",
+    "missionplan.safety",
+    "missionplan.mission",
+    "missionplan.traffic",
+)
 NEUTRAL = ("missionplan.errors",)  # what every layer reads: the error types and the exit-code table
 # what drives the layers: the workflow and every way in (commands, MAVProxy, batch, views, scripting)
 FRONT_ENDS = (

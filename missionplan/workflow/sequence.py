@@ -301,12 +301,23 @@ def _upload_step(record: WorkflowRecord, mission: Mission, autopilot: int | None
 
 
 def _write_volumes(record: WorkflowRecord, path: str) -> None:
-    from missionplan.safety.volumes import operational_volumes
-
-    result = record.result
-    holds = {i: GOAL_HOLD_S for i in result.stops}
-    doc = operational_volumes(result, record.options.speed or CRUISE_MPS, record.options.fence_width, holds=holds)
+    corners = [int(i) for i in record.doc.get("corners", {}).get("stops", [])]
+    doc = mission_volumes(record.result, record.options, record.vehicle.dialect(), corners)
     Path(path).write_text(dumps(doc) + "\n")
+
+
+def mission_volumes(
+    result: PlanResult, options: MissionOptions, dialect: str | None, corner_stops: Sequence[int] = ()
+) -> dict[str, Any]:
+    """The operational volumes (``--volumes-out``), timed by the mission's own timing (climb,
+    accelerations, corner stops and holds, the autopilot's limits) and widened by its uncertainty."""
+    from missionplan.safety.volumes import operational_volumes
+    from missionplan.traffic.timing import Kinematics, timeline
+
+    holds = {i: CORNER_HOLD_S for i in corner_stops} | {i: GOAL_HOLD_S for i in result.stops}
+    speed = options.speed or CRUISE_MPS
+    when = timeline(result, Kinematics.of(dialect, speed), stops=sorted(holds), holds=holds)
+    return operational_volumes(result, speed, options.fence_width, holds=holds, timeline=when)
 
 
 __all__ = [
@@ -315,6 +326,7 @@ __all__ = [
     "MissionOutcome",
     "check_failsafe",
     "mission_for",
+    "mission_volumes",
     "run_mission",
     "start_from_home",
     "write_mission_file",

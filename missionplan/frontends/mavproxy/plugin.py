@@ -264,11 +264,10 @@ class Plugin:
             write_mission_file(temporary + suffix, mission, self._layout(), home_alt, fence)
             temporary += suffix
         elif suffix == ".geojson":
-            from missionplan.safety.volumes import operational_volumes
-            from missionplan.workflow.sequence import CRUISE_MPS, GOAL_HOLD_S
+            from missionplan.workflow.sequence import mission_volumes
 
-            holds = {i: GOAL_HOLD_S for i in self.result.stops}
-            volumes = operational_volumes(self.result, options.speed or CRUISE_MPS, options.fence_width, holds=holds)
+            corners = (self.document or {}).get("corners", {}).get("stops", [])
+            volumes = mission_volumes(self.result, options, autopilots.dialect(self._layout()), corners)
             Path(temporary).write_text(dumps(volumes) + "\n")
         else:
             raise BadInput(f"save {path}: the name must end in .json, .plan, .waypoints or .geojson (volumes)")
