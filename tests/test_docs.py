@@ -81,7 +81,7 @@ def test_cli_reference_lists_every_option_of_every_command() -> None:
 
 def test_cli_reference_covers_the_commands_the_cli_dispatches() -> None:
     source = (ROOT / "missionplan" / "frontends" / "cli" / "command.py").read_text(encoding="utf-8")
-    dispatched = set(re.findall(r'args\[0\] == "(\w+)"', source))
+    dispatched = set(re.findall(r'args\[0\] == "([\w-]+)"', source))
     assert dispatched, "the CLI's dispatch has changed shape: update this test"
     documented = {prog.split()[1] for prog, _ in docs_cli.COMMANDS if " " in prog}
     assert documented == dispatched

@@ -46,6 +46,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             from missionplan.frontends.cli.batch import batch_parser, run_batch
 
             return run_batch(batch_parser().parse_args(args[1:]))
+        if args and args[0] == "fly-batch":
+            from missionplan.frontends.cli.fly_batch import fly_batch_parser, run_fly_batch
+
+            return run_fly_batch(fly_batch_parser().parse_args(args[1:]))
         if args and args[0] == "show":
             from missionplan.views import show_main
 

@@ -57,6 +57,12 @@ def _batch() -> argparse.ArgumentParser:
     return batch_parser()
 
 
+def _fly_batch() -> argparse.ArgumentParser:
+    from missionplan.frontends.cli.fly_batch import fly_batch_parser
+
+    return fly_batch_parser()
+
+
 def _show() -> argparse.ArgumentParser:
     from missionplan.views.show import show_parser
 
@@ -70,6 +76,7 @@ COMMANDS: tuple[tuple[str, Callable[[], argparse.ArgumentParser]], ...] = (
     ("missionplan scenario", _scenario),
     ("missionplan compare", _compare),
     ("missionplan batch", _batch),
+    ("missionplan fly-batch", _fly_batch),
     ("missionplan show", _show),
 )
 
