@@ -25,6 +25,8 @@ from tests.conftest import EXAMPLE, ROOT, free_udp_port
 from tests.document_schema import SCHEMA, check_document, check_written, problems
 from tests.helpers import cli, collection, feature, square
 from tests.test_airspace import circle_zone, zone_file
+from tests.test_deconflict import reservation
+from tests.test_fleet import CROSSING, write_requests
 from tests.test_terrain import HILL, OPEN, write_dem
 
 START, GOAL = (47.3754249, 8.5395284), (47.3761984, 8.5410379)  # the example city's end points
@@ -131,6 +133,15 @@ def documents(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, A
     assert batch.returncode == 4, batch.stderr[-800:]
     lines = {line["id"]: line for line in check_written(tmp / "batch" / "results.jsonl")}
     docs["batch line"], docs["batch error line"] = lines["near"], lines["far"]
+    # --deconflict: the crossing (one waits), and a mission another operator's reservation refuses
+    crossing = write_requests(tmp / "crossing.jsonl", CROSSING)
+    common = ["--geojson", city, "--workers", "1", "--depart", "2027-03-01T10:00:00Z", "--deconflict"]
+    assert cli("batch", *common, "--requests", crossing, "--out", str(tmp / "deconflicted")).returncode == 0
+    docs["deconflicted line"] = check_written(tmp / "deconflicted" / "results.jsonl")[1]
+    shut = [{**CROSSING[0], "depart_before": "2027-03-01T10:05:00Z"}]
+    blocked = ["--requests", write_requests(tmp / "shut.jsonl", shut), "--out", str(tmp / "refused")]
+    assert cli("batch", *common, *blocked, "--intents", str(reservation(tmp / "theirs.json"))).returncode == 4
+    docs["refused line"] = check_written(tmp / "refused" / "results.jsonl")[0]
     return docs
 
 
@@ -159,6 +170,8 @@ def test_each_kind_of_document_matches_the_schema_and_has_its_steps(documents: d
     assert not documents["infeasible"]["constraints"]["ok"]
     assert documents["failed upload"]["upload"]["verified"] is False
     assert documents["batch line"]["id"] == "near" and "failsafe_rtl" not in documents["batch line"]
+    assert documents["deconflicted line"]["deconfliction"]["resolution"] == "delay"
+    assert documents["refused line"]["conflicted_with"] == ["op-x"]
 
 
 def test_the_documents_use_every_top_level_key_the_schema_documents(documents: dict[str, dict[str, Any]]) -> None:

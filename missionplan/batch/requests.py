@@ -3,7 +3,9 @@
 Each row has an ``id`` and its end points, either as six columns ``start_lat, start_lon,
 start_alt, goal_lat, goal_lon, goal_alt`` (the altitudes may be left empty: ``--default-alt``)
 or as ``start`` / ``goal`` strings ``LAT,LON[,ALT]`` (in JSON Lines also lists); ``algo`` and
-``seed`` override the command's values for that row. Any problem is a ``RequestError`` naming
+``seed`` override the command's values for that row. For ``--deconflict``: ``priority`` (an
+integer, higher first, default 0) and the departure window ``depart_after`` / ``depart_before``
+(RFC 3339; without an offset, UTC). Any problem is a ``RequestError`` naming
 the file, the line and what is wrong, raised while the file is checked, before any planning.
 """
 
@@ -14,7 +16,8 @@ import json
 import math
 import os
 from collections.abc import Iterator, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +25,16 @@ from missionplan.errors import BadInput
 from missionplan.planners import ALGORITHMS
 
 END_COLUMNS = {role: (role, f"{role}_lat", f"{role}_lon", f"{role}_alt") for role in ("start", "goal")}
-COLUMNS = ("id", *END_COLUMNS["start"], *END_COLUMNS["goal"], "algo", "seed")
+COLUMNS = (
+    "id",
+    *END_COLUMNS["start"],
+    *END_COLUMNS["goal"],
+    "algo",
+    "seed",
+    "priority",
+    "depart_after",
+    "depart_before",
+)
 SUFFIXES = {".csv": "csv", ".jsonl": "jsonl", ".ndjson": "jsonl"}
 
 
@@ -40,6 +52,10 @@ class Request:
     algo: str | None = None  # None: the command's --algo
     seed: int | None = None  # None: the command's --seed
     line: int = 0  # 0 when it did not come from a file
+    # --deconflict: a higher priority is served first; the departure may be anywhere in the window
+    priority: int = 0
+    depart_after: datetime | None = None  # aware UTC; None: the batch's --depart (now)
+    depart_before: datetime | None = None  # None: no later limit
 
 
 def parse_row(row: Mapping[str, Any], where: str) -> Request:
@@ -56,12 +72,23 @@ def parse_row(row: Mapping[str, Any], where: str) -> Request:
     algo = _given(row.get("algo"))
     if algo is not None and algo not in ALGORITHMS:
         raise RequestError(f"{where}: algo {algo!r} is not one of {', '.join(ALGORITHMS)}")
+    after = _moment(_given(row.get("depart_after")), "depart_after", where)
+    before = _moment(_given(row.get("depart_before")), "depart_before", where)
+    if after is not None and before is not None and before < after:
+        raise RequestError(
+            f"{where}: the departure window closes ({before:%Y-%m-%dT%H:%M:%SZ}) "
+            f"before it opens ({after:%Y-%m-%dT%H:%M:%SZ})"
+        )
+    priority = _seed(_given(row.get("priority")), where, "priority")
     return Request(
         id=ident,
         start=_end_point(row, "start", where),
         goal=_end_point(row, "goal", where),
         algo=algo,
         seed=_seed(_given(row.get("seed")), where),
+        priority=priority or 0,
+        depart_after=after,
+        depart_before=before,
     )
 
 
@@ -130,7 +157,7 @@ def _jsonl_rows(f: Any, path: str) -> Iterator[Request]:
 
 
 def _at(request: Request, line: int) -> Request:
-    return Request(request.id, request.start, request.goal, request.algo, request.seed, line)
+    return replace(request, line=line)
 
 
 def _given(value: Any) -> Any:
@@ -173,7 +200,7 @@ def _number(value: Any, name: str, where: str) -> float:
     return number
 
 
-def _seed(value: Any, where: str) -> int | None:
+def _seed(value: Any, where: str, name: str = "seed") -> int | None:
     if value is None:
         return None
     if isinstance(value, int) and not isinstance(value, bool):
@@ -183,4 +210,17 @@ def _seed(value: Any, where: str) -> int | None:
             return int(value)
         except ValueError:
             pass
-    raise RequestError(f"{where}: seed {value!r} is not an integer")
+    raise RequestError(f"{where}: {name} {value!r} is not an integer")
+
+
+def _moment(value: Any, name: str, where: str) -> datetime | None:
+    """An RFC 3339 date-time as aware UTC (without an offset: UTC)."""
+    if value is None:
+        return None
+    try:
+        moment = datetime.fromisoformat(str(value).replace("Z", "+00:00").replace("z", "+00:00"))
+    except ValueError:
+        raise RequestError(
+            f"{where}: {name} {value!r} is not an RFC 3339 date-time (e.g. 2027-03-01T10:00:00Z)"
+        ) from None
+    return moment.replace(tzinfo=UTC) if moment.tzinfo is None else moment.astimezone(UTC)

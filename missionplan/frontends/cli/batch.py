@@ -67,6 +67,27 @@ def batch_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="keep DIR/results.jsonl and plan only the requests it lacks (without it the files start anew)",
     )
+    d = p.add_argument_group("deconfliction (ASTM F3548 strategic deconfliction)")
+    d.add_argument(
+        "--deconflict",
+        action="store_true",
+        help="accept the missions in priority order (requests' priority, depart_after, depart_before columns) so "
+        "that no two operational intents intersect: a later departure, another cruise level, or another way "
+        "round; writes DIR/deconflict.json",
+    )
+    d.add_argument(
+        "--intents",
+        action="append",
+        default=[],
+        metavar="FILE",
+        help="other operators' operational intents (F3548 Volume4D JSON), kept clear of; repeatable",
+    )
+    d.add_argument(
+        "--max-delay",
+        type=float,
+        metavar="S",
+        help="the longest departure delay offered to a request without depart_before (default 600 s)",
+    )
     return p
 
 
@@ -108,6 +129,9 @@ def run_batch(args: argparse.Namespace) -> int:
             workers=args.workers,
             resume=args.resume,
             progress=progress,
+            deconflict=args.deconflict,
+            intents=args.intents,
+            max_delay_s=args.max_delay,
         )
     except MissionPlanError as exc:
         _clear(progress)  # first, so that the message does not land on the end of the progress line
@@ -118,7 +142,8 @@ def run_batch(args: argparse.Namespace) -> int:
         return ExitCode.INTERRUPTED
     _clear(progress)
     if not args.quiet:
-        print(f"{report.line()}; wrote {args.out}/results.jsonl and summary.csv", file=sys.stderr)
+        wrote = "results.jsonl, summary.csv, intents/" + (" and deconflict.json" if args.deconflict else "")
+        print(f"{report.line()}; wrote {args.out}/ {wrote}", file=sys.stderr)
     return report.exit_code
 
 
