@@ -37,7 +37,7 @@ from missionplan.batch.task import Options, error_doc
 from missionplan.document.jsonio import json_safe
 from missionplan.errors import ExitCode, Infeasible, MissionPlanError
 from missionplan.planning.pipeline import plan
-from missionplan.traffic.conflicts import IntentIndex, conflicting_pairs
+from missionplan.traffic.conflicts import Conflict, IntentIndex, conflicting_pairs
 from missionplan.traffic.intents import Intent, intent_of, leg_times_of
 from missionplan.traffic.route import PlannedRoute
 from missionplan.traffic.timing import Kinematics, Timeline, timeline
@@ -87,6 +87,7 @@ class Summary:
     total_delay_s: float = 0.0
     extra_length_m: float = 0.0
     seconds: float = 0.0
+    as_asked: list[dict[str, Any]] = field(default_factory=list)  # the conflicts of the batch as asked: where, when
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -97,6 +98,7 @@ class Summary:
             "total_delay_s": round(self.total_delay_s, 3),
             "extra_length_m": round(self.extra_length_m, 3),
             "seconds": round(self.seconds, 3),
+            "conflicts_as_asked": list(self.as_asked),
         }
 
 
@@ -285,7 +287,11 @@ def summarise(
 ) -> Summary:
     """The figures, against the same batch as asked (``asked``: each mission at its earliest departure)."""
     summary = Summary(missions=len(decisions), seconds=seconds)
-    summary.conflicts_before = len(conflicting_pairs([*asked, *fixed])) - len(conflicting_pairs(list(fixed)))
+    fixed_pairs = {(c.a, c.b) for c in conflicting_pairs(list(fixed))}
+    before = [c for c in conflicting_pairs([*asked, *fixed]) if (c.a, c.b) not in fixed_pairs]
+    summary.conflicts_before = len(before)
+    by_id = {i.id: i for i in [*asked, *fixed]}
+    summary.as_asked = [_where(c, by_id) for c in before]
     accepted = [d.intent for d in decisions if d.intent is not None]
     summary.conflicts_after = len(conflicting_pairs([*accepted, *fixed])) - len(conflicting_pairs(list(fixed)))
     for d in decisions:
@@ -294,6 +300,24 @@ def summarise(
         summary.total_delay_s += d.delay_s
         summary.extra_length_m += d.extra_length_m
     return summary
+
+
+def _where(c: Conflict, intents: Mapping[str, Intent]) -> dict[str, Any]:
+    """A conflict of the batch as asked, for the map: the two intents, their volumes, where they
+    meet (the overlap's centre, lon/lat) and from when to when."""
+    u, v = intents[c.a].volumes[c.volume_a], intents[c.b].volumes[c.volume_b]
+    meet = u.outline.intersection(v.outline)
+    centre = (meet if not meet.is_empty else u.outline).centroid
+    return {
+        "a": c.a,
+        "b": c.b,
+        "volume_a": c.volume_a,
+        "volume_b": c.volume_b,
+        "lon": round(centre.x, 7),
+        "lat": round(centre.y, 7),
+        "from": rfc3339(max(u.start, v.start)),
+        "until": rfc3339(min(u.end, v.end)),
+    }
 
 
 def _raised(point: tuple[float, ...], up: float, default_alt: float) -> tuple[float, ...]:
