@@ -3,6 +3,8 @@
     missionplan show plan.json --geojson city.geojson -o map.html -o sheet.pdf [--map-tiles URL]
 
 The output's suffix picks the view: .html the interactive map, .png/.svg/.pdf the mission sheet.
+A ``missionplan batch`` --out directory instead of RESULT.json renders the batch's map (.html):
+every mission with a time slider (``views.batch_map``).
 Errors are one line and exit 2: a missing or unreadable JSON, an error document, a city
 that is not the one the plan was made over, an output that cannot be written.
 """
@@ -31,7 +33,11 @@ def show_parser() -> argparse.ArgumentParser:
         description="Render a saved plan (a --json result) as an offline map (.html) or a mission sheet "
         "(.png, .svg, .pdf), without planning again.",
     )
-    p.add_argument("result", metavar="RESULT.json", help="the plan, as written by missionplan --json")
+    p.add_argument(
+        "result",
+        metavar="RESULT.json",
+        help="the plan, as written by missionplan --json; or a missionplan batch --out directory (its map, .html)",
+    )
     p.add_argument("--geojson", required=True, metavar="FILE", help="the city the plan was made over")
     p.add_argument(
         "-o",
@@ -50,6 +56,22 @@ def show_parser() -> argparse.ArgumentParser:
 def show_main(argv: Sequence[str] | None = None) -> int:
     args = show_parser().parse_args(list(sys.argv[1:] if argv is None else argv))
     try:
+        if Path(args.result).is_dir():  # a batch's --out: all its missions on one map with a time slider
+            from missionplan.views.batch_map import write_batch_map
+
+            for out in args.output:
+                if Path(out).suffix.lower() not in (".html", ".htm"):
+                    raise ViewError(f"{out}: a batch's map is HTML: write it as .html")
+                written = write_batch_map(
+                    args.result,
+                    out,
+                    args.geojson,
+                    tiles_url=args.map_tiles,
+                    tiles_attribution=args.map_tiles_attribution,
+                )
+                if not args.quiet:
+                    print(f"wrote {written}", file=sys.stderr)
+            return ExitCode.OK
         doc = read_document(args.result)
         city = load_plan_city(doc, args.geojson)
         for out in args.output:
