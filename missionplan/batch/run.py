@@ -206,10 +206,15 @@ def departure(params: Mapping[str, Any]) -> datetime:
 
 
 def _write_intent(out: Path, intent: Intent) -> None:
-    folder = out / INTENTS
-    folder.mkdir(exist_ok=True)
-    write_intent(folder / f"{_safe_name(intent.id)}.json", intent)
-    (folder / f"{_safe_name(intent.id)}.geojson").write_text(dumps(intent.to_geojson()) + "\n")
+    path = intent_path(out, intent.id)
+    path.parent.mkdir(exist_ok=True)
+    write_intent(path, intent)
+    path.with_suffix(".geojson").write_text(dumps(intent.to_geojson()) + "\n")
+
+
+def intent_path(out: Path, ident: str) -> Path:
+    """Where a batch writes a mission's intent: OUT/intents/ID.json."""
+    return out / INTENTS / f"{_safe_name(ident)}.json"
 
 
 def _safe_name(ident: str) -> str:

@@ -25,11 +25,12 @@ from matplotlib import colormaps
 
 from geo.geojson import City, GeoJSONError, load_city
 from geo.heights import HeightRules
+from missionplan.batch.run import DECONFLICT, RESULTS, intent_path, read_results
 from missionplan.errors import BadInput
 from missionplan.traffic.intents import Intent, read_intents
 from missionplan.traffic.route import PlannedRoute
 from missionplan.traffic.timing import Kinematics, Timeline, timeline
-from missionplan.views.html_map import LEAFLET_VERSION, STATIC, _hex, _latlngs, _leaflet_css
+from missionplan.views.html_map import LEAFLET_VERSION, PAGE_HEAD, STATIC, _hex, _latlngs, _leaflet_css
 from missionplan.views.panel import HEIGHT_COLOURS
 from missionplan.views.scene import (
     NEAR_M,
@@ -42,8 +43,6 @@ from missionplan.views.scene import (
 )
 from missionplan.views.source import height_source, source_features
 
-# what missionplan.batch.run writes (not imported: the views stand beside the batch, not on it)
-RESULTS, INTENTS, DECONFLICT = "results.jsonl", "intents", "deconflict.json"
 STEP_S = 1.0  # seconds between the embedded positions
 DIGITS = 7  # lat/lon decimals of routes and positions: about 1 cm, the documents' own precision
 # a colour per mission, cycled; no red: red marks the conflicts
@@ -95,6 +94,7 @@ def batch_map(
         map_css=(STATIC / "map.css").read_text(encoding="utf-8"),
         batch_css=(STATIC / "batch.css").read_text(encoding="utf-8"),
         leaflet_js=(STATIC / "leaflet" / "leaflet.js").read_text(encoding="utf-8"),
+        common_js=(STATIC / "common.js").read_text(encoding="utf-8"),
         batch_js=(STATIC / "batch.js").read_text(encoding="utf-8"),
         data=blob,
         side=side_panel(data),
@@ -120,21 +120,9 @@ def write_batch_map(
 
 def read_lines(path: Path) -> list[dict[str, Any]]:
     """The complete lines of a results.jsonl, in its order (a line cut off by an interruption is skipped)."""
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ViewError(f"cannot read {path}: {exc.strerror or exc} (is it a missionplan batch --out?)") from None
-    out = []
-    for line in text.splitlines(keepends=True):
-        if not line.endswith("\n"):
-            break
-        try:
-            doc = json.loads(line)
-        except json.JSONDecodeError:
-            continue
-        if isinstance(doc, dict) and "id" in doc:
-            out.append(doc)
-    return out
+    if not path.is_file():
+        raise ViewError(f"cannot read {path}: no such file (is it a missionplan batch --out?)")
+    return list(read_results(path))
 
 
 def payload(out: Path, lines: Sequence[Mapping[str, Any]], city: City, near_m: float = NEAR_M) -> dict[str, Any]:
@@ -200,7 +188,7 @@ def flight_of(doc: Mapping[str, Any]) -> Timeline:
 
 
 def _intent(out: Path, ident: str) -> Intent | None:
-    path = out / INTENTS / f"{_safe_name(ident)}.json"
+    path = intent_path(out, ident)
     if not path.is_file():
         return None
     try:
@@ -208,11 +196,6 @@ def _intent(out: Path, ident: str) -> Intent | None:
     except BadInput as exc:
         raise ViewError(str(exc)) from None
     return found[0] if found else None
-
-
-def _safe_name(ident: str) -> str:
-    """The intent's file name, as ``missionplan.batch.run`` makes it from the id."""
-    return "".join("_" if c in "/\\\0" or ord(c) < 32 else c for c in ident) or "_"
 
 
 def _volumes(intent: Intent | None) -> list[dict[str, Any]]:
@@ -380,29 +363,9 @@ def _opt(value: float | None, unit: str) -> str:
     return "-" if value is None else f"{value:.1f} {unit}"
 
 
-_TEMPLATE = """<!DOCTYPE html>
-<html lang="en">
-<head>
-<meta charset="utf-8">
-<meta name="viewport" content="width=device-width, initial-scale=1">
-<meta name="generator" content="missionplan, Leaflet {version}">
-<title>{title}</title>
-<script>
-/* before anything else: every script or resource error is recorded on <html> (the offline test reads it) */
-window.mpErrors = [];
-window.mpError = function (what) {{
-  window.mpErrors.push(String(what));
-  document.documentElement.setAttribute("data-mp-errors", String(window.mpErrors.length));
-  document.documentElement.setAttribute("data-mp-error-text", window.mpErrors.join(" | "));
-}};
-window.addEventListener("error", function (e) {{
-  var t = e.target;
-  if (t && t.classList && t.classList.contains("leaflet-tile")) return; /* tiles report on their own */
-  window.mpError(e.message || ("could not load " + ((t && (t.src || t.href)) || "a resource")));
-}}, true);
-window.addEventListener("unhandledrejection", function (e) {{ window.mpError("unhandled: " + e.reason); }});
-</script>
-<style>
+_TEMPLATE = (
+    PAGE_HEAD
+    + """<style>
 {leaflet_css}
 </style>
 <style>
@@ -433,8 +396,12 @@ window.addEventListener("unhandledrejection", function (e) {{ window.mpError("un
 </script>
 <script type="application/json" id="mp-data">{data}</script>
 <script>
+{common_js}
+</script>
+<script>
 {batch_js}
 </script>
 </body>
 </html>
 """
+)

@@ -79,6 +79,7 @@ def html_page(scene: Scene, tiles_url: str | None = None, tiles_attribution: str
         leaflet_css=_leaflet_css(),
         map_css=(STATIC / "map.css").read_text(encoding="utf-8"),
         leaflet_js=(STATIC / "leaflet" / "leaflet.js").read_text(encoding="utf-8"),
+        common_js=(STATIC / "common.js").read_text(encoding="utf-8"),
         map_js=(STATIC / "map.js").read_text(encoding="utf-8"),
         data=blob,
         profile=strip,
@@ -247,7 +248,8 @@ def _leaflet_css() -> str:
     return re.sub(r"url\((images/[\w.-]+\.png)\)", inline, css)
 
 
-_TEMPLATE = """<!DOCTYPE html>
+# the page's head, shared with the batch map: first of all, a catcher for script and resource errors
+PAGE_HEAD = """<!DOCTYPE html>
 <html lang="en">
 <head>
 <meta charset="utf-8">
@@ -269,7 +271,11 @@ window.addEventListener("error", function (e) {{
 }}, true);
 window.addEventListener("unhandledrejection", function (e) {{ window.mpError("unhandled: " + e.reason); }});
 </script>
-<style>
+"""
+
+_TEMPLATE = (
+    PAGE_HEAD
+    + """<style>
 {leaflet_css}
 </style>
 <style>
@@ -291,8 +297,12 @@ window.addEventListener("unhandledrejection", function (e) {{ window.mpError("un
 </script>
 <script type="application/json" id="mp-data">{data}</script>
 <script>
+{common_js}
+</script>
+<script>
 {map_js}
 </script>
 </body>
 </html>
 """
+)

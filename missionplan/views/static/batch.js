@@ -12,22 +12,8 @@
   data.missions.forEach(function (m) { extent.extend(m.route); });
   map.fitBounds(extent.pad(0.08)); /* the view first: a renderer added before it would clip against nothing */
 
-  if (data.tiles) {
-    var tiles = L.tileLayer(data.tiles.url, { maxZoom: 22, maxNativeZoom: 19, attribution: data.tiles.attribution });
-    var tileErrors = 0;
-    tiles.on("tileerror", function () {
-      tileErrors += 1;
-      root.setAttribute("data-mp-tile-errors", String(tileErrors));
-      document.getElementById("mp-tile-note").hidden = false;
-    });
-    tiles.addTo(map);
-  }
-
-  function esc(text) {
-    return String(text).replace(/[&<>"]/g, function (c) {
-      return { "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;" }[c];
-    });
-  }
+  window.mpCommon.tiles(map, data, root);
+  var esc = window.mpCommon.esc;
   function utc(ms) { return new Date(ms).toISOString().replace("T", " ").replace(/\.\d+Z$/, " UTC"); }
 
   /* buildings, as the single map draws them: one tooltip for the group, made when it opens */

@@ -14,22 +14,8 @@
   var extent = L.latLngBounds(data.out.concat(data.back || [], [data.home.slice(0, 2), data.goal.slice(0, 2)]));
   map.fitBounds(extent.pad(0.08));
 
-  if (data.tiles) {
-    var tiles = L.tileLayer(data.tiles.url, { maxZoom: 22, maxNativeZoom: 19, attribution: data.tiles.attribution });
-    var tileErrors = 0;
-    tiles.on("tileerror", function () {
-      tileErrors += 1;
-      root.setAttribute("data-mp-tile-errors", String(tileErrors));
-      document.getElementById("mp-tile-note").hidden = false;
-    });
-    tiles.addTo(map);
-  }
-
-  function esc(text) {
-    return String(text).replace(/[&<>"]/g, function (c) {
-      return { "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;" }[c];
-    });
-  }
+  window.mpCommon.tiles(map, data, root);
+  var esc = window.mpCommon.esc;
 
   /* buildings: one tooltip for the whole group, its text made when it opens (55k tooltips would not be light) */
   var buildings = L.featureGroup();
