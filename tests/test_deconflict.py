@@ -168,3 +168,10 @@ def test_a_bad_row_is_refused_with_its_line(tmp_path: Path, row: dict[str, Any],
     done = cli("batch", "--geojson", CITY, "--requests", requests, "--out", str(tmp_path / "out"), "--deconflict")
     assert done.returncode == 2 and "Traceback" not in done.stderr
     assert "line 2" in done.stderr and message in done.stderr, done.stderr
+
+
+def test_a_batch_run_again_into_its_out_keeps_no_intent_of_the_run_before(tmp_path: Path) -> None:
+    out, _ = run(tmp_path, CROSSING)
+    assert sorted(p.name for p in (out / "intents").iterdir()) == ["a.geojson", "a.json", "b.geojson", "b.json"]
+    run(tmp_path, [CROSSING[0]])
+    assert sorted(p.name for p in (out / "intents").iterdir()) == ["a.geojson", "a.json"]

@@ -132,6 +132,13 @@ def declared(
     )
 
 
+def shifted(intent: Intent, seconds: float) -> Intent:
+    """The same intent ``seconds`` later: every volume's window moved, nothing else."""
+    d = timedelta(seconds=seconds)
+    volumes = tuple(replace(v, start=v.start + d, end=v.end + d) for v in intent.volumes)
+    return Intent(intent.id, volumes, intent.priority)
+
+
 class Deconflictor:
     """The serial part: missions in priority order against the accepted intents and the fixed ones."""
 
@@ -149,12 +156,23 @@ class Deconflictor:
         self.index = IntentIndex(self.fixed)
         self.max_delay_s = max_delay_s
         self.accepted: list[Intent] = []
+        # each document's intent at its earliest departure: a delay only shifts its times, so the
+        # route is read and timed once a document, not once a candidate departure
+        self._declared: dict[tuple[int, datetime], Intent] = {}
+
+    def intent(self, request: Request, doc: dict[str, Any], depart: datetime, delay_s: float = 0.0) -> Intent:
+        """The mission's intent departing ``delay_s`` after ``depart`` (timed once per document)."""
+        key = (id(doc), depart)
+        base = self._declared.get(key)
+        if base is None:
+            base = self._declared[key] = declared(request, doc, depart, self.kinematics)
+        return shifted(base, delay_s) if delay_s else base
 
     def decide(self, request: Request, doc: dict[str, Any]) -> Decision:
         if "error" in doc:
             return Decision(request, doc, None, "failed")
         earliest = request.depart_after or self.depart
-        intent = declared(request, doc, earliest, self.kinematics)
+        intent = self.intent(request, doc, earliest)
         blocking = self._blocking(intent)
         if not blocking:
             return self._accept(Decision(request, doc, earliest, "none", intent=intent))
@@ -182,7 +200,7 @@ class Deconflictor:
     ) -> Decision | None:
         latest = request.depart_before or earliest + timedelta(seconds=self.max_delay_s)
         for delay in self._delays(request, doc, earliest, latest):
-            intent = declared(request, doc, earliest, self.kinematics, delay)
+            intent = self.intent(request, doc, earliest, delay)
             if not self._blocking(intent):
                 return Decision(
                     request, doc, earliest + timedelta(seconds=delay), "delay", delay, 0.0, blocking, intent
@@ -214,7 +232,7 @@ class Deconflictor:
             replanned = self._plan(raised, {"min_alt": min_alt + up})
             if replanned is None:
                 continue
-            intent = declared(request, replanned, earliest, self.kinematics)
+            intent = self.intent(request, replanned, earliest)
             if not self._blocking(intent):
                 extra = _length(replanned) - _length(doc)
                 return Decision(request, replanned, earliest, "level", 0.0, extra, blocking, intent)
@@ -231,7 +249,7 @@ class Deconflictor:
         replanned = self._plan(request, {"depart": rfc3339(earliest)}, Airspace(zones))
         if replanned is None:
             return None
-        intent = declared(request, replanned, earliest, self.kinematics)
+        intent = self.intent(request, replanned, earliest)
         if self._blocking(intent):
             return None
         extra = _length(replanned) - _length(doc)

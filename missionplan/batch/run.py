@@ -20,6 +20,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import ExitStack, closing
@@ -264,9 +265,7 @@ def _run_deconflicted(
         city, options, depart, kinematics, fixed, MAX_DELAY_S if max_delay_s is None else max_delay_s
     )
     decisions: list[Decision] = []
-    asked = [
-        declared(r, first[r.id], r.depart_after or depart, kinematics) for r in requests if "error" not in first[r.id]
-    ]
+    asked = [decider.intent(r, first[r.id], r.depart_after or depart) for r in requests if "error" not in first[r.id]]
     with open(out / RESULTS, "a", encoding="utf-8") as results, open(out / SUMMARY, "a", newline="") as summary:
         writer = csv.DictWriter(summary, fieldnames=SUMMARY_FIELDS)
         for request in order(requests, depart):
@@ -334,7 +333,10 @@ def _keepable(path: Path) -> Iterator[dict[str, Any]]:
 
 def _restart_files(out: Path, resume: bool) -> None:
     """results.jsonl and summary.csv afresh, or (resume) rewritten with the lines worth keeping,
-    streamed (lines of requests no longer in the requests file stay too)."""
+    streamed (lines of requests no longer in the requests file stay too). Afresh, the intents of
+    an earlier run go too: a mission refused now must not keep its old reservation."""
+    if not resume:
+        shutil.rmtree(out / INTENTS, ignore_errors=True)
     tmp = out / (RESULTS + ".tmp")
     with open(tmp, "w", encoding="utf-8") as results, open(out / SUMMARY, "w", newline="") as summary:
         writer = csv.DictWriter(summary, fieldnames=SUMMARY_FIELDS)
