@@ -124,11 +124,13 @@ class Tolerance:
         )
 
 
-# The stated uncertainty of every estimate here: 10% of the elapsed time plus 3 s. Measured (the tests print
-# the figures): on the emulator within 3% + 1 s over 3-12 m/s, straight, zigzag, city and round trips; on the
-# real SITLs (the example city at 5 and 10 m/s) the vehicles were always late: ArduCopter by up to 3.5 s (0.4
-# of this tolerance), PX4 by up to 5.9 s (0.96 of it, at 10 m/s): their controllers lag their setpoints.
+# The stated uncertainty of an estimate: 10% of the elapsed time plus 3 s for ArduCopter, 25% plus 3 s for PX4
+# and for an autopilot not known. Measured (the tests print the figures): on the emulator within 3% + 1 s over
+# 3-12 m/s, straight, zigzag, city and round trips; on the real SITLs (the example city at 5 and 10 m/s) the
+# vehicles were always late, never early: ArduCopter by up to 3.4 s (8.7% of the elapsed time), PX4 by up to
+# 6.9 s (21% of it, at 10 m/s, where it corners slower than its setpoints promise).
 TOLERANCE = Tolerance(fraction=0.10, constant_s=3.0)
+PX4_TOLERANCE = Tolerance(fraction=0.25, constant_s=3.0)
 
 
 @dataclass(frozen=True)
@@ -159,6 +161,7 @@ class Kinematics:
     # ramp at g / MPC_Z_VEL_P_ACC downwards (TakeoffHandling); ArduCopter spools up (MOT_SPOOL_TIME) and slews
     # the throttle over TKOFF_SLEW_TIME until it detects the lift-off (both measured on the real SITLs)
     start_delay: float = 0.0
+    tolerance: Tolerance = PX4_TOLERANCE  # how far the real vehicle may be from the estimate (see TOLERANCE)
 
     def __post_init__(self) -> None:
         for name in ("speed", "accel", "climb", "descent", "accel_z", "takeoff_speed", "takeoff_accel"):
@@ -223,6 +226,7 @@ class Kinematics:
                 corner_accel=(p["WPNAV_ACCEL_C"] / 100.0) or 2.0 * accel,
                 cornering="ardupilot",
                 return_alt=p["RTL_ALT"] / 100.0,
+                tolerance=TOLERANCE,
             )
         px4, ardupilot = cls.of("px4", speed), cls.of("ardupilot", speed)
         return cls(
@@ -453,7 +457,7 @@ def timeline(
     stops: Sequence[int] = (),
     holds: Mapping[int, float] | None = None,
     end: str = "land",
-    tolerance: Tolerance = TOLERANCE,
+    tolerance: Tolerance | None = None,
 ) -> Timeline:
     """The mission's flight in time (see the module's docstring for the model).
 
@@ -532,7 +536,7 @@ def timeline(
         np.maximum.accumulate(np.array([t for t, _ in key])),
         arrival,
         hold,
-        tolerance,
+        tolerance or kinematics.tolerance,
         np.maximum.accumulate(times[keep]),
         points[keep],
     )
@@ -673,6 +677,7 @@ def _legs(
 __all__ = [
     "ARDUPILOT_DEFAULTS",
     "PX4_DEFAULTS",
+    "PX4_TOLERANCE",
     "TOLERANCE",
     "Kinematics",
     "Profile",
