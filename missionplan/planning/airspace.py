@@ -183,7 +183,8 @@ def zones_for(
     near = airspace.near(float(lon.min()), float(lat.min()), float(lon.max()), float(lat.max()))
     active = [z for z in near if z.applies(window.depart, window.until)]
     blocking = [z for z in active if z.restriction in OBSTACLES and not _authorised(z, authorised)]
-    through = [z for z in active if z not in blocking]
+    kept_out = {id(z) for z in blocking}
+    through = [z for z in active if id(z) not in kept_out]
     box = (region.xmin, region.ymin, region.xmax, region.ymax)
     return AirspaceUse(
         window=window,
