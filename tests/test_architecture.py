@@ -279,3 +279,20 @@ def test_the_formatter_is_not_switched_off_anywhere() -> None:
                 if "fmt: " + "skip" in line or "fmt: " + "off" in line:
                     off.append(f"{path.relative_to(ROOT)}:{number}")
     assert not off, "the formatter is switched off at:\n  " + "\n  ".join(off)
+
+
+def test_every_package_is_installed() -> None:
+    """``pip install .`` (not editable) installs every package: a new folder missed by pyproject's
+    package list would import in the tests and fail for a user."""
+    import tomllib
+
+    from setuptools import find_packages
+
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    installed = set(find_packages(str(ROOT), include=config["packages"]["find"]["include"]))
+    folders = {
+        ".".join(p.parent.relative_to(ROOT).parts)
+        for package in PACKAGES
+        for p in (ROOT / package).rglob("__init__.py")
+    }
+    assert folders <= installed, f"not installed: {sorted(folders - installed)}"
