@@ -25,8 +25,9 @@ from tests.test_fleet import CROSSING, write_requests
 ROOT = Path(__file__).resolve().parents[1]
 CITY = str(ROOT / "examples" / "city.geojson")
 DEPART = "2027-03-01T10:00:00Z"
-# the intents' time windows are widened by the timeline's stated uncertainty (traffic.timing.TOLERANCE)
-TOLERANCE_FRACTION, TOLERANCE_S = 0.10, 3.0
+# the intents' time windows are widened by the timeline's stated uncertainty: a batch times its missions
+# for an autopilot it does not know, so with the wider tolerance (traffic.timing.PX4_TOLERANCE: 25 % + 3 s)
+TOLERANCE_FRACTION, TOLERANCE_S = 0.25, 3.0
 
 needs_chromium = pytest.mark.skipif(
     find_chromium() is None, reason="no Chromium to open the map in (apt-get install chromium; .ci/run installs it)"
@@ -213,6 +214,7 @@ def test_the_slider_moves_the_vehicles_in_a_real_browser(pages: dict[str, str], 
     assert opened.attribute("data-probe-clock") == datetime.fromtimestamp(when / 1000, UTC).strftime(
         "%Y-%m-%d %H:%M:%S UTC"
     )
+    away = []
     for m in data["missions"]:
         track, origin = m["track"], m["route"][0]
         assert before[m["id"]] == [track["lat"][0], track["lon"][0]]  # waiting at home at the start
@@ -222,8 +224,9 @@ def test_the_slider_moves_the_vehicles_in_a_real_browser(pages: dict[str, str], 
             [np.interp(s, track["t"], track["lat"])], [np.interp(s, track["t"], track["lon"])], *origin
         )
         moved = points_en([after[m["id"]][0]], [after[m["id"]][1]], *origin)
-        assert np.linalg.norm(moved[0]) > 5.0  # it left home ...
-        assert np.linalg.norm(moved[0] - expected[0]) < 0.01  # ... along its own track
+        assert np.linalg.norm(moved[0] - expected[0]) < 0.01  # where its own track has it then
+        away.append(float(np.linalg.norm(moved[0])))
+    assert max(away) > 5.0, "the one that departed first has left home (the other may still be climbing there)"
     assert int(opened.attribute("data-probe-active") or 0) >= 2  # a volume of each mission holds that time
     assert opened.attribute("data-probe-now") == "1"  # and the conflict as asked is marked as current
     assert opened.count("mp-batch-route") == len(data["missions"]) and opened.count("mp-vehicle") == 2
