@@ -16,22 +16,7 @@
   var esc = window.mpCommon.esc;
   function utc(ms) { return new Date(ms).toISOString().replace("T", " ").replace(/\.\d+Z$/, " UTC"); }
 
-  /* buildings, as the single map draws them: one tooltip for the group, made when it opens */
-  var buildings = L.featureGroup();
-  data.buildings.forEach(function (b) {
-    var poly = L.polygon(b[6], {
-      renderer: renderer, className: "mp-building", color: "#33334d", weight: 0.6, opacity: 0.6,
-      fillColor: b[3], fillOpacity: 0.6,
-    });
-    poly.mp = b;
-    buildings.addLayer(poly);
-  });
-  buildings.bindTooltip(function (layer) {
-    var b = layer.mp;
-    var name = b[5] ? " (" + esc(b[5]) + ")" : "";
-    var span = b[2] > 0 ? b[1] + " m tall, from " + b[2] + " m up" : b[1] + " m tall";
-    return "<b>building #" + b[0] + name + "</b><br>" + span + "<br>height from: " + esc(b[4]);
-  }, { sticky: true, className: "mp-tip" });
+  var buildings = window.mpCommon.buildings(data.buildings, renderer, 0.6);
   buildings.addTo(map);
   overlays["Buildings (colour: height)"] = buildings;
 

@@ -17,23 +17,7 @@
   window.mpCommon.tiles(map, data, root);
   var esc = window.mpCommon.esc;
 
-  /* buildings: one tooltip for the whole group, its text made when it opens (55k tooltips would not be light) */
-  var buildings = L.featureGroup();
-  data.buildings.forEach(function (b) {
-    var poly = L.polygon(b[6], {
-      renderer: renderer, className: "mp-building", color: "#33334d", weight: 0.6, opacity: 0.6,
-      fillColor: b[3], fillOpacity: 0.75,
-    });
-    poly.mp = b;
-    buildings.addLayer(poly);
-  });
-  buildings.bindTooltip(function (layer) {
-    var b = layer.mp;
-    var name = b[5] ? " (" + esc(b[5]) + ")" : "";
-    var span = b[2] > 0 ? b[1] + " m tall, from " + b[2] + " m up" : b[1] + " m tall";
-    return "<b>building #" + b[0] + name + "</b><br>" + span + "<br>height from: " + esc(b[4]) +
-      "<br>feature index " + b[0];
-  }, { sticky: true, className: "mp-tip" });
+  var buildings = window.mpCommon.buildings(data.buildings, renderer, 0.75);
   buildings.addTo(map);
   overlays["Buildings (colour: height)"] = buildings;
 
