@@ -102,6 +102,17 @@ class Buildings:
             names=self.names,
         )
 
+    def subset(self, index: npt.ArrayLike) -> Buildings:
+        """The buildings at ``index`` (positions into these), in that order, as plain Buildings."""
+        idx = np.asarray(index, np.int64)
+        return Buildings(
+            footprints=self.footprints[idx],
+            bottoms=self.bottoms[idx],
+            tops=self.tops[idx],
+            feature_index=self.feature_index[idx],
+            names=[self.names[int(i)] for i in idx],
+        )
+
     def describe(self, i: int) -> str:
         name = self.names[i]
         label = f"building #{int(self.feature_index[i])}"

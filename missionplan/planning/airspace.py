@@ -132,8 +132,8 @@ class AirspaceUse:
         and apart, the zones that reach above it (``build_voxel_map``'s overhangs)."""
         solids = self.obstacles.solids
         high = solids.tops >= ceiling
-        low = replace(self.obstacles, solids=_subset(solids, np.flatnonzero(~high)))
-        return with_zones(buildings, low), (_subset(solids, np.flatnonzero(high)) if high.any() else None)
+        low = replace(self.obstacles, solids=solids.subset(np.flatnonzero(~high)))
+        return with_zones(buildings, low), (solids.subset(np.flatnonzero(high)) if high.any() else None)
 
     @property
     def notes(self) -> list[str]:
@@ -223,13 +223,9 @@ def _distances(solids: ZoneSolids, path: FloatArray) -> dict[int, float]:
     whose every volume lies beyond the widened region is at least that far (infinity)."""
     out = {id(zone): math.inf for zone in solids.zones}
     for z in np.unique(solids.zone_of):
-        part = _subset(solids.solids, np.flatnonzero(solids.zone_of == z))
+        part = solids.solids.subset(np.flatnonzero(solids.zone_of == z))
         out[id(solids.zones[int(z)])] = path_clearance(path, part).distance
     return out
-
-
-def _subset(b: Buildings, idx: npt.NDArray[np.int64]) -> Buildings:
-    return Buildings(b.footprints[idx], b.bottoms[idx], b.tops[idx], b.feature_index[idx], [b.names[i] for i in idx])
 
 
 def violations(use: AirspaceUse, needed: float) -> list[str]:

@@ -106,7 +106,7 @@ def build_scene(
     band = float(params.get("safety_distance", 1.0)) + float(params.get("tracking_margin", 0.0))
     features = source_features(geojson, city)
     near = buildings_near(city.buildings, frame, route, near_m)
-    near_enu = subset(city.buildings, near).projected(frame)
+    near_enu = city.buildings.subset(near).projected(frame)
     ground = _ground(params, frame, route, band + 10.0)
     if ground is not None and len(near_enu):  # as the plan saw them: standing on the DEM
         near_enu = on_the_ground(near_enu, ground)
@@ -175,16 +175,6 @@ def check_city_matches(doc: Mapping[str, Any], city: City) -> None:
                 f"{city.source} does not match the plan: waypoint {w['lat']:.6f}, {w['lon']:.6f} lies outside "
                 "the area the file covers"
             )
-
-
-def subset(buildings: Buildings, index: IntArray) -> Buildings:
-    return Buildings(
-        footprints=buildings.footprints[index],
-        bottoms=buildings.bottoms[index],
-        tops=buildings.tops[index],
-        feature_index=buildings.feature_index[index],
-        names=[buildings.names[int(i)] for i in index],
-    )
 
 
 def height_range(buildings: Buildings) -> tuple[float, float]:
