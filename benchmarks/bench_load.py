@@ -5,7 +5,7 @@
 The city is PATH if it exists, by default the 55k-feature synthetic city that
 `missionplan city -o /tmp/cities/big.geojson --size 8000 8000 --coverage 0.4 --seed 3
 --start 200 200 --goal 7600 7500 --alt 30` writes; when it is missing the same city is
-generated first (about 10 s). The old loader is geo/geojson.py and geo/heights.py as
+generated first (about 10 s). The old loader is geo/city/geojson.py and geo/city/heights.py as
 they were at REV (default: the last commit before the vectorised loader), read with
 `git show` into a temporary folder and imported from there.
 
@@ -13,7 +13,7 @@ Prints the median of --repeats runs, old and new interleaved so that both see th
 machine load, for each stage:
   parse     the file to Python objects (the new one pauses the cyclic GC, see geo.geojson_read)
   build     coordinates to shapely footprints (old: shapely.geometry.shape per feature;
-            new: geo.footprints.assemble_footprints, one coordinate array, vectorised constructors)
+            new: geo.city.footprints.assemble_footprints, one coordinate array, vectorised constructors)
   validate  validity and area (old: per geometry; new: shapely.is_valid on the whole array)
   project   Buildings.projected(frame) for all footprints (the same code in both)
   load      load_city(path), everything (in this process, which holds the other stages' data)
@@ -46,12 +46,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from geo import LocalFrame, load_city  # noqa: E402
-from geo.footprints import assemble_footprints, validate_footprints  # noqa: E402
+from geo.city.footprints import assemble_footprints, validate_footprints  # noqa: E402
 from geo.geojson_read import gc_paused, read_json  # noqa: E402
 from missionplan.study.citygen import CitySpec, add_end_points, generate_city  # noqa: E402
 
 BIG = Path("/tmp/cities/big.geojson")
-OLD_REF = "59550f168b3b3019dd50a40ad321e1eb59b2fe06"  # geo/geojson.py before the vectorised loader
+OLD_REF = "59550f168b3b3019dd50a40ad321e1eb59b2fe06"  # geo/city/geojson.py before the vectorised loader
 
 
 def make_big_city(path: Path) -> None:
@@ -62,14 +62,14 @@ def make_big_city(path: Path) -> None:
 
 
 def old_loader(ref: str) -> ModuleType | None:
-    """geo/geojson.py at ``ref``, importing geo/heights.py at ``ref`` too, as a module of its own."""
+    """geo/city/geojson.py at ``ref``, importing geo/city/heights.py at ``ref`` too, as a module of its own."""
     folder = Path(tempfile.mkdtemp(prefix="old_geo_"))
     for name in ("geojson", "heights"):
         shown = subprocess.run(["git", "show", f"{ref}:geo/{name}.py"], capture_output=True, text=True, cwd=ROOT)
         if shown.returncode:
             print(f"old loader at {ref} not found ({shown.stderr.strip()}); new figures only")
             return None
-        source = shown.stdout.replace("from geo.heights import", "from old_heights import")
+        source = shown.stdout.replace("from geo.city.heights import", "from old_heights import")
         (folder / f"old_{name}.py").write_text(source)
     sys.path.insert(0, str(folder))
     return importlib.import_module("old_geojson")
@@ -227,7 +227,7 @@ def main() -> None:
     for _ in range(args.repeats):
         if old is not None:
             runs["old"].append(load_in_own_process(Path(str(old.__file__)).parent, "old_geojson", path))
-        runs["new"].append(load_in_own_process(ROOT, "geo.geojson", path))
+        runs["new"].append(load_in_own_process(ROOT, "geo.city", path))
     print_row("load, own process", runs["old"], runs["new"])
 
     try:

@@ -12,8 +12,8 @@ import numpy as np
 import numpy.typing as npt
 import shapely
 
+from geo.city import Buildings
 from geo.clearance import TINY, Clearance, _flat_length, segment_prism_distance
-from geo.geojson import Buildings
 from missionplan.planning.metrics import resampled  # the same route points the product checks
 
 FloatArray = npt.NDArray[np.float64]

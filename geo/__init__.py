@@ -3,10 +3,10 @@
 ``geo`` knows nothing of planners or MAVLink.
 """
 
+from geo.city import Buildings, City, EndPoint, GeoJSONError, LoadReport, load_city
+from geo.city.heights import HeightError, HeightRules, parse_length
 from geo.clearance import Clearance, path_clearance, point_clearance
 from geo.frame import LocalFrame
-from geo.geojson import Buildings, City, EndPoint, GeoJSONError, LoadReport, load_city
-from geo.heights import HeightError, HeightRules, parse_length
 from geo.voxels import Region, VoxelMap, build_voxel_map, choose_resolution
 
 __all__ = [

@@ -37,7 +37,7 @@ import numpy.typing as npt
 import shapely
 
 from geo import _raster, _raycast  # type: ignore[attr-defined]
-from geo.geojson import Buildings
+from geo.city import Buildings
 from geo.grid_budget import (
     DEFAULT_COLUMN_BUDGET,
     FINE_VOXEL_BUDGET,
@@ -74,6 +74,7 @@ BoolArray = npt.NDArray[np.bool_]
 ColumnArray = npt.NDArray[np.uint16]
 
 EMPTY = MAX_LAYERS + 1  # 65535: lo of a column with nothing blocked (its hi is 0)
+_KERNELS = {kind: getattr(_raycast, f"segments_{kind}") for kind in ("free", "blocked", "reach")}
 MAX_DENSE_BYTES = 512 << 20  # the most that ``occupied`` will materialise
 
 
@@ -219,14 +220,16 @@ class VoxelMap:
         return free
 
     def _traverse(self, kind: str, a: npt.ArrayLike, b: npt.ArrayLike) -> bytes:
-        pa = np.atleast_2d(np.asarray(a, float))
-        pb = np.atleast_2d(np.asarray(b, float))
-        segments = np.ascontiguousarray(np.hstack([np.broadcast_to(pa, pb.shape), pb]), dtype=np.float64)
-        traverse = getattr(_raycast, f"segments_{kind}")
-        origin = tuple(float(v) for v in self.origin)
-        raw: bytes = traverse(
-            self.lo, self.hi, self.shape, self.ground, origin, self.resolution, segments, top=self.top
-        )
+        pa = np.asarray(a, np.float64)
+        pb = np.asarray(b, np.float64)
+        if pa.shape == pb.shape == (3,):  # one segment: post-processing asks tens of thousands of these
+            segments = np.concatenate((pa, pb))
+        else:
+            pa, pb = np.atleast_2d(pa), np.atleast_2d(pb)
+            segments = np.empty((np.broadcast_shapes(pa.shape, pb.shape)[0], 6))
+            segments[:, :3], segments[:, 3:] = pa, pb
+        kernel, origin = _KERNELS[kind], tuple(self.origin.tolist())
+        raw: bytes = kernel(self.lo, self.hi, self.shape, self.ground, origin, self.resolution, segments, top=self.top)
         return raw
 
     def segments_blocked(self, a: npt.ArrayLike, b: npt.ArrayLike) -> FloatArray:
@@ -282,9 +285,12 @@ def build_voxel_map(
     # a micrometre more than asked: the traversal may clip a cell corner by 1e-9 cells (_raycast.c)
     d = float(safety_distance) + 1e-6
     extent = Region(region.xmin, region.ymin, region.xmin + nx * r, region.ymin + ny * r)
-    over, _ = _empty_columns(nx, ny)
-    for part, lo_k, hi_k in ((buildings, lo, hi), (overhangs, over, _)):
-        if part is None or not len(part):
+    # without overhangs (no zones over the map) there is no ceiling to bring in: at 1 m over a city
+    # that pass and its arrays cost more than the rasterising
+    over = None if overhangs is None or not len(overhangs) else _empty_columns(nx, ny)
+    layers = [(buildings, lo, hi)] if overhangs is None or over is None else [(buildings, lo, hi), (overhangs, *over)]
+    for part, lo_k, hi_k in layers:
+        if not len(part):
             continue
         coords, ring_start, part_ring, bottoms, tops = _polygon_arrays(part, extent, d)
         if oz != 0.0:
@@ -310,12 +316,19 @@ def _empty_columns(nx: int, ny: int) -> tuple[npt.NDArray[np.uint16], npt.NDArra
 
 
 def _ceiling(
-    lo: ColumnArray, hi: ColumnArray, over: ColumnArray, top: ColumnArray | None, nz: int
+    lo: ColumnArray,
+    hi: ColumnArray,
+    overhangs: tuple[ColumnArray, ColumnArray] | None,
+    top: ColumnArray | None,
+    nz: int,
 ) -> ColumnArray | None:
     """The overhangs' blocked cells (from ``over`` up) brought into the columns. Over an empty
     column, or one whose interval reaches them, they join the interval, as any solid does; above a
     gap they become the column's ceiling (the highest allowed cell is the one below), so the gap
-    stays free."""
+    stays free. No overhangs: ``top`` as it is."""
+    if overhangs is None:
+        return top
+    over = overhangs[0]
     covered = (over != EMPTY) & (over < nz)  # a solid wholly above the grid blocks none of it
     gap = covered & (lo != EMPTY) & (hi.astype(np.int32) + 1 < over)
     joins = covered & ~gap

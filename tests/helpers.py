@@ -23,7 +23,7 @@ import numpy.typing as npt
 import shapely
 
 from geo import LocalFrame, load_city
-from geo.heights import HeightRules
+from geo.city.heights import HeightRules
 
 # GeoJSON builders; they live in conftest for now and are re-exported here so tests import them from one place
 from tests.conftest import ROOT, collection, feature, square

@@ -8,7 +8,7 @@ import pytest
 import shapely
 
 from geo import Region, build_voxel_map
-from geo.geojson import Buildings
+from geo.city import Buildings
 from missionplan.planners import (
     AStar,
     NoPathFound,
@@ -57,8 +57,10 @@ def search(
 ) -> tuple[list[int] | None, float, int]:
     """_astar.search over the column map, dense_limit left at its default unless given."""
     args = (lo, hi, (*lo.shape, nz), ground, s, g, heuristic, progress, every)
-    result: tuple[list[int] | None, float, int] = _astar.search(*args, *([] if dense_limit is None else [dense_limit]))
-    return result
+    result: tuple[list[int] | None, float, int, float] = _astar.search(
+        *args, *([] if dense_limit is None else [dense_limit])
+    )
+    return result[:3]
 
 
 def free_ends(lo: np.ndarray, hi: np.ndarray, s: tuple, g: tuple) -> None:
@@ -182,7 +184,7 @@ for d in range(-30, 30):
     lo[1354 + d, 1353 - d], hi[1354 + d, 1353 - d] = 0, nz - 1
 lo[s[0], s[1]] = lo[g[0], g[1]] = 65535
 before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-cells, cost, expanded = _astar.search(lo, hi, (nx, ny, nz), 1, s, g, 1, None, 0)
+cells, cost, expanded, _ = _astar.search(lo, hi, (nx, ny, nz), 1, s, g, 1, None, 0)
 after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 path = np.asarray(cells).reshape(-1, 3)
 k = path[:, 2]
@@ -311,7 +313,7 @@ def test_weighted_search_stays_within_its_weight_of_the_optimum(seed: int, dense
     occ = dense_of(lo, hi, 8, ground)
     expected = grid_dijkstra(occ, s, g)
     args = (lo, hi, (*lo.shape, 8), ground, s, g, 1, None, 0, dense_limit)
-    cells, cost, expanded = _astar.search(*args, weight=1.5)
+    cells, cost, expanded, _ = _astar.search(*args, weight=1.5)
     plain = _astar.search(*args)
     if not np.isfinite(expected):
         assert cells is None and np.isinf(cost)
@@ -321,6 +323,37 @@ def test_weighted_search_stays_within_its_weight_of_the_optimum(seed: int, dense
     assert expanded <= plain[2], "weighting the heuristic expands no more here"
     stopped = _astar.search(*args, max_expanded=3)
     assert stopped[0] is None and np.isnan(stopped[1]) and stopped[2] == 3, "the budget stops it, cost nan"
+
+
+@pytest.mark.parametrize("dense_limit", [DENSE, PAGED], ids=["dense", "paged"])
+@pytest.mark.parametrize("seed", range(8))
+def test_a_search_out_of_budget_goes_on_weighted_within_the_last_weight(seed: int, dense_limit: int) -> None:
+    """The fallback continues the search (no restart): the path stays within the weight it ended
+    with of the optimum, every budget but the last is spent in full, and a budget large enough
+    changes nothing."""
+    rng = np.random.default_rng(300 + seed)
+    lo, hi, ground = random_columns(rng, (24, 20, 8), 0.55)
+    s, g = (0, 0, 1), (23, 19, 3)
+    free_ends(lo, hi, s, g)
+    occ = dense_of(lo, hi, 8, ground)
+    expected = grid_dijkstra(occ, s, g)
+    args = (lo, hi, (*lo.shape, 8), ground, s, g, 1, None, 0, dense_limit)
+    plain = _astar.search(*args)
+    assert plain[3] == 1.0
+    if not np.isfinite(expected):
+        assert _astar.search(*args, max_expanded=5, fallback=(1.05, 1.2))[:2] == (None, np.inf)
+        return
+    for budget, fallback in ((5, (1.05, 1.2)), (15, (1.5,)), (40, (1.05, 1.2)), (2, (1.0, 1.3, 2.0))):
+        cells, cost, expanded, weight = _astar.search(*args, max_expanded=budget, fallback=fallback)
+        assert weight in (1.0, *fallback)
+        assert expected - 1e-9 <= cost <= weight * expected + 1e-9
+        assert_valid_path(cells, cost, occ, s, g)
+        if weight > 1.0:  # it ran out: each budget before the last weight was spent in full
+            stages = (1.0, *fallback).index(weight)
+            assert expanded >= stages * budget
+    assert _astar.search(*args, max_expanded=plain[2] + 1, fallback=(1.05,)) == plain
+    with pytest.raises(ValueError):
+        _astar.search(*args, max_expanded=3, fallback=(0.9,))
 
 
 def test_the_planner_turns_to_weighted_a_star_past_its_budget() -> None:

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from shapely.geometry import shape
 
 from geo import GeoJSONError, HeightRules, LocalFrame, load_city
-from geo.heights import vertical_extent
+from geo.city.heights import vertical_extent
 from missionplan.study.citygen import CitySpec, generate_city
 from tests.conftest import ROOT, collection, feature, square
 
@@ -38,7 +38,8 @@ def test_multipolygon_with_holes_and_either_winding() -> None:
     city = load_city(collection(feature(geom, height=30)))
     footprint = city.buildings.footprints[0]
     assert footprint.geom_type == "MultiPolygon"
-    assert shapely.get_num_interior_rings(shapely.get_parts(footprint)).tolist() == [1, 0]
+    # in shapely's normal form, which orders the parts (the one with the hole, larger, last)
+    assert sorted(shapely.get_num_interior_rings(shapely.get_parts(footprint)).tolist()) == [0, 1]
     frame = LocalFrame(LAT, LON)
     area = city.buildings.projected(frame).footprints[0].area
     # 0.001 deg square minus a 0.0003 deg hole plus a 0.0002 deg square, in m^2 at 47.37 N
@@ -206,8 +207,16 @@ def reference_footprints(doc: dict) -> tuple[list[int], list[bytes], list[tuple[
         if geom.area > 0:
             rejected.pop()
             indices.append(index)
-            wkbs.append(shapely.to_wkb(geom))
+            wkbs.append(shapely.to_wkb(_canonical(geom)))
     return indices, wkbs, repaired, rejected
+
+
+def _canonical(geom: shapely.Geometry) -> shapely.Geometry:
+    """The loader's footprints are in one form whatever the format: shapely's normal form, a one-part
+    MultiPolygon as its Polygon."""
+    if geom.geom_type == "MultiPolygon" and len(geom.geoms) == 1:
+        geom = geom.geoms[0]
+    return shapely.normalize(geom)
 
 
 def _polygonal_part(geom: shapely.Geometry) -> shapely.Geometry:
@@ -275,7 +284,8 @@ def test_odd_geometries_load_as_the_per_feature_reference_does() -> None:
     above_ground = [f for f in doc["features"] if not f["properties"].get("is_underground")]
     assert_same_as_reference(collection(*above_ground))  # the reference knows no underground parts
     city = load_city(doc)
-    assert city.buildings.footprints[4].geom_type == "MultiPolygon"  # one part stays a MultiPolygon
+    # one form whatever the format wrote: a one-part MultiPolygon is its Polygon (osmium makes every area one)
+    assert city.buildings.footprints[4].geom_type == "Polygon"
     reasons = dict(city.report.rejected)
     assert set(reasons) == {4, 7, 8}
     assert city.buildings.feature_index.tolist() == [0, 1, 3, 5, 6, 9, 10, 11]
@@ -293,7 +303,7 @@ def test_odd_geometries_load_as_the_per_feature_reference_does() -> None:
 def test_coordinates_as_tuples_as_shapely_mapping_gives_them() -> None:
     geom = shapely.Polygon(square(LON, LAT), [square(LON + 0.00005, LAT + 0.00005, 0.00005)])
     city = load_city(collection(feature(shapely.geometry.mapping(geom), height=8)))
-    assert city.buildings.footprints[0].equals_exact(geom, 0)
+    assert city.buildings.footprints[0].equals_exact(shapely.normalize(geom), 0)
 
 
 # --- robustness: every unusable input is one GeoJSONError or one rejected feature, with what is wrong ---

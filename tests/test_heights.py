@@ -2,7 +2,7 @@ import math
 
 import pytest
 
-from geo.heights import HeightError, HeightRules, parse_count, parse_length, vertical_extent
+from geo.city.heights import HeightError, HeightRules, parse_count, parse_length, vertical_extent
 
 
 @pytest.mark.parametrize(

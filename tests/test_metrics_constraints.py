@@ -45,6 +45,30 @@ def test_prune_keeps_only_the_corners_the_obstacles_force() -> None:
     assert path_length(tight) <= path_length(pruned) + 1e-9
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_prune_jumps_to_the_farthest_point_in_view(seed: int) -> None:
+    """Asking from the far end back in batches finds what checking every later point finds."""
+    rng = np.random.default_rng(seed)
+    space = open_space(60, 60, 12)
+    for i, j in rng.integers(5, 55, (40, 2)):
+        space.block(int(i), int(i) + 2, int(j), int(j) + 2, 0, int(rng.integers(4, 12)))
+    # a wandering path through free cells: a random walk kept to free cells
+    cells = [np.array([1, 1, 3])]
+    while len(cells) < 400:
+        step = cells[-1] + rng.integers(-1, 2, 3)
+        step = np.clip(step, [0, 0, 2], [59, 59, 11])
+        if space.is_free(step + 0.5)[0] and space.segment_free(cells[-1] + 0.5, step + 0.5):
+            cells.append(step)
+    path = np.array(cells, float) + 0.5
+    path = path[np.r_[True, np.any(np.diff(path, axis=0) != 0, axis=1)]]
+    keep, i = [0], 0
+    while i < len(path) - 1:
+        visible = space.segments_free(path[i], path[i + 1 :])
+        i = i + 1 + (int(np.flatnonzero(visible)[-1]) if visible.any() else 0)
+        keep.append(i)
+    assert np.array_equal(prune(path, space), path[keep])
+
+
 def test_sharp_turn_is_cut_by_a_free_chamfer() -> None:
     space = open_space()
     hairpin = np.array([[5.5, 5.5, 5.5], [30.5, 8.5, 5.5], [5.5, 11.5, 5.5]])

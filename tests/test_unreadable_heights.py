@@ -17,7 +17,7 @@ from shapely.geometry import shape
 
 import missionplan
 from geo import HeightRules, load_city
-from geo.heights import conservative_top, read_extent, resolve_unreadable
+from geo.city.heights import conservative_top, read_extent, resolve_unreadable
 from tests.helpers import (
     ORACLE_SPACING_M,
     assert_keeps_safety_distance,
@@ -349,7 +349,7 @@ def test_a_multipolygon_part_inside_another_and_an_invalid_part_stay_footprint()
 def test_a_multipolygon_with_valid_disjoint_parts_is_left_as_given() -> None:
     geom = {"type": "MultiPolygon", "coordinates": [[square(LON, LAT)], [square(LON + 0.001, LAT)]]}
     city = load_city(collection(feature(geom, height=10)))
-    assert city.buildings.footprints[0].equals_exact(shape(geom), 0) and not city.report.repaired
+    assert city.buildings.footprints[0].equals_exact(shapely.normalize(shape(geom)), 0) and not city.report.repaired
 
 
 def _block_of_two_overlapping_halves() -> dict[str, Any]:

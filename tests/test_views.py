@@ -21,7 +21,7 @@ from PIL import Image
 
 import missionplan
 from geo import LocalFrame, load_city
-from geo.geojson import City
+from geo.city import City
 from missionplan.document.jsonio import dumps
 from missionplan.mission.items import build_mission
 from missionplan.safety.rtl import check_failsafe_rtl

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from geo import LocalFrame, load_city
-from geo.geojson import City
+from geo.city import City
 from missionplan.views import render_html, render_sheet
 from missionplan.views.browser import find_chromium, open_offline
 from missionplan.views.zones import RESTRICTION_COLOURS

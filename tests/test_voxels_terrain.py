@@ -27,7 +27,7 @@ import shapely
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from geo.geojson import Buildings
+from geo.city import Buildings
 from geo.terrain.columns import column_extremes
 from geo.terrain.ground import GroundGrid
 from geo.voxels import Region, VoxelMap, build_voxel_map, grid_shape

@@ -15,7 +15,7 @@ import shapely
 from geo import LocalFrame
 from geo.airspace import Limit, Volume, Zone
 from geo.airspace.solids import GROUND_M, UNLIMITED_M, Heights, circle_around, with_zones, zone_solids
-from geo.geojson import Buildings
+from geo.city import Buildings
 from geo.terrain.ground import GroundGrid
 from geo.voxels import Region, build_voxel_map
 from tests.helpers import points_en

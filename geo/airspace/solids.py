@@ -28,8 +28,8 @@ import numpy.typing as npt
 import shapely
 
 from geo.airspace.zones import Limit, Volume, Zone
+from geo.city import Buildings
 from geo.frame import LocalFrame
-from geo.geojson import Buildings
 from geo.terrain.ground import GroundGrid
 
 FloatArray = npt.NDArray[np.float64]

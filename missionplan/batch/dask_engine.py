@@ -22,7 +22,7 @@ from collections.abc import Callable, Generator, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 
-from geo.geojson import City
+from geo.city import City
 from missionplan.batch.chunks import ChunkSizer, Task, plan_chunk
 from missionplan.batch.requests import Request
 from missionplan.batch.task import CitySource, Options, Outcome, error_doc, plan_request

@@ -31,7 +31,7 @@ from datetime import UTC, datetime, timedelta
 from typing import Any
 
 from geo.airspace import Airspace, Applicability, Limit, Volume, Zone
-from geo.geojson import City
+from geo.city import City
 from missionplan.batch.requests import Request
 from missionplan.batch.task import Options, error_doc
 from missionplan.document.jsonio import json_safe

@@ -21,7 +21,7 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
-from geo.geojson import City
+from geo.city import City
 from missionplan.batch.dask_engine import plan_on_dask
 from missionplan.batch.requests import Request, parse_row
 from missionplan.batch.task import CitySource, Options, Outcome, city_for, error_doc, options_param, plan_request

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from geo.geojson import City
+from geo.city import City
 from missionplan.batch.requests import Request
 from missionplan.document.jsonio import json_safe
 from missionplan.errors import BadInput, ExitCode, MissionPlanError

@@ -27,9 +27,9 @@ import numpy.typing as npt
 
 from geo.airspace import Airspace, AirspaceError, Volume, Zone, combine, read_airspace
 from geo.airspace.solids import Heights, ZoneSolids, with_zones, zone_solids
+from geo.city import Buildings
 from geo.clearance import Clearance, path_clearance
 from geo.frame import LocalFrame
-from geo.geojson import Buildings
 from geo.voxels import Region
 from missionplan.errors import BadInput
 

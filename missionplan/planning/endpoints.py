@@ -15,9 +15,9 @@ import numpy as np
 import numpy.typing as npt
 import shapely
 
+from geo.city import Buildings, City, LonLatBox
 from geo.clearance import path_clearance, point_clearance
 from geo.frame import LocalFrame
-from geo.geojson import Buildings, City
 from geo.voxels import Region, VoxelMap
 from missionplan.errors import BadInput
 from missionplan.planning.params import PlanParams
@@ -26,7 +26,7 @@ FloatArray = npt.NDArray[np.float64]
 LatLonAlt = Sequence[float]
 
 
-def end_point(role: str, given: LatLonAlt | Any | None, city: City, params: PlanParams) -> FloatArray:
+def end_point(role: str, given: LatLonAlt | Any | None, city: City | None, params: PlanParams) -> FloatArray:
     if given is not None and hasattr(given, "alt_amsl"):  # a vehicle's Home: its lat/lon at default_alt
         given = (getattr(given, "lat"), getattr(given, "lon"))  # noqa: B009 (a Home, not a sequence)
     if given is not None:
@@ -36,7 +36,7 @@ def end_point(role: str, given: LatLonAlt | Any | None, city: City, params: Plan
         lat, lon = values[0], values[1]
         alt = values[2] if len(values) == 3 else params.default_alt
     else:
-        end = city.start if role == "start" else city.goal
+        end = None if city is None else city.start if role == "start" else city.goal
         if end is None:
             raise BadInput(
                 f'no {role}: give --{role} LAT,LON[,ALT] or add a Point feature with "role": "{role}" to the GeoJSON'
@@ -144,6 +144,25 @@ def mission_region(s: FloatArray, g: FloatArray, params: PlanParams) -> Region:
         lo = np.maximum(lo, centre[:2] - half)
         hi = np.minimum(hi, centre[:2] + half)
     return Region(float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+
+
+# the buildings read around the map's region: its clearance, and this much more, so that the nearest building
+# reported (when it is farther than the clearance) is the one a whole read would report, up to this far
+READ_BEYOND_M = 50.0
+
+
+def reading_region(start: LatLonAlt | Any, goal: LatLonAlt, params: PlanParams) -> LonLatBox:
+    """The lon/lat box of the city to read for a mission from ``start`` to ``goal``, before any building is
+    read: the map's region (start, goal, margin, the range's ellipse), its clearance and ``READ_BEYOND_M``."""
+    s_lla, g_lla = end_point("start", start, None, params), end_point("goal", goal, None, params)
+    frame = LocalFrame(s_lla[0], s_lla[1])
+    s, g = frame.to_enu(np.vstack([s_lla, g_lla]))
+    r = mission_region(s, g, params)
+    pad = params.clearance_needed + READ_BEYOND_M
+    outline = shapely.segmentize(shapely.box(r.xmin - pad, r.ymin - pad, r.xmax + pad, r.ymax + pad), 100.0)
+    en = shapely.get_coordinates(outline)
+    lla = frame.to_lla(np.column_stack([en, np.zeros(len(en))]))
+    return float(lla[:, 1].min()), float(lla[:, 0].min()), float(lla[:, 1].max()), float(lla[:, 0].max())
 
 
 def describe_region(region: Region) -> str:

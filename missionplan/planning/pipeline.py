@@ -16,10 +16,10 @@ import numpy as np
 import numpy.typing as npt
 
 from geo.airspace.solids import Heights, with_zones
+from geo.city import Buildings, City, GeoJSONError, LonLatBox, load_city
+from geo.city.heights import HeightRules
 from geo.clearance import Clearance, path_clearance, point_clearance
 from geo.frame import LocalFrame
-from geo.geojson import Buildings, City, GeoJSONError, load_city
-from geo.heights import HeightRules
 from geo.terrain.dem import Terrain
 from geo.voxels import Region, build_voxel_map, choose_resolution
 from missionplan.errors import BadInput, Infeasible, NoPath
@@ -44,6 +44,7 @@ from missionplan.planning.endpoints import (
     ground_column_violations,
     mission_region,
     outside_data,
+    reading_region,
 )
 from missionplan.planning.metrics import Metrics, compute_metrics
 from missionplan.planning.params import PlanParams as PlanParams  # the API has it here too
@@ -195,11 +196,16 @@ def _point_dict(lla: FloatArray, enu: FloatArray) -> dict[str, float]:
 
 
 def load(
-    geojson: str | os.PathLike[str] | Mapping[str, Any], meters_per_level: float = 3.0, default_height: float = 10.0
+    city: str | os.PathLike[str] | Mapping[str, Any],
+    meters_per_level: float = 3.0,
+    default_height: float = 10.0,
+    *,
+    region: LonLatBox | None = None,
 ) -> City:
-    """Read a city once, to plan many missions over it (``plan(city, ...)``); errors are BadInput."""
+    """Read a city file (any format ``geo.city`` reads) once, to plan many missions over it (``plan(city,
+    ...)``); with ``region`` (lon/lat box) only the buildings there. Errors are BadInput."""
     try:
-        return load_city(geojson, HeightRules(meters_per_level, default_height))
+        return load_city(city, HeightRules(meters_per_level, default_height), region=region)
     except GeoJSONError as exc:
         raise BadInput(str(exc)) from None
 
@@ -215,8 +221,9 @@ def plan(
     airspace: AirspaceInput = None,
     **overrides: Any,
 ) -> PlanResult:
-    """Plan a verified path over a GeoJSON city (file path, parsed dict, or a City from ``load``:
-    that keeps the height rules it was read with).
+    """Plan a verified path over a city (a file in any format ``geo.city`` reads, a parsed GeoJSON dict, or a
+    City from ``load``: that keeps the height rules it was read with). Given a file with both ``start`` and
+    ``goal``, only the buildings around the mission's region are read (``endpoints.reading_region``).
 
     ``start`` and ``goal`` are (lat, lon) or (lat, lon, alt above home), and ``start`` may be a
     vehicle's ``Home`` (its lat/lon, at ``default_alt``); when omitted they
@@ -231,7 +238,11 @@ def plan(
     params = with_overrides(params, overrides)
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    city = geojson if isinstance(geojson, City) else load(geojson, params.meters_per_level, params.default_height)
+    if isinstance(geojson, City):
+        city = geojson
+    else:  # with both ends known, only the buildings the mission's map and checks can meet are read
+        read = reading_region(start, goal, params) if start is not None and goal is not None else None
+        city = load(geojson, params.meters_per_level, params.default_height, region=read)
     start_lla = end_point("start", start, city, params)
     goal_lla = end_point("goal", goal, city, params)
     frame = LocalFrame(start_lla[0], start_lla[1])

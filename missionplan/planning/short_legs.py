@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from geo.city import Buildings
 from geo.clearance import path_clearance
-from geo.geojson import Buildings
 from geo.voxels import VoxelMap
 from missionplan.planning.constraints import Limits
 from missionplan.planning.metrics import interior_angles_deg, path_length

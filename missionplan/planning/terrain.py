@@ -16,8 +16,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 import numpy.typing as npt
 
+from geo.city import Buildings
 from geo.frame import LocalFrame
-from geo.geojson import Buildings
 from geo.terrain.dem import DemError, Terrain, ground_under, read_dem, terrain_clearance
 from geo.terrain.ground import GroundGrid
 from geo.voxels import Region

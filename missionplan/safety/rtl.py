@@ -25,6 +25,7 @@ import numpy.typing as npt
 import shapely
 
 from geo.airspace.solids import UNLIMITED_M
+from geo.city import Buildings
 from geo.clearance import (
     FIRST_RADIUS_M,
     GROWTH,
@@ -38,7 +39,6 @@ from geo.clearance import (
     path_clearance,
     segment_candidates,
 )
-from geo.geojson import Buildings
 from missionplan.mission.autopilots import default_return_alt, return_alt_param
 from missionplan.planning.metrics import resampled
 

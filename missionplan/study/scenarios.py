@@ -26,8 +26,8 @@ from typing import Any
 import numpy as np
 import shapely
 
+from geo.city import load_city
 from geo.frame import LocalFrame
-from geo.geojson import load_city
 from missionplan.study.citygen import CitySpec, add_end_points, generate_city, street_point
 
 END_POINT_CLEARANCE_M = 2.5  # start and goal stand in the street, clear of walls all the way down

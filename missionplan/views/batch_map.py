@@ -23,8 +23,8 @@ from typing import Any
 import numpy as np
 from matplotlib import colormaps
 
-from geo.geojson import City, GeoJSONError, load_city
-from geo.heights import HeightRules
+from geo.city import City, GeoJSONError, load_city
+from geo.city.heights import HeightRules
 from missionplan.batch.run import DECONFLICT, RESULTS, intent_path, read_results
 from missionplan.errors import BadInput
 from missionplan.traffic.intents import Intent, read_intents

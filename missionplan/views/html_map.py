@@ -20,7 +20,7 @@ import numpy as np
 from matplotlib import colormaps
 from shapely.geometry import shape
 
-from geo.geojson import City
+from geo.city import City
 from missionplan.views.panel import COLOURS, HEIGHT_COLOURS, side_panel
 from missionplan.views.profile_svg import profile_svg
 from missionplan.views.scene import (

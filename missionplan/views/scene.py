@@ -18,9 +18,9 @@ import numpy as np
 import numpy.typing as npt
 import shapely
 
+from geo.city import Buildings, City
+from geo.city.heights import HeightRules
 from geo.frame import LocalFrame
-from geo.geojson import Buildings, City
-from geo.heights import HeightRules
 from geo.terrain.ground import GroundGrid
 from geo.voxels import Region
 from missionplan.errors import BadInput

@@ -28,7 +28,7 @@ from matplotlib.patches import Polygon as PolygonPatch
 from matplotlib.transforms import ScaledTranslation
 from shapely.geometry import shape
 
-from geo.geojson import City
+from geo.city import City
 from missionplan import __version__
 from missionplan.views import zones as airspace
 from missionplan.views.panel import (

@@ -19,8 +19,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from geo.geojson import City, GeoJSONError, load_city
-from geo.heights import HeightRules
+from geo.city import City, GeoJSONError, load_city
+from geo.city.heights import HeightRules
 from missionplan.errors import ExitCode
 from missionplan.views.scene import ViewError, check_city_matches, check_document
 

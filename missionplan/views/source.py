@@ -18,8 +18,8 @@ from typing import Any
 import shapely
 from shapely.geometry import shape
 
-from geo.geojson import City
-from geo.heights import HeightError, HeightRules, vertical_extent
+from geo.city import City
+from geo.city.heights import HeightError, HeightRules, vertical_extent
 
 
 @dataclass(frozen=True)

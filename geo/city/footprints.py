@@ -1,4 +1,5 @@
-"""Building footprints from GeoJSON Polygon / MultiPolygon coordinates, made for all features at once.
+"""Building footprints from GeoJSON Polygon / MultiPolygon coordinates or from shapely geometries (the
+binary formats' WKB), made for all features at once, by the same rules whatever the format.
 
 A GeometryCollection (some exporters write one for a building) gives the union of its polygon
 members; its other members (points, lines) are not footprints and are noted as ignored. An
@@ -80,6 +81,64 @@ def assemble_footprints(geometries: Sequence[Mapping[str, Any]]) -> Footprints:
     collections = {i for i, g in enumerate(geometries) if g.get("type") == "GeometryCollection"} - set(rejected)
     geoms = flat.build(len(geometries), set(rejected))
     return Footprints(geoms=geoms, rejected=rejected, ignored=ignored, collections=collections)
+
+
+def shape_footprints(geometries: npt.NDArray[np.object_]) -> Footprints:
+    """Footprints for shapely Polygon / MultiPolygon / GeometryCollection geometries (None: unreadable), by
+    the rules ``build_footprints`` applies to GeoJSON: the same geometry gives the same footprint."""
+    geoms = shapely.force_2d(np.asarray(geometries, dtype=object))
+    rejected: dict[int, str] = {}
+    ignored: dict[int, str] = {}
+    collections: set[int] = set()
+    for i in np.flatnonzero(~shapely.is_geometry(geoms)):
+        rejected[int(i)] = "malformed geometry: it cannot be decoded (e.g. a ring of fewer than 4 positions)"
+    kinds = shapely.get_type_id(geoms)
+    for i in np.flatnonzero(kinds == shapely.GeometryType.GEOMETRYCOLLECTION):  # rare: Python per collection
+        members = shapely.get_parts(geoms[i])
+        polygons, others = _flat_polygons(members)
+        if others:
+            ignored[int(i)] = f"GeometryCollection member(s) {', '.join(others)}: not polygons, ignored"
+        if not polygons:
+            rejected[int(i)] = _no_polygons("GeometryCollection", {"geometries": list(members)}, others)
+            ignored.pop(int(i), None)
+            geoms[i] = None
+            continue
+        geoms[i] = shapely.multipolygons(polygons)
+        collections.add(int(i))
+    built = np.flatnonzero(shapely.is_geometry(geoms))
+    empty = built[shapely.is_empty(geoms[built])]
+    for i in empty:
+        rejected[int(i)] = "empty geometry"
+    geoms[empty] = None
+    built = np.flatnonzero(shapely.is_geometry(geoms))
+    coords, where = shapely.get_coordinates(geoms[built], return_index=True)
+    for i in np.unique(built[where[~np.isfinite(coords).all(axis=1)]]):
+        point = coords[where == np.searchsorted(built, i)]
+        x, y = point[~np.isfinite(point).all(axis=1)][0]
+        rejected[int(i)] = f"malformed geometry: a ring has a non-finite coordinate ({x:g}, {y:g})"
+        geoms[i] = None
+    footprints = Footprints(geoms=geoms, rejected=rejected, ignored=ignored, collections=collections - set(rejected))
+    dissolve_collections(footprints)
+    validate_footprints(footprints)
+    return footprints
+
+
+def _flat_polygons(members: npt.NDArray[np.object_]) -> tuple[list[BaseGeometry], list[str]]:
+    """The non-empty polygons of a collection's members (nested collections too), and the others as "2 (Point)"."""
+    polygons: list[BaseGeometry] = []
+    others: list[str] = []
+    pending: list[tuple[str, npt.NDArray[np.object_]]] = [("", members)]
+    while pending:
+        prefix, items = pending.pop()
+        for m, member in enumerate(items):
+            kind = member.geom_type
+            if kind in POLYGONAL:
+                polygons += [p for p in shapely.get_parts(member) if not p.is_empty]
+            elif kind == "GeometryCollection":
+                pending.append((f"{prefix}{m}.", shapely.get_parts(member)))
+            else:
+                others.append(f"{prefix}{m} ({kind})")
+    return polygons, others
 
 
 def dissolve_collections(footprints: Footprints) -> None:

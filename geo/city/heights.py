@@ -1,11 +1,13 @@
 """Building heights from the tags that OSM, Overture and other sources use.
 
 Conventions (OSM wiki Key:height, Key:building:levels; Overture building schema):
-``height`` is ground to top in metres unless a unit says otherwise; ``min_height``
-lifts a part off the ground; levels count floors above ground, so a height from
-levels is ``levels * metres_per_level``. OSM also has multi-valued tags ("2;4;11",
-"12;15 m", one value per part of the building): a top is read as the largest value
-and a bottom as the smallest, so that the obstacle is never smaller than the data allows.
+``height`` is ground to top in metres unless a unit says otherwise, roof included; ``min_height``
+lifts a part off the ground; levels (OSM ``building:levels``, Overture ``num_floors``) count
+floors above ground below the roof, so a height from levels is ``levels * metres_per_level``
+plus the roof's own height (``roof_height``, OSM ``roof:height``) when given; a bottom from
+levels (``building:min_level``, Overture ``min_floor``) is ``min_level * metres_per_level``.
+OSM also has multi-valued tags ("2;4;11", "12;15 m", one value per part of the building): a top
+is read as the largest value and a bottom as the smallest, so that the obstacle is never smaller than the data allows.
 """
 
 from __future__ import annotations
@@ -24,6 +26,12 @@ _NUMBER = r"[-+]?\d+(?:[.,]\d+)?"
 _METRES = re.compile(rf"^({_NUMBER})\s*(m|meters?|metres?)?$", re.IGNORECASE)
 _FEET = re.compile(rf"^({_NUMBER})\s*(?:'|ft|feet|foot)$", re.IGNORECASE)
 _FEET_INCHES = re.compile(rf"^({_NUMBER})\s*'\s*({_NUMBER})\s*(?:\"|in|'')$", re.IGNORECASE)
+
+
+TOP_TAGS = ("height",)
+LEVEL_TAGS = ("building:levels", "num_floors")
+BOTTOM_TAGS = ("min_height", "building:min_level", "min_floor")
+ROOF_TAGS = ("roof_height", "roof:height")
 
 
 class HeightError(ValueError):
@@ -178,23 +186,30 @@ def read_extent(props: Mapping[str, Any], rules: HeightRules) -> VerticalExtent 
             return None, None
 
     source = "height"
-    _, top = attempt(("height",), _lengths, max, multi)
-    if top is None and not errors:  # no height: the levels give the top, else the default
-        _, levels = attempt(("building:levels", "num_floors"), _counts, max, multi)
+    _, top = attempt(TOP_TAGS, _lengths, max, multi)
+    if top is None and not errors:  # no height: the levels give the top, else the default; the roof on top
+        _, levels = attempt(LEVEL_TAGS, _counts, max, multi)
         if levels is not None and levels > 0:
             top, source = levels * rules.meters_per_level, "levels"
         elif not errors:
             top, source = rules.default_height, "default"  # no tag, or 0 levels
+        before_roof = len(errors)
+        _, roof = attempt(ROOF_TAGS, _lengths, max, multi)
+        if top is not None and len(errors) > before_roof:  # a roof of unknown height: the top is unknown too
+            least.append((top, f"its {source} ({top:g} m) under a roof of unreadable height"))
+            top = None
+        elif top is not None and roof is not None and roof > 0:
+            top += roof
     elif top is None or top <= 0:  # a bad height: what the levels say is only a least top
         with contextlib.suppress(HeightError):
-            levels = _first(props, ("building:levels", "num_floors"), _counts, max, [])[1]
+            levels = _first(props, LEVEL_TAGS, _counts, max, [])[1]
             if levels:
                 least.append((levels * rules.meters_per_level, f"its {levels:g} levels x {rules.meters_per_level:g} m"))
 
     read_so_far = len(errors)
-    bottom_tag, bottom = attempt(("min_height",), _lengths, min, multi)
+    bottom_tag, bottom = attempt(BOTTOM_TAGS[:1], _lengths, min, multi)
     if bottom is None and len(errors) == read_so_far:
-        bottom_tag, min_level = attempt(("building:min_level", "min_floor"), _counts, min, multi)
+        bottom_tag, min_level = attempt(BOTTOM_TAGS[1:], _counts, min, multi)
         if len(errors) == read_so_far:
             bottom = min_level * rules.meters_per_level if min_level else 0.0
 

@@ -1,0 +1,164 @@
+"""Which reader a city file needs: its extension says what it should be, its first bytes what it is.
+
+A file whose content is another format than its name says gets one clear line naming both; a
+file that is no format we know gets one naming the formats read. The readers' libraries are
+imported only when their format is read.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+from geo.city.assemble import CityError, FileRead, assemble
+from geo.city.heights import HeightRules
+from geo.city.model import City, LonLatBox
+
+GEOJSON, GEOJSONSEQ, GEOPARQUET, FLATGEOBUF, GEOPACKAGE, SHAPEFILE, OSM_PBF = (
+    "GeoJSON",
+    "GeoJSON sequence",
+    "GeoParquet",
+    "FlatGeobuf",
+    "GeoPackage",
+    "Shapefile",
+    "OSM PBF",
+)
+EXTENSIONS = {
+    ".geojson": GEOJSON,
+    ".json": GEOJSON,
+    ".geojsonl": GEOJSONSEQ,
+    ".geojsons": GEOJSONSEQ,
+    ".geojsonseq": GEOJSONSEQ,
+    ".ndjson": GEOJSONSEQ,
+    ".parquet": GEOPARQUET,
+    ".geoparquet": GEOPARQUET,
+    ".fgb": FLATGEOBUF,
+    ".gpkg": GEOPACKAGE,
+    ".shp": SHAPEFILE,
+    ".pbf": OSM_PBF,
+}
+_KNOWN = (
+    "GeoJSON (.geojson, .json), GeoJSON sequences (.geojsonl), GeoParquet (.parquet), FlatGeobuf (.fgb), "
+    "GeoPackage (.gpkg), Shapefile (.shp) and OSM PBF (.osm.pbf)"
+)
+_SUGGEST_CONVERT_BYTES = 50_000_000  # a GeoJSON this large: the report suggests GeoParquet
+
+
+def file_format(path: Path) -> str:
+    """The format of the city file at ``path``, from its name, checked against its first bytes."""
+    named = EXTENSIONS.get(path.suffix.lower())
+    try:
+        with path.open("rb") as f:
+            head = f.read(64)
+    except OSError as exc:
+        raise CityError(f"cannot read {path}: {exc.strerror or exc}") from None
+    found = _content(head)
+    if named is None:
+        what = f"; its content looks like {found}: name it {_extension(found)}" if found else ""
+        raise CityError(f"{path}: {path.suffix or 'no extension'} is not a city format read here ({_KNOWN}){what}")
+    if found is not None and found != named and {found, named} != {GEOJSON, GEOJSONSEQ}:
+        raise CityError(
+            f"{path} is named {named} ({path.suffix}) but its content is {found}: name it {_extension(found)}"
+        )
+    if found is None and head and named not in (GEOJSON, GEOJSONSEQ):
+        raise CityError(f"{path} is not {named}: its first bytes are no {named} file's (corrupt, or another format?)")
+    return named
+
+
+def _content(head: bytes) -> str | None:
+    """The format the first bytes show; None when they show none (text is judged by the JSON reader)."""
+    if head.startswith(b"PAR1"):
+        return GEOPARQUET
+    if head.startswith(b"SQLite format 3\x00"):
+        return GEOPACKAGE
+    if head.startswith(b"fgb\x03"):
+        return FLATGEOBUF
+    if head[:4] == b"\x00\x00\x27\x0a":  # the Shapefile header's file code, 9994
+        return SHAPEFILE
+    if len(head) > 8 and b"OSMHeader" in head[:24]:
+        return OSM_PBF
+    text = head.lstrip(b"\xef\xbb\xbf \t\r\n")
+    if text.startswith(b"\x1e"):
+        return GEOJSONSEQ
+    if text.startswith((b"{", b"[")):
+        return GEOJSON
+    return None
+
+
+def _extension(kind: str) -> str:
+    return {OSM_PBF: ".osm.pbf"}.get(kind) or next(ext for ext, k in EXTENSIONS.items() if k == kind)
+
+
+def read_file(path: Path, region: LonLatBox | None = None) -> FileRead:
+    """The features of a city file of any format read here (only the region's, where the format can tell)."""
+    kind = file_format(path)
+    readers: dict[str, Callable[[], FileRead]] = {
+        GEOJSON: lambda: _geojson(path),
+        GEOPARQUET: lambda: _geoparquet(path, region),
+        OSM_PBF: lambda: _osm(path, region),
+    }
+    return readers.get(kind, lambda: _ogr(path, kind, region))()
+
+
+def load_city(
+    source: str | os.PathLike[str] | Mapping[str, Any],
+    rules: HeightRules | None = None,
+    *,
+    region: LonLatBox | None = None,
+) -> City:
+    """Read a city file of any format read here (path), or a parsed GeoJSON object (dict).
+
+    With ``region`` (lon/lat box), only the buildings whose footprint meets it, read from only that
+    part of the file where the format allows (GeoParquet, GeoPackage, FlatGeobuf, Shapefile); the
+    city's ``bbox`` is still the whole file's.
+    """
+    rules = rules or HeightRules()
+    started = time.perf_counter()
+    if isinstance(source, Mapping):
+        from geo.city.geojson import read_geojson_doc
+
+        city = assemble(read_geojson_doc(source, "<dict>"), rules, "<dict>", region)
+    else:
+        path = Path(source)
+        city = assemble(read_file(path, region), rules, str(path), region)
+        if city.report.file_format == GEOJSON and _size(path) > _SUGGEST_CONVERT_BYTES:
+            city.report.notes.append(
+                f"{path} is {_size(path) / 1e6:.0f} MB of GeoJSON, read whole for every plan: "
+                f"`missionplan city convert {path} {path.with_suffix('.parquet')}` reads only the route's region"
+            )
+    city.report.read_s = time.perf_counter() - started
+    return city
+
+
+def _size(path: Path) -> int:
+    try:
+        return path.stat().st_size
+    except OSError:
+        return 0
+
+
+def _geojson(path: Path) -> FileRead:
+    from geo.city.geojson import read_geojson
+
+    return read_geojson(path)
+
+
+def _geoparquet(path: Path, region: LonLatBox | None) -> FileRead:
+    from geo.city.geoparquet import read_geoparquet
+
+    return read_geoparquet(path, region)
+
+
+def _osm(path: Path, region: LonLatBox | None) -> FileRead:
+    from geo.city.osm import read_osm
+
+    return read_osm(path, region)
+
+
+def _ogr(path: Path, kind: str, region: LonLatBox | None) -> FileRead:
+    from geo.city.ogr import read_ogr
+
+    return read_ogr(path, kind, region)

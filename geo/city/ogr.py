@@ -1,0 +1,92 @@
+"""The GDAL reader (pyogrio): GeoPackage, FlatGeobuf, Shapefile and GeoJSON sequences.
+
+pyogrio hands GDAL's features over as WKB and numpy columns in one call, with GDAL's own
+spatial filter (the files' R-tree or packed Hilbert index, where they have one) doing the
+region; only the columns missionplan reads are asked for. Footprints in another CRS are
+reprojected to lon/lat, and the report says from what.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import shapely
+
+from geo.city.assemble import CityError, FileRead, end_points
+from geo.city.columns import READ_COLUMNS, rows_of
+from geo.city.crs import box_in, box_to_lonlat, is_lonlat, reprojected_note, to_lonlat
+from geo.city.footprints import shape_footprints
+from geo.city.model import LonLatBox
+
+_POLYGONAL_LAYERS = ("Polygon", "MultiPolygon", "GeometryCollection", "Unknown")
+
+
+def read_ogr(path: Path, file_format: str, region: LonLatBox | None) -> FileRead:
+    """The features of a GDAL-readable vector file; with ``region``, those GDAL's spatial filter finds there."""
+    import pyogrio
+    import pyogrio.errors
+
+    try:
+        layer, others = _layer(path, file_format)
+        info = pyogrio.read_info(path, layer=layer, force_feature_count=True, force_total_bounds=True)
+        crs = info.get("crs")
+        lonlat = is_lonlat(crs)
+        fields = [str(f) for f in info["fields"]]
+        columns = [f for f in fields if f in READ_COLUMNS]
+        bbox = None if region is None else (region if lonlat else box_in(region, crs))
+        _, fids, wkb, field_data = pyogrio.raw.read(path, layer=layer, columns=columns, bbox=bbox, return_fids=True)
+    except (pyogrio.errors.DataSourceError, pyogrio.errors.DataLayerError) as exc:
+        raise CityError(f"{path} cannot be read as {file_format}: {_first_line(exc)}") from None
+    except (pyogrio.errors.FieldError, pyogrio.errors.GeometryError, pyogrio.errors.CRSError) as exc:
+        raise CityError(f"{path} ({file_format}) cannot be read: {_first_line(exc)}") from None
+    notes = [f"layer {layer!r} read; also in the file: {', '.join(others)}"] if others else []
+    geoms = shapely.from_wkb(wkb, on_invalid="ignore")
+    extent = _extent(info.get("total_bounds"))
+    if not lonlat:
+        geoms = to_lonlat(geoms, crs)
+        notes.append(reprojected_note(crs))
+        extent = None if extent is None else box_to_lonlat(extent, crs)
+    rows = rows_of(dict(zip(columns, field_data, strict=True)), len(geoms))
+    kinds = shapely.get_type_id(geoms)
+    unreadable = np.asarray([g is None for g in geoms]) & np.asarray([w is not None for w in wkb])
+    polygonal = np.isin(kinds, (3, 6, 7)) | unreadable
+    ends = end_points(geoms, rows, fids, str(path))
+    take = np.flatnonzero(polygonal)
+    return FileRead(
+        footprints=shape_footprints(geoms[take]),
+        properties=[rows[i] for i in take],
+        index=np.asarray(fids, np.int64)[take],
+        features=int(info["features"]),
+        file_format=file_format,
+        extent=extent,
+        skipped_non_polygon=int(len(geoms) - len(take) - len(ends)),
+        ends=ends,
+        notes=notes,
+    )
+
+
+def _layer(path: Path, file_format: str) -> tuple[str, list[str]]:
+    """The layer holding the buildings (polygonal; named for buildings if several are), and the others."""
+    import pyogrio
+
+    layers = [(str(name), str(kind)) for name, kind in pyogrio.list_layers(path)]
+    polygonal = [name for name, kind in layers if any(k in kind for k in _POLYGONAL_LAYERS)]
+    if not polygonal:
+        kinds = ", ".join(f"{name} ({kind})" for name, kind in layers) or "none"
+        raise CityError(f"{path} ({file_format}) has no layer of polygons to read buildings from (layers: {kinds})")
+    named = [name for name in polygonal if "build" in name.lower()]
+    chosen = (named or polygonal)[0]
+    return chosen, [name for name, _ in layers if name != chosen]
+
+
+def _extent(bounds: Any) -> LonLatBox | None:
+    if bounds is None:
+        return None
+    values = [float(v) for v in bounds]
+    return None if not np.all(np.isfinite(values)) else (values[0], values[1], values[2], values[3])
+
+
+def _first_line(exc: BaseException) -> str:
+    return str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
