@@ -8,7 +8,7 @@ To add a format: a reader returning a ``FileRead``, and its extension and first 
 """
 
 from geo.city.assemble import CityError, FileRead
-from geo.city.formats import file_format, load_city, read_file
+from geo.city.formats import Converted, convert_city, file_format, load_city, read_file
 from geo.city.model import Buildings, City, EndPoint, LoadReport, LonLatBox
 from geo.geojson_read import GeoJSONError
 
@@ -16,11 +16,13 @@ __all__ = [
     "Buildings",
     "City",
     "CityError",
+    "Converted",
     "EndPoint",
     "FileRead",
     "GeoJSONError",
     "LoadReport",
     "LonLatBox",
+    "convert_city",
     "file_format",
     "load_city",
     "read_file",

@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -131,6 +132,43 @@ def load_city(
             )
     city.report.read_s = time.perf_counter() - started
     return city
+
+
+@dataclass
+class Converted:
+    """What ``convert_city`` read and wrote."""
+
+    source: str
+    output: str
+    read: FileRead
+    rows: int
+    bytes_written: int
+    read_s: float
+    write_s: float
+
+    def summary(self) -> str:
+        r = self.read
+        rejected = len(r.footprints.rejected)
+        left = f"; {rejected} footprint(s) not usable, left out (missionplan --json lists why)" if rejected else ""
+        notes = "".join(f"; {note}" for note in r.notes)
+        return (
+            f"read {r.features:,} features of {self.source} ({r.file_format}, {self.read_s:.2f} s){notes}; "
+            f"wrote {self.rows:,} rows to {self.output} ({self.bytes_written / 1e6:.1f} MB, {self.write_s:.2f} s){left}"
+        )
+
+
+def convert_city(
+    source: str | os.PathLike[str], output: str | os.PathLike[str], rows_per_group: int | None = None
+) -> Converted:
+    """Write a city file as GeoParquet made for regional reads (``geoparquet.write_geoparquet``)."""
+    from geo.city.geoparquet import ROWS_PER_GROUP, write_geoparquet
+
+    started = time.perf_counter()
+    read = read_file(Path(source))
+    read_s = time.perf_counter() - started
+    started = time.perf_counter()
+    rows = write_geoparquet(read, Path(output), rows_per_group or ROWS_PER_GROUP)
+    return Converted(str(source), str(output), read, rows, _size(Path(output)), read_s, time.perf_counter() - started)
 
 
 def _size(path: Path) -> int:

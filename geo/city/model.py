@@ -54,7 +54,7 @@ class LoadReport:
             "format": self.file_format,
             "features": self.features,
             "read": self.read,
-            "region": None if self.region is None else [round(v, 7) for v in self.region],
+            "region": None if self.region is None else list(self.region),  # exact: `show` reads the same box again
             "buildings": self.buildings,
             "skipped_non_polygon": self.skipped_non_polygon,
             "rejected": [{"feature": i, "reason": r} for i, r in self.rejected],

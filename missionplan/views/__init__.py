@@ -1,7 +1,7 @@
 """See the mission before it flies: an offline interactive map (HTML) and a printable mission sheet.
 
 Both render from the plan's ``--json`` document plus its city, so a saved plan renders again
-without planning (``missionplan show RESULT.json --geojson CITY -o FILE``).
+without planning (``missionplan show RESULT.json --city CITY -o FILE``).
 """
 
 from missionplan.views.html_map import LEAFLET_VERSION, render_html

@@ -1,6 +1,6 @@
 """A whole batch on one offline HTML page: every mission's route, its intent volumes, and a time slider.
 
-    missionplan show OUT_DIR --geojson CITY -o batch.html
+    missionplan show OUT_DIR --city CITY -o batch.html
 
 Reads what ``missionplan batch`` wrote (OUT/results.jsonl, OUT/intents/ID.json and, with
 ``--deconflict``, OUT/deconflict.json). Each vehicle's estimated position is worked out here, from

@@ -1,6 +1,6 @@
-"""``missionplan show RESULT.json --geojson CITY -o FILE``: render a saved plan again, without planning.
+"""``missionplan show RESULT.json --city CITY -o FILE``: render a saved plan again, without planning.
 
-    missionplan show plan.json --geojson city.geojson -o map.html -o sheet.pdf [--map-tiles URL]
+    missionplan show plan.json --city city.geojson -o map.html -o sheet.pdf [--map-tiles URL]
 
 The output's suffix picks the view: .html the interactive map, .png/.svg/.pdf the mission sheet.
 A ``missionplan batch`` --out directory instead of RESULT.json renders the batch's map (.html):
@@ -38,7 +38,9 @@ def show_parser() -> argparse.ArgumentParser:
         metavar="RESULT.json",
         help="the plan, as written by missionplan --json; or a missionplan batch --out directory (its map, .html)",
     )
-    p.add_argument("--geojson", required=True, metavar="FILE", help="the city the plan was made over")
+    p.add_argument(
+        "--city", "--geojson", dest="city", required=True, metavar="FILE", help="the city the plan was made over"
+    )
     p.add_argument(
         "-o",
         "--output",
@@ -65,7 +67,7 @@ def show_main(argv: Sequence[str] | None = None) -> int:
                 written = write_batch_map(
                     args.result,
                     out,
-                    args.geojson,
+                    args.city,
                     tiles_url=args.map_tiles,
                     tiles_attribution=args.map_tiles_attribution,
                 )
@@ -73,7 +75,7 @@ def show_main(argv: Sequence[str] | None = None) -> int:
                     print(f"wrote {written}", file=sys.stderr)
             return ExitCode.OK
         doc = read_document(args.result)
-        city = load_plan_city(doc, args.geojson)
+        city = load_plan_city(doc, args.city)
         for out in args.output:
             written = render_view(
                 doc, city, out, tiles_url=args.map_tiles, tiles_attribution=args.map_tiles_attribution
@@ -126,12 +128,14 @@ def read_document(path: str | os.PathLike[str]) -> dict[str, Any]:
     return dict(doc)
 
 
-def load_plan_city(doc: Mapping[str, Any], geojson: str | os.PathLike[str]) -> City:
-    """The city file, read with the plan's own height rules, checked to be the plan's city."""
+def load_plan_city(doc: Mapping[str, Any], path: str | os.PathLike[str]) -> City:
+    """The city file, read with the plan's own height rules and over the region it read, checked to be the
+    plan's city."""
     params = doc.get("params") or {}
     rules = HeightRules(float(params.get("meters_per_level", 3.0)), float(params.get("default_height", 10.0)))
+    region = (doc.get("input") or {}).get("region")
     try:
-        city = load_city(geojson, rules)
+        city = load_city(path, rules, region=None if region is None else (region[0], region[1], region[2], region[3]))
     except GeoJSONError as exc:
         raise ViewError(str(exc)) from None
     check_city_matches(doc, city)

@@ -34,8 +34,8 @@ def source_features(geojson: Mapping[str, Any] | None, city: City) -> Sequence[A
     doc: Any = geojson
     if doc is None:
         path = Path(city.source)
-        if city.source.startswith("<") or not path.is_file():
-            return None
+        if city.source.startswith("<") or not path.is_file() or city.report.file_format != "GeoJSON":
+            return None  # the other formats' readers keep no per-feature tags for the tooltips
         stat = path.stat()
         doc = read_geojson_cached(str(path.resolve()), stat.st_mtime_ns, stat.st_size)
     if not isinstance(doc, Mapping):

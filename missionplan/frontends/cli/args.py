@@ -137,11 +137,19 @@ def plan_parser() -> argparse.ArgumentParser:
     d = PlanParams()
     p = argparse.ArgumentParser(
         prog="missionplan",
-        description="Plan a verified, constraint-checked 3D path over a GeoJSON city. "
-        "Other commands: 'missionplan city|scenario|compare|batch|show --help'.",
+        description="Plan a verified, constraint-checked 3D path over a city's buildings. "
+        "Other commands: 'missionplan city|city convert|scenario|compare|batch|fly-batch|show --help'.",
     )
     p.add_argument("--version", action="version", version=f"missionplan {__version__}")
-    p.add_argument("--geojson", required=True, metavar="FILE", help="building footprints with heights (lon/lat)")
+    p.add_argument(
+        "--city",
+        "--geojson",
+        dest="city",
+        required=True,
+        metavar="FILE",
+        help="building footprints with heights: GeoJSON, GeoParquet, GeoPackage, FlatGeobuf, Shapefile, GeoJSON "
+        "sequence or OSM PBF (with --start and --goal, only the route's region is read)",
+    )
     p.add_argument("--algo", choices=ALGORITHMS, default="astar", help="planner (default astar)")
     p.add_argument("--start", type=_point, metavar="LAT,LON[,ALT]", help="home; ALT in metres above home")
     p.add_argument("--goal", type=_point, metavar="LAT,LON[,ALT]", help="goal; ALT in metres above home")
@@ -320,7 +328,11 @@ def plan_parser() -> argparse.ArgumentParser:
 
 def city_parser() -> argparse.ArgumentParser:
     d = CitySpec()
-    p = argparse.ArgumentParser(prog="missionplan city", description="Write a synthetic city as GeoJSON.")
+    p = argparse.ArgumentParser(
+        prog="missionplan city",
+        description="Write a synthetic city as GeoJSON. ('missionplan city convert IN OUT.parquet --help': "
+        "a city file as GeoParquet, for fast regional reads.)",
+    )
     p.add_argument("-o", "--output", required=True, metavar="FILE")
     p.add_argument("--size", type=float, nargs=2, default=(d.width_m, d.height_m), metavar=("W", "H"))
     p.add_argument("--coverage", type=float, default=d.coverage, help="fraction of ground built over")
@@ -339,6 +351,19 @@ def city_parser() -> argparse.ArgumentParser:
         help="also write city.tif beside the GeoJSON: a synthetic ground elevation model (GeoTIFF, EPSG:4326) "
         "with M metres of hills and valley, for --dem",
     )
+    return p
+
+
+def convert_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="missionplan city convert",
+        description="Write a city file (any format --city reads) as GeoParquet sorted along a Hilbert curve, with "
+        "a bbox covering column and small row groups: a plan then reads only its route's region of it.",
+    )
+    p.add_argument("source", metavar="IN", help="the city file")
+    p.add_argument("output", metavar="OUT.parquet", help="the GeoParquet file to write")
+    p.add_argument("--rows-per-group", type=int, default=None, metavar="N", help="rows a row group (default 5000)")
+    p.add_argument("--quiet", action="store_true", help="no report on the terminal")
     return p
 
 

@@ -1,6 +1,6 @@
 """``missionplan batch``: many missions over one city, on this machine or a Dask cluster.
 
-    missionplan batch --geojson CITY --requests FILE.csv|.jsonl --out DIR [planning options]
+    missionplan batch --city CITY --requests FILE.csv|.jsonl --out DIR [planning options]
                       [--engine local|dask] [--scheduler tcp://HOST:PORT] [--workers N] [--resume] [--quiet]
 
 The planning options are the main command's own argparse actions (same names, defaults and
@@ -23,8 +23,8 @@ from missionplan.frontends.cli.terminal import TerminalProgress
 from missionplan.planning.params import GENERAL
 
 # the main command's options that shape a plan: the plan's parameters and the planners' options, and
-# --end (home or rtl plans the way back: return_home); --algo and --geojson as they are there
-PLANNING = (*GENERAL, *PLANNER_DESTS, "geojson", "algo", "end", "quiet")
+# --end (home or rtl plans the way back: return_home); --algo and --city as they are there
+PLANNING = (*GENERAL, *PLANNER_DESTS, "city", "algo", "end", "quiet")
 ENGINES = ("local", "dask")
 
 
@@ -119,7 +119,7 @@ def run_batch(args: argparse.Namespace) -> int:
     progress = TerminalProgress(sys.stderr) if not args.quiet and sys.stderr.isatty() else None
     try:
         report = run_batch_files(
-            args.geojson,
+            args.city,
             args.requests,
             args.out,
             algo=args.algo,

@@ -1,6 +1,6 @@
 """The ``missionplan`` command: it parses arguments, calls the library, and prints.
 
-    missionplan --geojson city.json --algo astar [options]      plan (and upload: --upload URL)
+    missionplan --city city.json --algo astar [options]         plan (and upload: --upload URL)
     missionplan city|scenario|compare|batch|show ...             the other commands
 
 The workflow itself (plan, mission, failsafe-RTL check, upload, verify) is ``missionplan.workflow.sequence``,
@@ -20,7 +20,14 @@ from typing import Any
 from missionplan.document import jsonio
 from missionplan.document.jsonio import dumps
 from missionplan.errors import BadInput, ExitCode, MissionPlanError
-from missionplan.frontends.cli.args import city_parser, compare_parser, plan_overrides, plan_parser, scenario_parser
+from missionplan.frontends.cli.args import (
+    city_parser,
+    compare_parser,
+    convert_parser,
+    plan_overrides,
+    plan_parser,
+    scenario_parser,
+)
 from missionplan.frontends.cli.terminal import TerminalProgress
 from missionplan.planners import ALGORITHMS
 from missionplan.planning.airspace import load_airspace
@@ -36,6 +43,8 @@ __all__ = ["city_parser", "compare_parser", "main", "plan_parser", "scenario_par
 def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     try:
+        if args[:2] == ["city", "convert"]:
+            return run_convert(convert_parser().parse_args(args[2:]))
         if args and args[0] == "city":
             return run_city(city_parser().parse_args(args[1:]))
         if args and args[0] == "scenario":
@@ -80,7 +89,10 @@ def run_plan(args: argparse.Namespace) -> int:
     with _connection(args, warn) as vehicle:
         home = None
         try:
-            city = load(args.geojson, args.meters_per_level, args.default_height)  # once: also for the emulator
+            # with both ends given, plan() reads only the route's region of the file; else it is read whole,
+            # once, also for the emulator's home and the vehicle's start
+            regional = args.start is not None and args.goal is not None
+            city = None if regional else load(args.city, args.meters_per_level, args.default_height)
             vehicle.launch = _emulator_launcher(args, city)
             start = args.start
             if start is None and args.upload:
@@ -89,7 +101,8 @@ def run_plan(args: argparse.Namespace) -> int:
                 if params.get("home_amsl") is None:
                     params["home_amsl"] = home.alt_amsl  # the vehicle's home, for AMSL zone limits
             airspace = load_airspace(args.airspace)
-            result = plan(city, start, args.goal, args.algo, progress=progress, airspace=airspace, **params)
+            source = city if city is not None else args.city
+            result = plan(source, start, args.goal, args.algo, progress=progress, airspace=airspace, **params)
         except MissionPlanError as exc:
             if progress:
                 progress.done()
@@ -161,7 +174,7 @@ def _emulator_launcher(args: argparse.Namespace, city: Any) -> Callable[[str], t
 
         if args.start is not None:
             home = (args.start[0], args.start[1])
-        elif city.start is not None:
+        elif city is not None and city.start is not None:
             home = (city.start.lat, city.start.lon)
         else:
             raise BadInput("--upload sitl needs a home: give --start or a start Point in the GeoJSON")
@@ -173,6 +186,33 @@ def _emulator_launcher(args: argparse.Namespace, city: Any) -> Callable[[str], t
     return launch
 
 
+def run_convert(args: argparse.Namespace) -> int:
+    """``missionplan city convert IN OUT.parquet``."""
+    from geo.city import GeoJSONError, convert_city  # GeoJSONError: the base of every city file's error
+
+    def say(text: str) -> None:
+        if not args.quiet:
+            print(text, file=sys.stderr)
+
+    if Path(args.output).suffix.lower() not in (".parquet", ".geoparquet"):
+        _fail(BadInput(f"{args.output}: the output is GeoParquet; name it .parquet"), None)
+        return BadInput.exit_code
+    if args.rows_per_group is not None and args.rows_per_group < 1:
+        _fail(BadInput(f"--rows-per-group {args.rows_per_group}: must be at least 1"), None)
+        return BadInput.exit_code
+    say(f"reading {args.source} ...")
+    try:
+        done = convert_city(args.source, args.output, args.rows_per_group)
+    except GeoJSONError as exc:
+        _fail(BadInput(str(exc)), None)
+        return BadInput.exit_code
+    except OSError as exc:
+        _fail(BadInput(f"cannot write {args.output}: {exc.strerror or exc}"), None)
+        return BadInput.exit_code
+    say(done.summary())
+    return ExitCode.OK
+
+
 def run_scenario(args: argparse.Namespace) -> int:
     from missionplan.study.scenarios import SCENARIOS, scenario_city
 
@@ -181,7 +221,7 @@ def run_scenario(args: argparse.Namespace) -> int:
     sc = SCENARIOS[args.key]
     print(
         f"wrote {args.output}: scenario {args.key} ({sc.title}), seed {args.seed}; plan it with "
-        f"missionplan --geojson {args.output} --max-range {sc.max_range:g}",
+        f"missionplan --city {args.output} --max-range {sc.max_range:g}",
         file=sys.stderr,
     )
     return ExitCode.OK

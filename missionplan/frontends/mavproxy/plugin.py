@@ -28,7 +28,7 @@ from missionplan.vehicle.link import Home, mavlink
 from missionplan.workflow.sequence import MissionOutcome
 
 USAGE = """usage: missionplan COMMAND
-  city FILE            load a GeoJSON city of building footprints
+  city FILE            load a city of building footprints (GeoJSON, GeoParquet, GeoPackage, OSM PBF, ...)
   goal LAT LON [ALT]   the goal (ALT metres above home); goal click [ALT]: the map's last click
   set [NAME VALUE]     planner and mission options (no arguments: the table)
   plan                 plan from the vehicle's home to the goal
