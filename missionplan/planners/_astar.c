@@ -1,7 +1,7 @@
 /* A* on a 26-connected voxel grid given as a 2.5-D column map, optimal on the grid.
  *
  * search(lo, hi, shape, ground, start, goal, heuristic, progress, progress_every[, dense_limit], *, top=None,
- *        weight=1.0, max_expanded=0)
+ *        weight=1.0, max_expanded=0, fallback=())
  *   lo, hi      : C-contiguous uint16 buffers of nx*ny, index ix*ny + iy. Column (ix, iy) is blocked
  *                 from lo to hi inclusive; lo > hi (lo = 65535, hi = 0) means no blocked interval.
  *   shape       : (nx, ny, nz). Cells with iz < ground are blocked too, and so is outside the grid.
@@ -21,9 +21,15 @@
  *                 where obstacles make the heuristic weak. Popped f may then decrease: the open list
  *                 files such entries in its current bucket, so none is lost.
  *   max_expanded: stop after this many expansions (0: no limit)
- * Returns (cells, cost, expanded): cells a flat list [x0, y0, z0, x1, ...] from start to
- * goal (None when the goal is unreachable: cost inf; or max_expanded was reached: cost nan),
- * cost in cell units.
+ *   fallback    : weights to go on with, in turn, each time max_expanded more expansions run out:
+ *                 the search continues from where it stands (its closed nodes and open list, every
+ *                 open node keyed again with the new weight) rather than starting again, so no
+ *                 expansion is wasted. Still within the new weight of the optimum: a node closed
+ *                 under a smaller weight has g within that weight of its optimum, which is all
+ *                 weighted A*'s bound asks of closed nodes. The last weight has no budget.
+ * Returns (cells, cost, expanded, weight): cells a flat list [x0, y0, z0, x1, ...] from start to
+ * goal (None when the goal is unreachable: cost inf; or the budget ran out: cost nan), cost in
+ * cell units, weight the one the search ended with.
  *
  * Why it is fast: in dense mode a one-cell blocked border removes bounds checks from the
  * inner loop and the blocked bit lives beside the state bits; neighbour offsets and step
@@ -43,6 +49,7 @@
 #define BLOCKED 1
 #define CLOSED 2
 #define SEEN 4 /* g and parent are set; an unseen cell's g is infinite (g is never cleared) */
+#define KEYED 8 /* while the open list is keyed again: this node has its new entry */
 #define NO_PARENT 255
 #define DEFAULT_DENSE_LIMIT ((Py_ssize_t)1 << 25) /* 33.5 M cells: about 0.34 GB of dense state */
 
@@ -414,10 +421,55 @@ static uint32_t parent_node(Search *s, uint32_t node, int paged) {
     return page * PAGE + LOCAL(x % BRICK, y % BRICK, z % BRICK); /* the page exists: the parent was expanded */
 }
 
+/* Weighted A* from where the search stands: every open node keyed again with s->weight, from its
+ * best g so far; closed nodes and stale duplicates are dropped. The old buckets are freed as they
+ * are read, so the open list is not held twice. Returns -1 when out of memory. */
+static int open_rekey(Search *s, int paged) {
+    Open old = s->open;
+    uint8_t *const flags = s->st.flags;
+    const double *const g = s->st.g;
+    memset(&s->open, 0, sizeof s->open);
+    int failed = 0;
+    /* two passes: the lowest new f first (the buckets count from it), then the entries */
+    for (int pass = 0; pass < 2 && !failed; pass++) {
+        double lowest = INFINITY;
+        for (size_t b = old.current; b <= old.count && !failed; b++) {
+            Vec *v = b < old.count ? &old.buckets[b] : &old.late;
+            for (size_t i = b == old.current ? old.next : 0; i < v->size; i++) {
+                const uint32_t node = v->items[i].node;
+                if (flags[node] & (CLOSED | KEYED)) continue;
+                int64_t x, y, z;
+                node_cell(s, node, paged, &x, &y, &z);
+                const double h = s->weight * heuristic(s->kind, s->goal_x - x, s->goal_y - y, s->goal_z - z);
+                const Entry e = {g[node] + h, (float)h, node};
+                if (pass == 0) {
+                    if (e.f < lowest) lowest = e.f;
+                    continue;
+                }
+                flags[node] |= KEYED;
+                if (open_push(&s->open, e) < 0) failed = 1;
+            }
+            if (pass == 1) {
+                free(v->items);
+                *v = (Vec){NULL, 0, 0};
+            }
+        }
+        if (pass == 0) s->open.f0 = lowest;
+    }
+    free(old.buckets);
+    /* the KEYED marks off again */
+    for (size_t b = 0; b <= s->open.count; b++) {
+        const Vec *v = b < s->open.count ? &s->open.buckets[b] : &s->open.late;
+        for (size_t i = 0; i < v->size; i++) flags[v->items[i].node] &= (uint8_t)~KEYED;
+    }
+    return failed ? -1 : 0;
+}
+
 /* The search loop, written once. Called with paged a literal 0 or 1 from two wrappers, so the
  * compiler specialises it. Returns 1 when the goal is reached, 0 when the open list runs dry,
- * -1 on a Python error (set). */
-static inline __attribute__((always_inline)) int run(Search *s, const int paged, uint32_t start, uint32_t goal) {
+ * 2 when the budget ran out (the open list as it stands: the search can go on), -1 on a Python
+ * error (set). The start must be in the open list. */
+static inline __attribute__((always_inline)) int run(Search *s, const int paged, uint32_t goal) {
     State *st = &s->st;
     const int64_t gx = s->goal_x, gy = s->goal_y, gz = s->goal_z;
     const int kind = s->kind;
@@ -431,19 +483,19 @@ static inline __attribute__((always_inline)) int run(Search *s, const int paged,
     memcpy(dxs, s->dxs, sizeof dxs);
     memcpy(dys, s->dys, sizeof dys);
     memcpy(dzs, s->dzs, sizeof dzs);
-    long long next_report = s->progress_every; /* a compare per expansion, not a division */
+    /* a compare per expansion, not a division */
+    long long next_report = (s->expanded / s->progress_every + 1) * s->progress_every;
     const double weight = s->weight;
-    st->g[start] = 0.0;
-    st->flags[start] |= SEEN;
-    st->parent[start] = NO_PARENT;
-    if (open_push(&s->open, (Entry){s->open.f0, (float)s->open.f0, start}) < 0) goto nomem;
     Entry e;
     while (open_pop(&s->open, &e)) {
         const uint32_t node = e.node;
         if (st->flags[node] & CLOSED) continue;
-        st->flags[node] |= CLOSED;
         if (node == goal) return 1;
-        if (s->expanded == s->max_expanded && s->max_expanded) return 2; /* 0: no limit */
+        if (s->expanded == s->max_expanded && s->max_expanded) { /* 0: no limit */
+            if (open_push(&s->open, e) < 0) goto nomem; /* not expanded: it stays open */
+            return 2;
+        }
+        st->flags[node] |= CLOSED;
         if (++s->expanded == next_report) {
             next_report += s->progress_every;
             if (PyErr_CheckSignals() < 0) return -1;
@@ -492,9 +544,30 @@ nomem:
     return -1;
 }
 
-static int run_dense(Search *s, uint32_t start, uint32_t goal) { return run(s, 0, start, goal); }
+static int run_dense(Search *s, uint32_t goal) { return run(s, 0, goal); }
 
-static int run_paged(Search *s, uint32_t start, uint32_t goal) { return run(s, 1, start, goal); }
+static int run_paged(Search *s, uint32_t goal) { return run(s, 1, goal); }
+
+/* The start in the open list, then the search, going on with each fallback weight while the
+ * budget runs out; the result as run() gives it. */
+static int run_stages(Search *s, int paged, uint32_t start, uint32_t goal, const double *fallback, Py_ssize_t nfallback,
+                      long long budget) {
+    State *st = &s->st;
+    st->g[start] = 0.0;
+    st->flags[start] |= SEEN;
+    st->parent[start] = NO_PARENT;
+    if (open_push(&s->open, (Entry){s->open.f0, (float)s->open.f0, start}) < 0) goto nomem;
+    for (Py_ssize_t stage = 0;; stage++) {
+        const int found = paged ? run_paged(s, goal) : run_dense(s, goal);
+        if (found != 2 || stage == nfallback) return found;
+        s->weight = fallback[stage];
+        s->max_expanded = stage + 1 < nfallback ? s->expanded + budget : 0; /* the last one runs to the end */
+        if (open_rekey(s, paged) < 0) goto nomem;
+    }
+nomem:
+    PyErr_NoMemory();
+    return -1;
+}
 
 /* Dense state over the padded grid, the blocked bit set from the column map. */
 static int dense_init(Search *s) {
@@ -538,18 +611,38 @@ static int get_u16(PyObject *obj, Py_buffer *view, Py_ssize_t n, const char *nam
 static PyObject *py_search(PyObject *self, PyObject *args, PyObject *kwargs) {
     static char *keywords[] = {"lo",        "hi",       "shape",          "ground",      "start", "goal",
                                "heuristic", "progress", "progress_every", "dense_limit", "top",   "weight",
-                               "max_expanded", NULL};
-    PyObject *lo_obj, *hi_obj, *progress, *top_obj = Py_None;
+                               "max_expanded", "fallback", NULL};
+    PyObject *lo_obj, *hi_obj, *progress, *top_obj = Py_None, *fallback_obj = NULL;
     Py_ssize_t nx, ny, nz, ground, sx, sy, sz, gx, gy, gz, progress_every, dense_limit = DEFAULT_DENSE_LIMIT;
     int kind;
     double weight = 1.0;
     long long max_expanded = 0;
-    if (!PyArg_ParseTupleAndKeywords(args, kwargs, "OO(nnn)n(nnn)(nnn)iOn|n$OdL", keywords, &lo_obj, &hi_obj, &nx,
+    if (!PyArg_ParseTupleAndKeywords(args, kwargs, "OO(nnn)n(nnn)(nnn)iOn|n$OdLO", keywords, &lo_obj, &hi_obj, &nx,
                                      &ny, &nz, &ground, &sx, &sy, &sz, &gx, &gy, &gz, &kind, &progress,
-                                     &progress_every, &dense_limit, &top_obj, &weight, &max_expanded))
+                                     &progress_every, &dense_limit, &top_obj, &weight, &max_expanded, &fallback_obj))
         return NULL;
 
     PyObject *result = NULL;
+    double fallback[8];
+    Py_ssize_t nfallback = 0;
+    if (fallback_obj && fallback_obj != Py_None) {
+        PyObject *seq = PySequence_Fast(fallback_obj, "fallback must be a sequence of weights");
+        if (!seq) return NULL;
+        nfallback = PySequence_Fast_GET_SIZE(seq);
+        for (Py_ssize_t i = 0; i < nfallback && i < 8; i++)
+            fallback[i] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(seq, i));
+        Py_DECREF(seq);
+        if (PyErr_Occurred()) return NULL;
+        if (nfallback > 8) {
+            PyErr_SetString(PyExc_ValueError, "at most 8 fallback weights");
+            return NULL;
+        }
+        for (Py_ssize_t i = 0; i < nfallback; i++)
+            if (!(fallback[i] >= 1.0)) {
+                PyErr_SetString(PyExc_ValueError, "every fallback weight must be at least 1");
+                return NULL;
+            }
+    }
     Py_buffer lo_view = {0}, hi_view = {0}, top_view = {0};
     Search s;
     memset(&s, 0, sizeof s);
@@ -615,7 +708,7 @@ static PyObject *py_search(PyObject *self, PyObject *args, PyObject *kwargs) {
             const uint32_t start = page_of(&s, sx / BRICK, sy / BRICK, sz / BRICK) * PAGE +
                                    LOCAL(sx % BRICK, sy % BRICK, sz % BRICK);
             goal = page_of(&s, gx / BRICK, gy / BRICK, gz / BRICK) * PAGE + LOCAL(gx % BRICK, gy % BRICK, gz % BRICK);
-            found = run_paged(&s, start, goal);
+            found = run_stages(&s, 1, start, goal, fallback, nfallback, max_expanded);
         } else {
             if (dense_init(&s) < 0) {
                 PyErr_NoMemory();
@@ -623,7 +716,7 @@ static PyObject *py_search(PyObject *self, PyObject *args, PyObject *kwargs) {
             }
             const int64_t start = ((sx + 1) * s.PY + (sy + 1)) * s.PZ + (sz + 1);
             goal = (uint32_t)(((gx + 1) * s.PY + (gy + 1)) * s.PZ + (gz + 1));
-            found = run_dense(&s, (uint32_t)start, goal);
+            found = run_stages(&s, 0, (uint32_t)start, goal, fallback, nfallback, max_expanded);
         }
         if (found < 0) goto done;
     }
@@ -648,7 +741,7 @@ static PyObject *py_search(PyObject *self, PyObject *args, PyObject *kwargs) {
         }
         cost = s.st.g[goal];
     }
-    result = Py_BuildValue("NdL", cells, cost, s.expanded);
+    result = Py_BuildValue("NdLd", cells, cost, s.expanded, s.weight);
 
 done:
     state_free(&s.st);

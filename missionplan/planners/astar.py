@@ -6,11 +6,11 @@ and consistent but tighter, and expands far fewer nodes for the same path cost.
 
 Except past ``max_expanded`` nodes: where towers stand across the way the heuristic is weak and
 an optimal search floods plateaus of equal cost (a 6 km route over tiled Boston expanded 33 M
-nodes in half a minute, where the other routes measured take 0.2-2.2 M). Then the search
-starts again as weighted A* (the heuristic times the first of ``fallback_weights``, then the
-next if that too runs out): its path costs at most that factor more on the grid (1.05: +1.6 %
-there, in 0.3 M expansions). The stats say so (``weight``); ``max_expanded=0`` keeps A* optimal
-whatever it costs.
+nodes in half a minute, where the other routes measured take 0.2-2.2 M). Then the search goes
+on as weighted A* (the heuristic times the first of ``fallback_weights``, then the next if that
+too runs out), from where it stands rather than from the start again, so the expansions spent
+are not lost: its path costs at most that factor more on the grid. The stats say so
+(``weight``); ``max_expanded=0`` keeps A* optimal whatever it costs.
 
 The core reads the map's column bounds (``lo``/``hi``/``ground``, and on terrain maps the
 per-column ceiling ``top``) directly. Grids of up to
@@ -21,7 +21,6 @@ follows the cells searched rather than the map.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -62,37 +61,29 @@ class AStar:
 
     def solve(self, space: VoxelMap, start: FloatArray, goal: FloatArray, progress: Progress | None) -> PlannerOutput:
         s_cell, g_cell = space.cell_of(np.vstack([start, goal]))
-        weight, spent = 1.0, 0
+        weights = (1.0, *self.fallback_weights) if self.max_expanded else (1.0,)
 
         def report(n: int) -> None:
             if progress is not None:
-                progress(f"A*: {spent + n:,} nodes expanded" + (f" (weighted {weight:g})" if weight > 1 else ""))
+                # each weight but the last has max_expanded expansions, so the count says which one runs
+                weight = weights[min((n - 1) // max(self.max_expanded, 1), len(weights) - 1)]
+                progress(f"A*: {n:,} nodes expanded" + (f" (weighted {weight:g})" if weight > 1 else ""))
 
-        def search(limit: int) -> tuple[list[int] | None, float, int]:
-            found: tuple[list[int] | None, float, int] = _astar.search(
-                space.lo,
-                space.hi,
-                space.shape,
-                int(space.ground),
-                tuple(int(v) for v in s_cell),
-                tuple(int(v) for v in g_cell),
-                HEURISTICS[self.heuristic],
-                report,
-                self.progress_every,
-                top=space.top,
-                weight=weight,
-                max_expanded=limit,
-            )
-            return found
-
-        cells, cost, expanded = search(self.max_expanded)
-        for n, fallback in enumerate(self.fallback_weights, start=1):
-            if not (cells is None and math.isnan(cost)):
-                break
-            # the budget ran out: weighted A* from the start again, the last weight without a budget
-            weight, spent = fallback, spent + expanded
-            cells, cost, expanded = search(self.max_expanded if n < len(self.fallback_weights) else 0)
-        expanded += spent
+        found: tuple[list[int] | None, float, int, float] = _astar.search(
+            space.lo,
+            space.hi,
+            space.shape,
+            int(space.ground),
+            tuple(int(v) for v in s_cell),
+            tuple(int(v) for v in g_cell),
+            HEURISTICS[self.heuristic],
+            report,
+            self.progress_every,
+            top=space.top,
+            max_expanded=self.max_expanded,
+            fallback=weights[1:],
+        )
+        cells, cost, expanded, weight = found
         if cells is None:
             free_ends = space.is_free(np.vstack([start, goal]))
             where = [name for name, free in zip(("start", "goal"), free_ends, strict=True) if not free]

@@ -45,12 +45,28 @@ def prune(path: npt.ArrayLike, space: VoxelMap) -> FloatArray:
     keep = [0]
     i = 0
     while i < len(pts) - 1:
-        visible = space.segments_free(pts[i], pts[i + 1 :])
-        # the planner's own next step is free by contract, even if a rounding tie says otherwise
-        j = i + 1 + (int(np.flatnonzero(visible)[-1]) if visible.any() else 0)
+        j = _farthest_visible(pts, i, space)
         keep.append(j)
         i = j
     return pts[keep]
+
+
+def _farthest_visible(pts: FloatArray, i: int, space: VoxelMap) -> int:
+    """The last point after ``i`` that ``i`` sees on the map, else the next one.
+
+    Asked from the far end back, a batch at a time (each twice the last), stopping at the first
+    batch with a free segment: the answer is the same as checking every point, but the long free
+    sight lines behind that one are never traversed (a raw 1 m grid path has thousands of points).
+    """
+    end, size = len(pts), 16
+    while end > i + 1:
+        first = max(i + 1, end - size)
+        visible = space.segments_free(pts[i], pts[first:end])
+        if visible.any():
+            return first + int(np.flatnonzero(visible)[-1])
+        end, size = first, 2 * size
+    # the planner's own next step is free by contract, even if a rounding tie says otherwise
+    return i + 1
 
 
 def random_shortcuts(path: npt.ArrayLike, space: VoxelMap, rounds: int = 1000, seed: int = 0) -> FloatArray:
