@@ -50,7 +50,7 @@ def read_ogr(path: Path, file_format: str, region: LonLatBox | None) -> FileRead
         extent = None if extent is None else box_to_lonlat(extent, crs)
     rows = rows_of(dict(zip(columns, field_data, strict=True)), len(geoms))
     kinds = shapely.get_type_id(geoms)
-    unreadable = np.asarray([g is None for g in geoms]) & np.asarray([w is not None for w in wkb])
+    unreadable = ~shapely.is_geometry(geoms) & np.fromiter((w is not None for w in wkb), bool, len(wkb))
     polygonal = np.isin(kinds, (3, 6, 7)) | unreadable
     ends = end_points(geoms, rows, fids, str(path))
     take = np.flatnonzero(polygonal)
