@@ -25,10 +25,17 @@ def format_report(result: PlanResult) -> str:
     lines = [
         f"missionplan: {result.algorithm} over {result.city.source}",
         f"  buildings   {load.buildings} used of {load.features} features"
+        + (
+            f" ({load.file_format}: {load.read:,} read around the route, {load.read_s:.2f} s)"
+            if load.region is not None
+            else ("" if load.file_format == "GeoJSON" else f" ({load.file_format})")
+        )
         + (f", {load.skipped_non_polygon} non-polygon skipped" if load.skipped_non_polygon else "")
         + (f", {len(load.rejected)} rejected" if load.rejected else "")
         + (f", {len(load.repaired)} repaired" if load.repaired else "")
-        + (f", {len(load.height_unreadable)} with unreadable heights (kept)" if load.height_unreadable else ""),
+        + (f", {len(load.height_unreadable)} with unreadable heights (kept)" if load.height_unreadable else "")
+        + (f", {len(load.parts_used)} drawn by their parts" if load.parts_used else ""),
+        *(f"  input       {note}" for note in load.notes),
         f"  frame       aeqd centred on home {result.frame.lat0:.7f}, {result.frame.lon0:.7f}; altitudes above home",
         f"  ground      {describe_ground(result.terrain).removeprefix('ground ')}",
         f"  map         {nx} x {ny} x {nz} voxels at {info.resolution:g} m ({how}), "
