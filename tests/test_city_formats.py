@@ -226,8 +226,8 @@ def test_a_pbf_written_from_busan_plans_exactly_as_its_geojson(busan: Path, tmp_
 
 def test_overture_fields_as_the_schema_defines_them() -> None:
     tower, podium_left = square(LON, LAT, 0.0002), square(LON + 0.0002, LAT, 0.0002)
-    outline = {"type": "Polygon", "coordinates": [[[LON, LAT], [LON + 0.0004, LAT], [LON + 0.0004, LAT + 0.0002],
-                                                   [LON, LAT + 0.0002], [LON, LAT]]]}  # fmt: skip
+    corners = [[LON, LAT], [LON + 0.0004, LAT], [LON + 0.0004, LAT + 0.0002], [LON, LAT + 0.0002], [LON, LAT]]
+    outline = {"type": "Polygon", "coordinates": [corners]}
     city = load_city(
         collection(
             feature(outline, id="b1", height=120.0, has_parts=True),

@@ -220,8 +220,8 @@ def test_long_side_panel_rows_wrap_and_stay_inside_the_panel(busan: Path, tmp_pa
     row = (opened.attribute("data-probe-row") or "").replace("\n", " ")
     building = doc["clearance"]["nearest_building"]
     assert f"{doc['clearance']['min_m']:.2f} m to {building}" in row and row.endswith("tracking margin)"), row
-    # the legend's scale is the file's lowest and highest building (the test's own read of the file)
-    tops = load_city(busan).buildings.tops
+    # the legend's scale is the lowest and highest building read (the test's own read of the plan's region)
+    tops = load_city(busan, region=tuple(doc["input"]["region"])).buildings.tops
     assert opened.attribute("data-probe-scale") == f"{tops.min():g} m | {tops.max():g} m"
 
 

@@ -74,7 +74,7 @@ def test_astar_under_a_ceiling_is_optimal(seed: int, dense_limit: int) -> None:
         lo[i, j], hi[i, j], top[i, j] = EMPTY, 0, nz - 1
         occ[i, j] = k < ground
     args = (lo.astype(np.uint16), hi.astype(np.uint16), (nx, ny, nz), ground, s, g, 1, None, 0, dense_limit)
-    cells, cost, _ = _astar.search(*args, top=top.astype(np.uint16))
+    cells, cost, _, _ = _astar.search(*args, top=top.astype(np.uint16))
     expected = grid_dijkstra(occ.astype(np.uint8), s, g)
     if math.isinf(expected):
         assert cells is None
@@ -82,7 +82,7 @@ def test_astar_under_a_ceiling_is_optimal(seed: int, dense_limit: int) -> None:
     assert cost == pytest.approx(expected, rel=1e-12)
     path = np.asarray(cells).reshape(-1, 3)
     assert not occ[tuple(path.T)].any(), "the path keeps under the ceiling"
-    flat, _, _ = _astar.search(*args)  # without the ceiling: never dearer
+    flat, _, _, _ = _astar.search(*args)  # without the ceiling: never dearer
     assert flat is not None
 
 

@@ -178,7 +178,8 @@ def check_city_matches(doc: Mapping[str, Any], city: City) -> None:
 
 
 def height_range(buildings: Buildings) -> tuple[float, float]:
-    """The lowest and highest building in the file (their tops, metres above their own ground): the
+    """The lowest and highest building read (the file's, or its region's when the plan read one; their tops,
+    metres above their own ground): the
     ends of the colour scale, so a building's colour means the same however near the route it is,
     and a route far from every building still shows the city's heights (0 to 0 with none)."""
     tops = buildings.tops[np.isfinite(buildings.tops)]

@@ -39,6 +39,12 @@ def _city() -> argparse.ArgumentParser:
     return city_parser()
 
 
+def _convert() -> argparse.ArgumentParser:
+    from missionplan.frontends.cli.args import convert_parser
+
+    return convert_parser()
+
+
 def _scenario() -> argparse.ArgumentParser:
     from missionplan.frontends.cli.args import scenario_parser
 
@@ -73,6 +79,7 @@ def _show() -> argparse.ArgumentParser:
 COMMANDS: tuple[tuple[str, Callable[[], argparse.ArgumentParser]], ...] = (
     ("missionplan", _plan),
     ("missionplan city", _city),
+    ("missionplan city convert", _convert),
     ("missionplan scenario", _scenario),
     ("missionplan compare", _compare),
     ("missionplan batch", _batch),
