@@ -321,6 +321,22 @@ def test_a_text_height_column_in_a_geopackage_is_read_and_an_unreadable_one_kept
     assert "'tall'" in city.report.height_unreadable[0][1]
 
 
+def test_a_shapefiles_shortened_field_names_are_read_as_the_tags_they_were(tmp_path: Path) -> None:
+    geoms = shapely.to_wkb([shapely.Polygon(square(LON + 0.001 * k, LAT)) for k in range(3)])
+    fields: dict[str, Any] = {"building:levels": np.array(["4", None, None], dtype=object)}
+    fields["roof_height"] = np.array([2.0, np.nan, np.nan])
+    fields["is_underground"] = np.array([False, False, True])
+    fields["height"] = np.array([np.nan, 21.0, 30.0])
+    data = list(fields.values())
+    path = tmp_path / "osm.shp"
+    with pytest.warns(RuntimeWarning, match="laundered"):  # GDAL cuts the names to 10 characters, and says so
+        pyogrio.raw.write(
+            path, geoms, data, list(fields), driver="ESRI Shapefile", crs="EPSG:4326", geometry_type="Polygon"
+        )
+    city = load_city(path)
+    assert city.buildings.tops.tolist() == [14.0, 21.0], "4 levels and a 2 m roof; the underground one is no obstacle"
+
+
 def test_another_crs_is_reprojected_and_the_report_says_so(tmp_path: Path) -> None:
     features = [(shapely.Polygon(square(LON + 0.001 * k, LAT)), {"height": 10.0 + k}) for k in range(4)]
     reference = load_city(write_geojson(features, tmp_path / "c.geojson"))

@@ -21,6 +21,15 @@ from geo.city.footprints import shape_footprints
 from geo.city.model import LonLatBox
 
 _POLYGONAL_LAYERS = ("Polygon", "MultiPolygon", "GeometryCollection", "Unknown")
+# a Shapefile's field names hold 10 characters: what GDAL's laundering makes of the longer ones read
+_SHAPEFILE_NAMES = {
+    "building_l": "building:levels",
+    "building_m": "building:min_level",
+    "building_p": "building:part",
+    "building_i": "building_id",
+    "is_undergr": "is_underground",
+    "roof_heigh": "roof_height",
+}
 
 
 def read_ogr(path: Path, file_format: str, region: LonLatBox | None) -> FileRead:
@@ -33,8 +42,9 @@ def read_ogr(path: Path, file_format: str, region: LonLatBox | None) -> FileRead
         info = pyogrio.read_info(path, layer=layer, force_feature_count=True, force_total_bounds=True)
         crs = info.get("crs")
         lonlat = is_lonlat(crs)
+        names = _SHAPEFILE_NAMES if file_format == "Shapefile" else {}
         fields = [str(f) for f in info["fields"]]
-        columns = [f for f in fields if f in READ_COLUMNS]
+        columns = [f for f in fields if names.get(f, f) in READ_COLUMNS]
         bbox = None if region is None else (region if lonlat else box_in(region, crs))
         _, fids, wkb, field_data = pyogrio.raw.read(path, layer=layer, columns=columns, bbox=bbox, return_fids=True)
     except (pyogrio.errors.DataSourceError, pyogrio.errors.DataLayerError) as exc:
@@ -48,7 +58,7 @@ def read_ogr(path: Path, file_format: str, region: LonLatBox | None) -> FileRead
         geoms = to_lonlat(geoms, crs)
         notes.append(reprojected_note(crs))
         extent = None if extent is None else box_to_lonlat(extent, crs)
-    rows = rows_of(dict(zip(columns, field_data, strict=True)), len(geoms))
+    rows = rows_of({names.get(c, c): data for c, data in zip(columns, field_data, strict=True)}, len(geoms))
     kinds = shapely.get_type_id(geoms)
     unreadable = ~shapely.is_geometry(geoms) & np.fromiter((w is not None for w in wkb), bool, len(wkb))
     polygonal = np.isin(kinds, (3, 6, 7)) | unreadable
