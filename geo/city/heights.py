@@ -194,7 +194,9 @@ def read_extent(props: Mapping[str, Any], rules: HeightRules) -> VerticalExtent 
         elif not errors:
             top, source = rules.default_height, "default"  # no tag, or 0 levels
         before_roof = len(errors)
-        _, roof = attempt(ROOF_TAGS, _lengths, max, multi)
+        # most buildings have no roof tag: the membership test spares them a lookup of each tag
+        has_roof = any(tag in props for tag in ROOF_TAGS)
+        _, roof = attempt(ROOF_TAGS, _lengths, max, multi) if has_roof else (None, None)
         if top is not None and len(errors) > before_roof:  # a roof of unknown height: the top is unknown too
             least.append((top, f"its {source} ({top:g} m) under a roof of unreadable height"))
             top = None

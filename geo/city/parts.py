@@ -41,6 +41,8 @@ def draw_by_parts(
 
     Returns the buildings and, per outline so drawn: its feature number, how many parts, what is left.
     """
+    if not any("building:part" in p or "building_id" in p for p in properties):  # nearly always: no parts
+        return buildings, []
     parts = np.fromiter((is_part(p) for p in properties), bool, len(properties))
     if not parts.any() or parts.all():
         return buildings, []
