@@ -247,6 +247,25 @@ def test_overture_fields_as_the_schema_defines_them() -> None:
     assert city.report.parts_used == [(0, 2, "covered by its parts")]
 
 
+def test_overtures_buildings_and_parts_downloads_convert_into_one_city(tmp_path: Path) -> None:
+    outline = {"type": "Polygon", "coordinates": [square(LON, LAT, 0.0004)]}
+    buildings = collection(feature(outline, id="b1", height=150.0), feature(polygon(square(LON + 0.001, LAT)), id="b2"))
+    parts = collection(
+        feature(polygon(square(LON, LAT, 0.0002)), id="p1", building_id="b1", height=150.0),
+        feature({"type": "Polygon", "coordinates": [square(LON + 0.0002, LAT, 0.0002)]}, building_id="b1", height=9.0),
+    )
+    (tmp_path / "b.geojson").write_text(json.dumps(buildings))
+    (tmp_path / "p.geojson").write_text(json.dumps(parts))
+    run = cli("city", "convert", str(tmp_path / "b.geojson"), str(tmp_path / "p.geojson"), str(tmp_path / "c.parquet"))
+    assert run.returncode == 0, run.stderr
+    city = load_city(tmp_path / "c.parquet")
+    assert city.report.features == 4 and city.buildings.feature_index.tolist() == [0, 1, 2, 3]
+    # the parts cover the outline's southern half: its northern half stays, at the outline's height
+    assert city.buildings.tops.tolist() == [150.0, 10.0, 150.0, 9.0], "the podium part is not as tall as the tower"
+    assert city.buildings.footprints[0].area == pytest.approx(0.0004 * 0.0002)
+    assert city.report.parts_used[0][:2] == (0, 2)
+
+
 def test_an_outline_its_parts_leave_uncovered_keeps_that_rest_at_its_own_height() -> None:
     outline = {"type": "Polygon", "coordinates": [square(LON, LAT, 0.0004)]}
     part = {"type": "Polygon", "coordinates": [square(LON, LAT, 0.0002)]}

@@ -9,14 +9,18 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+import numpy.typing as npt
+
 from geo.city.assemble import CityError, FileRead, assemble
+from geo.city.footprints import Footprints
 from geo.city.heights import HeightRules
-from geo.city.model import City, LonLatBox
+from geo.city.model import City, EndPoint, LonLatBox
 
 GEOJSON, GEOJSONSEQ, GEOPARQUET, FLATGEOBUF, GEOPACKAGE, SHAPEFILE, OSM_PBF = (
     "GeoJSON",
@@ -158,17 +162,67 @@ class Converted:
 
 
 def convert_city(
-    source: str | os.PathLike[str], output: str | os.PathLike[str], rows_per_group: int | None = None
+    sources: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
+    output: str | os.PathLike[str],
+    rows_per_group: int | None = None,
 ) -> Converted:
-    """Write a city file as GeoParquet made for regional reads (``geoparquet.write_geoparquet``)."""
+    """Write one or several city files as one GeoParquet made for regional reads (``geoparquet.write_geoparquet``).
+
+    Several files make one city: Overture's buildings and their ``building_part``s come as two downloads,
+    and the parts only replace their outlines when both are in one file. Each file's feature numbers
+    follow the previous files' (the second file's first feature is numbered the first file's count).
+    """
     from geo.city.geoparquet import ROWS_PER_GROUP, write_geoparquet
 
+    paths = [Path(sources)] if isinstance(sources, (str, os.PathLike)) else [Path(s) for s in sources]
     started = time.perf_counter()
-    read = read_file(Path(source))
+    read = merged([read_file(path) for path in paths])
     read_s = time.perf_counter() - started
     started = time.perf_counter()
     rows = write_geoparquet(read, Path(output), rows_per_group or ROWS_PER_GROUP)
-    return Converted(str(source), str(output), read, rows, _size(Path(output)), read_s, time.perf_counter() - started)
+    name = " + ".join(str(p) for p in paths)
+    return Converted(name, str(output), read, rows, _size(Path(output)), read_s, time.perf_counter() - started)
+
+
+def merged(reads: Sequence[FileRead]) -> FileRead:
+    """Several files' features as one file's, numbered on from one file to the next."""
+    if len(reads) == 1:
+        return reads[0]
+    footprints = Footprints(geoms=np.concatenate([r.footprints.geoms for r in reads]))
+    properties: list[Mapping[str, Any]] = []
+    index: list[npt.NDArray[np.int64]] = []
+    ends: dict[str, EndPoint] = {}
+    offset = position = 0
+    for read in reads:
+        fp = read.footprints
+        properties += read.properties
+        index.append(read.index + offset)
+        footprints.rejected.update({k + position: v for k, v in fp.rejected.items()})
+        footprints.repaired.update({k + position: v for k, v in fp.repaired.items()})
+        footprints.ignored.update({k + position: v for k, v in fp.ignored.items()})
+        for role, end in read.ends.items():
+            if role in ends:
+                raise CityError(f"two of the files have a {role} point")
+            ends[role] = replace(end, feature_index=end.feature_index + offset)
+        offset += read.features
+        position += len(fp.geoms)
+    extents = [r.extent for r in reads]
+    extent: LonLatBox | None = None
+    if all(e is not None for e in extents):
+        lo = np.min([e for e in extents if e is not None], axis=0)
+        hi = np.max([e for e in extents if e is not None], axis=0)
+        extent = (float(lo[0]), float(lo[1]), float(hi[2]), float(hi[3]))
+    return FileRead(
+        footprints=footprints,
+        properties=properties,
+        index=np.concatenate(index),
+        features=offset,
+        file_format=" + ".join(dict.fromkeys(r.file_format for r in reads)),
+        extent=extent,
+        skipped_non_polygon=sum(r.skipped_non_polygon for r in reads),
+        ends=ends,
+        notes=[note for r in reads for note in r.notes],
+    )
 
 
 def _size(path: Path) -> int:

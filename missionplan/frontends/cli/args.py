@@ -360,7 +360,12 @@ def convert_parser() -> argparse.ArgumentParser:
         description="Write a city file (any format --city reads) as GeoParquet sorted along a Hilbert curve, with "
         "a bbox covering column and small row groups: a plan then reads only its route's region of it.",
     )
-    p.add_argument("source", metavar="IN", help="the city file")
+    p.add_argument(
+        "source",
+        metavar="IN",
+        nargs="+",
+        help="the city file; several make one city (e.g. Overture's building and building_part downloads)",
+    )
     p.add_argument("output", metavar="OUT.parquet", help="the GeoParquet file to write")
     p.add_argument("--rows-per-group", type=int, default=None, metavar="N", help="rows a row group (default 5000)")
     p.add_argument("--quiet", action="store_true", help="no report on the terminal")

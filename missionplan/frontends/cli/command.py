@@ -200,7 +200,7 @@ def run_convert(args: argparse.Namespace) -> int:
     if args.rows_per_group is not None and args.rows_per_group < 1:
         _fail(BadInput(f"--rows-per-group {args.rows_per_group}: must be at least 1"), None)
         return BadInput.exit_code
-    say(f"reading {args.source} ...")
+    say(f"reading {', '.join(args.source)} ...")
     try:
         done = convert_city(args.source, args.output, args.rows_per_group)
     except GeoJSONError as exc:
