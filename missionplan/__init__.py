@@ -1,4 +1,4 @@
-"""missionplan: plan verified UAV paths through cities from GeoJSON buildings, upload them as missions.
+"""missionplan: plan verified UAV paths through cities from their buildings, upload them as missions.
 
 import missionplan
 result = missionplan.plan("city.geojson", start=(47.37, 8.54, 10), goal=(47.371, 8.542, 20))

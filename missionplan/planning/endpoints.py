@@ -1,6 +1,6 @@
 """Where a mission starts and ends, and the region its map covers.
 
-The start and goal come from the caller or the GeoJSON's role points; each is checked against
+The start and goal come from the caller or the city file's role points; each is checked against
 the data's edge, the altitude limits and the buildings before any map is built. Their altitudes
 are above the ground under them: home's ground when it is flat, the DEM's with ``--dem``.
 """
@@ -39,7 +39,7 @@ def end_point(role: str, given: LatLonAlt | Any | None, city: City | None, param
         end = None if city is None else city.start if role == "start" else city.goal
         if end is None:
             raise BadInput(
-                f'no {role}: give --{role} LAT,LON[,ALT] or add a Point feature with "role": "{role}" to the GeoJSON'
+                f'no {role}: give --{role} LAT,LON[,ALT] or add a Point feature with "role": "{role}" to the city file'
             )
         lat, lon = end.lat, end.lon
         alt = end.alt if end.alt is not None else params.default_alt
@@ -76,7 +76,7 @@ def check_end_point(
     outside = outside_data(covered, p)
     if outside > params.margin:
         raise BadInput(
-            f"{name} is off the map: {outside:.0f} m outside the area the GeoJSON covers, beyond the "
+            f"{name} is off the map: {outside:.0f} m outside the area the city file covers, beyond the "
             f"{params.margin:g} m --margin within which unknown ground is taken as free"
         )
     if outside > 0:

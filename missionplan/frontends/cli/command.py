@@ -177,7 +177,7 @@ def _emulator_launcher(args: argparse.Namespace, city: Any) -> Callable[[str], t
         elif city is not None and city.start is not None:
             home = (city.start.lat, city.start.lon)
         else:
-            raise BadInput("--upload sitl needs a home: give --start or a start Point in the GeoJSON")
+            raise BadInput("--upload sitl needs a home: give --start or a start Point in the city file")
         try:
             return start_emulator(url, home)
         except ValueError as exc:

@@ -16,7 +16,7 @@ MAVProxy-independent and tested on its own:
 
 Commands (all usable in ``mavproxy.py --cmd "...; ..."``, unattended, before the first heartbeat):
 
-    missionplan city FILE             load a GeoJSON city (buildings used, rejected)
+    missionplan city FILE             load a city file, any format --city reads (buildings used, rejected)
     missionplan goal LAT LON [ALT]    the goal; ``missionplan goal click``: the map's last click
     missionplan set [NAME VALUE]      planner and mission options (the CLI's), shown as a table
     missionplan plan                  plan from the vehicle's home to the goal; the report

@@ -29,7 +29,7 @@ def _slipmap() -> Any:
 class MissionPlanModule(mp_module.MPModule):  # type: ignore[misc]
     def __init__(self, mpstate: Any) -> None:
         super().__init__(
-            mpstate, "missionplan", "plan 3D paths over GeoJSON buildings, upload them verified", public=True
+            mpstate, "missionplan", "plan 3D paths over a city's buildings, upload them verified", public=True
         )
         self.bridge = MavproxyBridge(lambda: self.mpstate.master(), url="MAVProxy's link")
         self.plugin = Plugin(
@@ -44,7 +44,7 @@ class MissionPlanModule(mp_module.MPModule):  # type: ignore[misc]
         self.add_command(
             "missionplan",
             self.plugin.command,
-            "plan and upload over GeoJSON buildings",
+            "plan and upload over a city's buildings",
             [VERBS, "city (FILENAME)", "save (FILENAME)", f"set <{names.replace(' ', '|')}>"],
         )
 
