@@ -169,6 +169,9 @@ def read_extent(props: Mapping[str, Any], rules: HeightRules) -> VerticalExtent 
     ``height``, levels, ``min_height``, min level tag; a top not above the ground; a bottom
     below it; a bottom not below the top.
     """
+    quick = _plain_height(props)
+    if quick is not None:
+        return quick
     errors: list[str] = []
     multi: list[str] = []
     least: list[tuple[float, str]] = [(0.0, "")]  # what its readable tags say its top reaches at least, and why
@@ -240,6 +243,24 @@ def read_extent(props: Mapping[str, Any], rules: HeightRules) -> VerticalExtent 
         least_why=max(least)[1],
         multi_valued=tuple(multi),
     )
+
+
+def _plain_height(props: Mapping[str, Any]) -> VerticalExtent | None:
+    """The most common building, quickly: one positive ``height`` (a number, or text with one value) and no
+    bottom tag, so nothing else is read. None for anything else, which ``read_extent`` reads in full."""
+    value = props.get("height")
+    if value is None or any(tag in props for tag in BOTTOM_TAGS):
+        return None
+    if type(value) is float or type(value) is int:
+        top = float(value)
+    elif type(value) is str and ";" not in value:
+        try:
+            top = _parse_length_text(value.strip())
+        except HeightError:
+            return None
+    else:
+        return None
+    return VerticalExtent(bottom=0.0, top=top, source="height") if 0.0 < top < math.inf else None
 
 
 def conservative_top(tallest: float | None, rules: HeightRules) -> float:
