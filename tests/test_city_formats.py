@@ -205,6 +205,26 @@ def test_the_cli_plans_from_a_converted_boston_exactly_as_from_its_geojson(bosto
     assert b["input"]["buildings"] == a["input"]["buildings"] <= b["input"]["read"] < 918
 
 
+def test_a_batch_reads_only_the_region_its_missions_can_meet(boston_files: dict[str, Path], tmp_path: Path) -> None:
+    a, b = (
+        ((42.3545, -71.0670, 40.0), (42.3555, -71.0660, 40.0)),
+        ((42.3550, -71.0668, 40.0), (42.3560, -71.0655, 40.0)),
+    )
+    ends = {"a": a, "b": b}
+    rows = "".join(f'{k},"{",".join(map(str, s))}","{",".join(map(str, g))}"\n' for k, (s, g) in ends.items())
+    (tmp_path / "requests.csv").write_text("id,start,goal\n" + rows)
+    batch = ["batch", "--city", str(boston_files["parquet"]), "--requests", str(tmp_path / "requests.csv")]
+    run = cli(*batch, "--out", str(tmp_path / "out"))
+    assert run.returncode == 0, run.stderr
+    docs = [json.loads(line) for line in (tmp_path / "out" / "results.jsonl").read_text().splitlines()]
+    assert sorted(d["id"] for d in docs) == ["a", "b"]
+    for doc in docs:  # one region for the batch, holding both missions' own: each plans as it does alone
+        assert doc["input"]["region"] is not None and doc["input"]["features"] == 918
+        assert doc["input"]["buildings"] < 918 / 2
+        alone = missionplan.plan(boston_files["geojson"], *ends[doc["id"]])
+        assert [[w["e"], w["n"], w["u"]] for w in doc["waypoints"]] == alone.waypoints.round(3).tolist()
+
+
 def test_a_pbf_written_from_busan_plans_exactly_as_its_geojson(busan: Path, tmp_path: Path) -> None:
     doc = json.loads(busan.read_text())
     features = [(shapely.from_geojson(json.dumps(f["geometry"])), dict(f["properties"])) for f in doc["features"]]

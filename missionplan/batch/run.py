@@ -42,7 +42,7 @@ from missionplan.batch.deconflict import (
 )
 from missionplan.batch.engines import default_workers, plan_many
 from missionplan.batch.requests import check_requests, iter_requests, read_requests
-from missionplan.batch.task import ENGINE_FAILURE, CitySource, Options, Outcome, options_param
+from missionplan.batch.task import ENGINE_FAILURE, CitySource, Options, Outcome, options_param, requests_region
 from missionplan.document import jsonio
 from missionplan.document.jsonio import dumps
 from missionplan.errors import BadInput, ExitCode
@@ -148,7 +148,8 @@ def run_batch_files(
         import_distributed()
     meters_per_level = options_param(options, "meters_per_level")
     default_height = options_param(options, "default_height")
-    load(geojson, meters_per_level, default_height)  # a bad city fails here, once, not in every request
+    region = requests_region(iter_requests(requests_path), params)  # what the missions can meet, no more
+    load(geojson, meters_per_level, default_height, region=region)  # a bad city fails here, once, not per request
     out = Path(out_dir)
     kept = {str(d["id"]): Outcome(d).ok for d in _keepable(out / RESULTS) if str(d["id"]) in ids} if resume else {}
     report = BatchReport(len(ids), resumed=len(kept), failed_before=sum(not ok for ok in kept.values()))
@@ -168,7 +169,7 @@ def run_batch_files(
         writer = csv.DictWriter(summary, fieldnames=SUMMARY_FIELDS)
         todo = [r for r in iter_requests(requests_path) if r.id not in kept]
         requests_by_id = {r.id: r for r in todo}
-        source = CitySource(geojson, meters_per_level, default_height)
+        source = CitySource(geojson, meters_per_level, default_height, region)
         started = time.perf_counter()
         if not remaining:
             return report
@@ -240,7 +241,8 @@ def _run_deconflicted(
     requests = read_requests(requests_path)
     meters_per_level = options_param(options, "meters_per_level")
     default_height = options_param(options, "default_height")
-    city = load(geojson, meters_per_level, default_height)
+    region = requests_region(requests, params)
+    city = load(geojson, meters_per_level, default_height, region=region)
     depart = departure(params)
     kinematics = Kinematics.of(None, params.get("speed"))
     report = BatchReport(len(requests))
@@ -249,7 +251,7 @@ def _run_deconflicted(
         target: Any = engine
         if engine == "dask":
             target = stack.enter_context(dask_client(scheduler, workers or default_workers()))
-        source = CitySource(geojson, meters_per_level, default_height)
+        source = CitySource(geojson, meters_per_level, default_height, region)
         first = {o.id: o.doc for o in plan_many(source, requests, target, algo=options.algo, workers=workers, **params)}
     if progress:
         progress(

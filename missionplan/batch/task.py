@@ -12,16 +12,19 @@ from __future__ import annotations
 import os
 import threading
 from collections import OrderedDict
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from geo.city import City
+import numpy as np
+
+from geo.city import City, LonLatBox
 from missionplan.batch.requests import Request
 from missionplan.document.jsonio import json_safe
 from missionplan.errors import BadInput, ExitCode, MissionPlanError
 from missionplan.planners import ALGORITHMS
+from missionplan.planning.endpoints import reading_region
 from missionplan.planning.params import with_overrides
 from missionplan.planning.pipeline import PlanParams, load, plan
 
@@ -36,6 +39,23 @@ class CitySource:
     path: str
     meters_per_level: float = PlanParams.meters_per_level
     default_height: float = PlanParams.default_height
+    region: LonLatBox | None = None  # only the buildings the batch's missions can meet; None: the whole file
+
+
+def requests_region(requests: Iterable[Request], params: Mapping[str, Any]) -> LonLatBox | None:
+    """The box holding every request's reading region (``endpoints.reading_region``): what a batch reads of
+    its city file. None without requests."""
+    plan_params = with_overrides(None, params)
+    found = []
+    for r in requests:
+        try:
+            found.append(reading_region(r.start, r.goal, plan_params))
+        except BadInput:  # a request with bad ends fails on its own line, not the batch
+            continue
+    boxes = np.array(found)
+    if not len(boxes):
+        return None
+    return float(boxes[:, 0].min()), float(boxes[:, 1].min()), float(boxes[:, 2].max()), float(boxes[:, 3].max())
 
 
 @dataclass(frozen=True)
@@ -90,11 +110,18 @@ def city_for(source: CitySource) -> City:
         st = os.stat(source.path)
     except OSError as exc:
         raise BadInput(f"cannot read {source.path} on this worker: {exc.strerror or exc}") from None
-    key = (str(Path(source.path).resolve()), st.st_size, st.st_mtime_ns, source.meters_per_level, source.default_height)
+    key = (
+        str(Path(source.path).resolve()),
+        st.st_size,
+        st.st_mtime_ns,
+        source.meters_per_level,
+        source.default_height,
+        source.region,
+    )
     with _cities_lock:
         city = _cities.get(key)
         if city is None:
-            city = load(source.path, source.meters_per_level, source.default_height)
+            city = load(source.path, source.meters_per_level, source.default_height, region=source.region)
             _loads += 1
             _cities[key] = city
             while len(_cities) > CACHED_CITIES:
