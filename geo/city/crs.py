@@ -10,11 +10,13 @@ import shapely
 
 from geo.city.model import LonLatBox
 
+_LONLAT_NAMES = frozenset(("OGC:CRS84", "EPSG:4326", "CRS84", "OGC:84"))
+
 
 def is_lonlat(crs: Any) -> bool:
-    """Whether ``crs`` (anything pyproj reads; None: unstated) is WGS 84 longitude/latitude."""
-    if crs is None or crs == "":
-        return True
+    """Whether ``crs`` (anything pyproj reads, or PROJJSON text; None: unstated) is WGS 84 longitude/latitude."""
+    if crs is None or crs == "" or (isinstance(crs, str) and crs.upper() in _LONLAT_NAMES):
+        return True  # the usual names, without the cost of importing pyproj
     from pyproj import CRS
 
     parsed = CRS.from_user_input(crs)
