@@ -265,16 +265,18 @@ def _buildings(city: City, docs: Sequence[Mapping[str, Any]], near_m: float) -> 
 
 
 def _city(city: City | str | os.PathLike[str] | None, docs: Sequence[Mapping[str, Any]]) -> City:
-    """The city, read (when given as a file, or named by the plans) with the plans' own height rules."""
+    """The city, read (when given as a file, or named by the plans) with the plans' own height rules, over the
+    region they read (a batch reads one, the same for all its plans)."""
     if isinstance(city, City):
         return city
     source = city if city is not None else (docs[0].get("input") or {}).get("source")
     if not source:
-        raise ViewError("the plans do not name their city: give its GeoJSON file")
+        raise ViewError("the plans do not name their city: give its file")
     params = docs[0].get("params") or {}
     rules = HeightRules(float(params.get("meters_per_level", 3.0)), float(params.get("default_height", 10.0)))
+    region = (docs[0].get("input") or {}).get("region")
     try:
-        return load_city(source, rules)
+        return load_city(source, rules, region=None if region is None else (region[0], region[1], region[2], region[3]))
     except GeoJSONError as exc:
         raise ViewError(str(exc)) from None
 
