@@ -304,6 +304,50 @@ def test_the_planned_grid_path_is_free_on_the_map_leg_by_leg() -> None:
 
 
 @pytest.mark.parametrize("dense_limit", [DENSE, PAGED], ids=["dense", "paged"])
+@pytest.mark.parametrize(
+    ("shape", "s", "g"),
+    [
+        ((200, 120, 30), (0, 0, 0), (199, 77, 13)),
+        ((90, 90, 40), (5, 7, 3), (80, 61, 31)),
+        ((64, 64, 64), (0, 0, 0), (63, 40, 21)),
+    ],
+)
+def test_ties_on_f_go_toward_the_goal_so_an_open_grid_expands_only_its_path(
+    dense_limit: int, shape: tuple[int, int, int], s: tuple, g: tuple
+) -> None:
+    """Every node between the ends of an obstacle-free box has f equal to the optimum, up to the
+    last bits of g's summing: ordered by f alone A* expanded that whole plateau (40,851 nodes for
+    the first box, 199 steps long); with f rounded and ties taken nearest the goal, only the path."""
+    lo, hi = np.full(shape[:2], NONE, np.uint16), np.zeros(shape[:2], np.uint16)
+    cells, cost, expanded, _ = _astar.search(lo, hi, shape, 0, s, g, 1, None, 0, dense_limit)
+    d = np.sort(np.abs(np.subtract(g, s)))
+    assert cost == pytest.approx(np.sqrt(3) * d[0] + SQRT2 * (d[1] - d[0]) + (d[2] - d[1]), rel=1e-12)
+    assert expanded == len(cells) // 3 - 1 == d[2]
+
+
+@pytest.mark.parametrize("dense_limit", [DENSE, PAGED], ids=["dense", "paged"])
+@pytest.mark.parametrize("seed", range(4))
+def test_weighted_search_on_a_larger_map_keeps_its_bound_and_order(seed: int, dense_limit: int) -> None:
+    """Weighted A* keeps its own open list (buckets that move back as keys fall, a scan for the
+    least): within the weight of the optimum, and as deterministic as the plain search."""
+    rng = np.random.default_rng(300 + seed)
+    lo, hi, ground = random_columns(rng, (48, 40, 10), 0.45)
+    s, g = (0, 0, 2), (47, 39, 5)
+    free_ends(lo, hi, s, g)
+    occ = dense_of(lo, hi, 10, ground)
+    expected = grid_dijkstra(occ, s, g)
+    args = (lo, hi, (*lo.shape, 10), ground, s, g, 1, None, 0, dense_limit)
+    for weight in (1.05, 1.2, 2.0):
+        cells, cost, expanded, _ = _astar.search(*args, weight=weight)
+        if not np.isfinite(expected):
+            assert cells is None and np.isinf(cost)
+            continue
+        assert expected - 1e-9 <= cost <= weight * expected + 1e-9
+        assert_valid_path(cells, cost, occ, s, g)
+        assert _astar.search(*args, weight=weight)[:3] == (cells, cost, expanded)
+
+
+@pytest.mark.parametrize("dense_limit", [DENSE, PAGED], ids=["dense", "paged"])
 @pytest.mark.parametrize("seed", range(8))
 def test_weighted_search_stays_within_its_weight_of_the_optimum(seed: int, dense_limit: int) -> None:
     rng = np.random.default_rng(100 + seed)

@@ -70,7 +70,9 @@ def test_the_acceptance_radius_option_sets_the_shortest_leg(tmp_path: Path) -> N
 def test_a_round_trip_keeps_its_hold_at_the_goal() -> None:
     result = plan(EXAMPLE, algo="astar", return_home=True, max_range=400)
     assert result.ok, result.violations
-    assert result.merged_legs >= 1
+    # whether a short leg comes up to merge depends on which of the grid's equally short paths A*
+    # returns (test_the_start_the_goal_and_holds_stay_put merges around a hold for certain)
+    assert len(result.stops) == 1
     assert np.allclose(result.waypoints[result.stops[0]], result.goal)
     assert _legs(result.waypoints).min() >= 2.0 or result.short_legs
 

@@ -18,8 +18,8 @@
  *                 (below), so memory follows the search, not the box.
  *   weight      : the heuristic times this (weighted A*): 1 is optimal; above 1 the path costs at
  *                 most weight times the optimum (no node is reopened) and far fewer nodes are expanded
- *                 where obstacles make the heuristic weak. Popped f may then decrease: the open list
- *                 files such entries in its current bucket, so none is lost.
+ *                 where obstacles make the heuristic weak. Popped f may then decrease: such a search
+ *                 keeps an open list made for it (open_init), so none is lost.
  *   max_expanded: stop after this many expansions (0: no limit)
  *   fallback    : weights to go on with, in turn, each time max_expanded more expansions run out:
  *                 the search continues from where it stands (its closed nodes and open list, every
@@ -34,9 +34,10 @@
  * Why it is fast: in dense mode a one-cell blocked border removes bounds checks from the
  * inner loop and the blocked bit lives beside the state bits; neighbour offsets and step
  * costs are precomputed; per-cell state is one byte plus a parent direction byte and a
- * double g; the open list is a bucketed heap (below) with lazy deletion, and ties on f go to
- * the larger g (the node nearer the goal), which keeps the search from widening across
- * plateaus of equal f. Paged mode runs the same loop (run() below, specialised twice by the
+ * double g; the open list is a bucketed heap (below) with lazy deletion, the duplicates left
+ * behind dropped before a bucket is sorted, and ties on f (f rounded to KEY_QUANTUM, below) go
+ * to the larger g (the node nearer the goal), which keeps the search from widening across
+ * plateaus of equal f: on an open grid it expands only the path. Paged mode runs the same loop (run() below, specialised twice by the
  * compiler); only a node on its brick's surface takes the slower way to its neighbours.
  */
 #define PY_SSIZE_T_CLEAN
@@ -105,18 +106,52 @@ static void sift_down(Entry *items, size_t n, size_t i) {
 
 /* The open list. With a consistent heuristic the popped f never decreases, so entries are
  * kept in buckets of f (width BUCKET_WIDTH cells, counted from the start's f) and only
- * entries of the lowest non-empty bucket are ordered: that bucket is sorted once when it
- * becomes current (sequential, cache-friendly), and entries pushed into it meanwhile go to
- * a small heap beside it; a pop takes the smaller of the two heads. Order stays exact, ties
- * included, and entries beyond the final cost are only ever appended. */
+ * entries of the lowest non-empty bucket are ordered: when a bucket becomes current its
+ * entries are gathered into one run and sorted (sequential, cache-friendly), and entries
+ * pushed into it meanwhile go to a small heap beside it; a pop takes the smaller of the two
+ * heads. Order stays exact, ties included, and entries beyond the final cost are only ever
+ * appended. A bucket is a list of chunks (the first small, later ones larger: most buckets
+ * hold few entries, a few hold thousands), and the chunks of a bucket gathered go back to
+ * spare lists for the buckets ahead: growing each bucket as one array copied it at every
+ * doubling into memory fresh from the system, which cost as much as the search's own work
+ * on long routes. */
 #define BUCKET_WIDTH 0.002
+#define CHUNK_CLASSES 3
+static const uint32_t CHUNK_ENTRIES[CHUNK_CLASSES] = {15, 63, 255}; /* 256 B, 1 KB, 4 KB a chunk */
+typedef struct Chunk {
+    struct Chunk *next;
+    uint32_t used, size_class;
+    Entry items[]; /* CHUNK_ENTRIES[size_class] */
+} Chunk;
+
 typedef struct {
-    Vec *buckets;
+    Chunk **buckets; /* each bucket's chunks, the one being filled first */
     size_t count, current;
-    size_t next; /* entries of the current bucket's sorted run not yet popped start here */
-    Vec late;    /* heap of entries pushed into the current bucket after it was sorted */
+    int started; /* the current bucket's entries are in run (and the bucket is empty) */
+    Vec run;     /* the current bucket, sorted */
+    size_t next; /* entries of run not yet popped start here */
+    Vec late;    /* heap of entries pushed into the current bucket after it was gathered */
+    Chunk *spare[CHUNK_CLASSES];
     double f0;
+    double per_bucket; /* 1 / the bucket width */
+    int exact; /* 1: the sorted runs above; 0 (weighted A*): see open_init */
 } Open;
+
+/* An empty open list for a search with this weight, whose start is h_start (the heuristic,
+ * unweighted) from the goal, and whose first key is f0. Weighted A*'s popped keys decrease
+ * whenever it steps toward the goal (by up to (weight - 1) sqrt 3 a step), so the sorted-run
+ * scheme would file nearly every entry in its heap; instead the buckets count from h_start
+ * (no key of a consistent search is lower: g + weight h >= g + h >= h_start), the current
+ * bucket moves back when an entry lands below it, and a pop takes the least entry of the
+ * current bucket by a scan. Still exact. */
+static void open_init(Open *o, double weight, double h_start, double f0) {
+    memset(o, 0, sizeof *o);
+    o->exact = weight == 1.0;
+    o->f0 = o->exact ? f0 : h_start;
+    /* bounded bucket counts on huge maps: about 2^20 between the lowest and the start's key */
+    const double width = o->exact ? BUCKET_WIDTH : fmax(BUCKET_WIDTH, (weight - 1.0) * h_start / 1048576.0);
+    o->per_bucket = 1.0 / width;
+}
 
 /* Quicksort (median of three, insertion sort below 16) with the comparison inlined:
  * qsort's callback per comparison cost more than the search itself. */
@@ -153,9 +188,12 @@ static void sort_entries(Entry *a, size_t n) {
 }
 
 static int open_push(Open *o, Entry e) {
-    double k = (e.f - o->f0) / BUCKET_WIDTH;
-    size_t b = k <= (double)o->current ? o->current : (size_t)k;
-    if (b == o->current && o->count) {
+    const double k = (e.f - o->f0) * o->per_bucket; /* monotone in f, as the order needs; no division */
+    size_t b;
+    if (!o->exact) {
+        b = k <= 0.0 ? 0 : (size_t)k;
+        if (b < o->current) o->current = b;
+    } else if ((b = k <= (double)o->current ? o->current : (size_t)k) == o->current && o->started) {
         if (vec_push(&o->late, e) < 0) return -1;
         sift_up(o->late.items, o->late.size - 1);
         return 0;
@@ -163,23 +201,104 @@ static int open_push(Open *o, Entry e) {
     if (b >= o->count) {
         size_t count = o->count ? o->count : 1024;
         while (count <= b) count *= 2;
-        Vec *buckets = realloc(o->buckets, count * sizeof(Vec));
+        Chunk **buckets = realloc(o->buckets, count * sizeof(Chunk *));
         if (!buckets) return -1;
-        memset(buckets + o->count, 0, (count - o->count) * sizeof(Vec));
+        memset(buckets + o->count, 0, (count - o->count) * sizeof(Chunk *));
         o->buckets = buckets;
         o->count = count;
     }
-    return vec_push(&o->buckets[b], e);
+    Chunk *c = o->buckets[b];
+    if (!c || c->used == CHUNK_ENTRIES[c->size_class]) {
+        const uint32_t k = !c ? 0 : c->size_class + 1 < CHUNK_CLASSES ? c->size_class + 1 : CHUNK_CLASSES - 1;
+        Chunk *fresh = o->spare[k];
+        if (fresh) o->spare[k] = fresh->next;
+        else if (!(fresh = malloc(sizeof(Chunk) + CHUNK_ENTRIES[k] * sizeof(Entry)))) return -1;
+        fresh->next = c, fresh->used = 0, fresh->size_class = k;
+        o->buckets[b] = c = fresh;
+    }
+    c->items[c->used++] = e;
+    return 0;
 }
 
-/* Pops the smallest entry into *e; returns 0 when the open list is empty. */
-static int open_pop(Open *o, Entry *e) {
+static inline void spare(Open *o, Chunk *c) {
+    c->next = o->spare[c->size_class];
+    o->spare[c->size_class] = c;
+}
+
+/* Bucket b into the run, sorted; entries for nodes already closed (flags: the search's, see
+ * State) are dropped first: most entries are such duplicates, left behind when a node's g
+ * improved, and sorting them cost more than the search's own work. Returns -1 when out of memory. */
+static int open_gather(Open *o, size_t b, const uint8_t *flags) {
+    size_t n = 0;
+    for (const Chunk *c = o->buckets[b]; c; c = c->next) n += c->used;
+    if (n > o->run.capacity) {
+        size_t cap = o->run.capacity ? o->run.capacity : 1024;
+        while (cap < n) cap *= 2;
+        free(o->run.items); /* nothing in it is still wanted */
+        if (!(o->run.items = malloc(cap * sizeof(Entry)))) {
+            o->run.capacity = 0;
+            return -1;
+        }
+        o->run.capacity = cap;
+    }
+    Entry *out = o->run.items;
+    size_t kept = 0;
+    for (Chunk *c = o->buckets[b], *next; c; c = next) {
+        next = c->next;
+        for (size_t i = 0; i < c->used; i++)
+            if (!(flags[c->items[i].node] & CLOSED)) out[kept++] = c->items[i];
+        spare(o, c);
+    }
+    o->buckets[b] = NULL;
+    o->run.size = kept;
+    o->next = 0;
+    sort_entries(out, kept);
+    return 0;
+}
+
+/* Weighted A*'s pop (open_init): the least entry of the lowest non-empty bucket, its place
+ * filled with the bucket's last entry; entries for closed nodes are dropped on the way. */
+static int open_pop_scan(Open *o, Entry *e, const uint8_t *flags) {
     for (;;) {
-        Vec *run = o->current < o->count ? &o->buckets[o->current] : NULL;
-        int have_run = run && o->next < run->size;
+        while (o->current < o->count && !o->buckets[o->current]) o->current++;
+        if (o->current >= o->count) return 0;
+        Entry *best = NULL;
+        for (Chunk **link = &o->buckets[o->current]; *link;) {
+            Chunk *const c = *link;
+            size_t kept = 0;
+            for (size_t i = 0; i < c->used; i++) {
+                if (flags[c->items[i].node] & CLOSED) continue;
+                c->items[kept] = c->items[i];
+                if (!best || before(&c->items[kept], best)) best = &c->items[kept];
+                kept++;
+            }
+            if ((c->used = kept)) {
+                link = &c->next;
+            } else {
+                *link = c->next;
+                spare(o, c);
+            }
+        }
+        if (!best) continue; /* nothing open left in this bucket */
+        Chunk *const head = o->buckets[o->current];
+        *e = *best;
+        *best = head->items[--head->used];
+        if (!head->used) {
+            o->buckets[o->current] = head->next;
+            spare(o, head);
+        }
+        return 1;
+    }
+}
+
+/* Pops the smallest entry into *e; returns 0 when the open list is empty, -1 when out of memory. */
+static int open_pop(Open *o, Entry *e, const uint8_t *flags) {
+    if (!o->exact) return open_pop_scan(o, e, flags);
+    for (;;) {
+        const int have_run = o->next < o->run.size;
         if (have_run || o->late.size) {
-            if (have_run && (!o->late.size || !before(&o->late.items[0], &run->items[o->next]))) {
-                *e = run->items[o->next++];
+            if (have_run && (!o->late.size || !before(&o->late.items[0], &o->run.items[o->next]))) {
+                *e = o->run.items[o->next++];
             } else {
                 *e = o->late.items[0];
                 o->late.items[0] = o->late.items[--o->late.size];
@@ -187,21 +306,62 @@ static int open_pop(Open *o, Entry *e) {
             }
             return 1;
         }
-        if (!run) return 0;
-        free(run->items);
-        *run = (Vec){NULL, 0, 0};
-        o->next = 0;
-        if (++o->current < o->count) {
-            run = &o->buckets[o->current];
-            sort_entries(run->items, run->size);
-        }
+        o->run.size = o->next = 0;
+        if (o->started) o->current++;
+        if (o->current >= o->count) return 0;
+        o->started = 1;
+        if (open_gather(o, o->current, flags) < 0) return -1;
     }
 }
 
+/* Calls visit(ctx, items, n) on every span of entries still in the open list; with release, each
+ * chunk is freed once visited (the open list is then left for open_free only). */
+static int open_visit(Open *o, int (*visit)(void *, const Entry *, size_t), void *ctx, int release) {
+    int failed = 0;
+    if (o->next < o->run.size) failed |= visit(ctx, o->run.items + o->next, o->run.size - o->next);
+    if (o->late.size) failed |= visit(ctx, o->late.items, o->late.size);
+    for (size_t b = 0; b < o->count && !failed; b++)
+        for (Chunk *c = o->buckets[b], *next; c && !failed; c = next) {
+            next = c->next;
+            failed |= visit(ctx, c->items, c->used);
+            if (release) {
+                free(c);
+                o->buckets[b] = next;
+            }
+        }
+    return failed;
+}
+
 static void open_free(Open *o) {
-    for (size_t i = 0; i < o->count; i++) free(o->buckets[i].items);
+    for (size_t i = 0; i < o->count; i++)
+        for (Chunk *c = o->buckets[i], *next; c; c = next) {
+            next = c->next;
+            free(c);
+        }
+    for (int k = 0; k < CHUNK_CLASSES; k++)
+        for (Chunk *c = o->spare[k], *next; c; c = next) {
+            next = c->next;
+            free(c);
+        }
     free(o->buckets);
+    free(o->run.items);
     free(o->late.items);
+}
+
+/* The open list orders nodes by f rounded to a multiple of KEY_QUANTUM cells, then by h. Without
+ * the rounding the tie-break on h hardly ever acted: f values equal on the grid (costs are sums
+ * of 1, sqrt 2 and sqrt 3) differ in their last bits by the order g was summed in, so plateaus
+ * of equal f were expanded in the order of that noise, across their whole width (tiled Boston,
+ * 10 km at 1 m: 2.27 M expansions with the rounding, over 4 M and weighted A* without; at 2 m
+ * 0.27 M against 2.2 M; an obstacle-free 200 x 120 x 30 box corner to corner: 199 against
+ * 40,851). The rounding costs optimality at most one quantum: the goal is popped with a key at
+ * most that of every open node on an optimal path, and each key is within half a quantum of its
+ * f. 2^-27 (7.5e-9 cells) is well above the summing noise of g (about 1e-12 a step, so two equal
+ * costs rarely straddle a rounding boundary) and far below a difference of two distinct grid
+ * costs on grids of a few hundred cells (the brute-force tests compare to 1e-12). */
+#define KEY_QUANTUM (1.0 / 134217728.0)
+static inline double key_of(double f) { /* f >= 0 and far below 2^36: two conversions, no libm call */
+    return (double)(int64_t)(f * (1.0 / KEY_QUANTUM) + 0.5) * KEY_QUANTUM;
 }
 
 static const double SQRT2 = 1.4142135623730951;
@@ -337,6 +497,7 @@ typedef struct {
     PyObject *progress;
     Py_ssize_t progress_every;
     double weight;             /* the heuristic's weight: 1 is plain (optimal) A* */
+    double h_start;            /* the heuristic (unweighted) from the start to the goal */
     long long max_expanded;    /* stop after this many expansions (0: no limit) */
     int64_t offset[26]; /* node offset of neighbour k: in the padded grid, or inside a brick */
     double step[26];
@@ -422,46 +583,52 @@ static uint32_t parent_node(Search *s, uint32_t node, int paged) {
 }
 
 /* Weighted A* from where the search stands: every open node keyed again with s->weight, from its
- * best g so far; closed nodes and stale duplicates are dropped. The old buckets are freed as they
+ * best g so far; closed nodes and stale duplicates are dropped. The old chunks are freed as they
  * are read, so the open list is not held twice. Returns -1 when out of memory. */
+typedef struct {
+    Search *s;
+    int paged, pass;
+    double lowest;
+} Rekey;
+
+static int rekey_visit(void *ctx, const Entry *items, size_t n) {
+    Rekey *r = ctx;
+    Search *s = r->s;
+    uint8_t *const flags = s->st.flags;
+    for (size_t i = 0; i < n; i++) {
+        const uint32_t node = items[i].node;
+        if (flags[node] & (CLOSED | KEYED)) continue;
+        int64_t x, y, z;
+        node_cell(s, node, r->paged, &x, &y, &z);
+        const double h = s->weight * heuristic(s->kind, s->goal_x - x, s->goal_y - y, s->goal_z - z);
+        const Entry e = {key_of(s->st.g[node] + h), (float)h, node};
+        if (r->pass == 0) {
+            if (e.f < r->lowest) r->lowest = e.f;
+            continue;
+        }
+        flags[node] |= KEYED;
+        if (open_push(&s->open, e) < 0) return 1;
+    }
+    return 0;
+}
+
+static int unkey_visit(void *ctx, const Entry *items, size_t n) {
+    uint8_t *const flags = ctx;
+    for (size_t i = 0; i < n; i++) flags[items[i].node] &= (uint8_t)~KEYED;
+    return 0;
+}
+
 static int open_rekey(Search *s, int paged) {
     Open old = s->open;
-    uint8_t *const flags = s->st.flags;
-    const double *const g = s->st.g;
-    memset(&s->open, 0, sizeof s->open);
-    int failed = 0;
-    /* two passes: the lowest new f first (the buckets count from it), then the entries */
-    for (int pass = 0; pass < 2 && !failed; pass++) {
-        double lowest = INFINITY;
-        for (size_t b = old.current; b <= old.count && !failed; b++) {
-            Vec *v = b < old.count ? &old.buckets[b] : &old.late;
-            for (size_t i = b == old.current ? old.next : 0; i < v->size; i++) {
-                const uint32_t node = v->items[i].node;
-                if (flags[node] & (CLOSED | KEYED)) continue;
-                int64_t x, y, z;
-                node_cell(s, node, paged, &x, &y, &z);
-                const double h = s->weight * heuristic(s->kind, s->goal_x - x, s->goal_y - y, s->goal_z - z);
-                const Entry e = {g[node] + h, (float)h, node};
-                if (pass == 0) {
-                    if (e.f < lowest) lowest = e.f;
-                    continue;
-                }
-                flags[node] |= KEYED;
-                if (open_push(&s->open, e) < 0) failed = 1;
-            }
-            if (pass == 1) {
-                free(v->items);
-                *v = (Vec){NULL, 0, 0};
-            }
-        }
-        if (pass == 0) s->open.f0 = lowest;
-    }
-    free(old.buckets);
+    /* two passes: the lowest new f first (the sorted runs' buckets count from it), then the entries */
+    Rekey r = {s, paged, 0, INFINITY};
+    int failed = s->weight == 1.0 ? open_visit(&old, rekey_visit, &r, 0) : 0;
+    open_init(&s->open, s->weight, s->h_start, r.lowest);
+    r.pass = 1;
+    if (!failed) failed = open_visit(&old, rekey_visit, &r, 1);
+    open_free(&old);
     /* the KEYED marks off again */
-    for (size_t b = 0; b <= s->open.count; b++) {
-        const Vec *v = b < s->open.count ? &s->open.buckets[b] : &s->open.late;
-        for (size_t i = 0; i < v->size; i++) flags[v->items[i].node] &= (uint8_t)~KEYED;
-    }
+    open_visit(&s->open, unkey_visit, s->st.flags, 0);
     return failed ? -1 : 0;
 }
 
@@ -487,7 +654,8 @@ static inline __attribute__((always_inline)) int run(Search *s, const int paged,
     long long next_report = (s->expanded / s->progress_every + 1) * s->progress_every;
     const double weight = s->weight;
     Entry e;
-    while (open_pop(&s->open, &e)) {
+    int popped;
+    while ((popped = open_pop(&s->open, &e, st->flags)) > 0) {
         const uint32_t node = e.node;
         if (st->flags[node] & CLOSED) continue;
         if (node == goal) return 1;
@@ -534,10 +702,11 @@ static inline __attribute__((always_inline)) int run(Search *s, const int paged,
                 g[nb] = ng;
                 parent[nb] = (uint8_t)k;
                 const double h = weight * heuristic(kind, gx - (cx + dxs[k]), gy - (cy + dys[k]), gz - (cz + dzs[k]));
-                if (open_push(&s->open, (Entry){ng + h, (float)h, nb}) < 0) goto nomem;
+                if (open_push(&s->open, (Entry){key_of(ng + h), (float)h, nb}) < 0) goto nomem;
             }
         }
     }
+    if (popped < 0) goto nomem;
     return 0;
 nomem:
     PyErr_NoMemory();
@@ -556,7 +725,8 @@ static int run_stages(Search *s, int paged, uint32_t start, uint32_t goal, const
     st->g[start] = 0.0;
     st->flags[start] |= SEEN;
     st->parent[start] = NO_PARENT;
-    if (open_push(&s->open, (Entry){s->open.f0, (float)s->open.f0, start}) < 0) goto nomem;
+    const double h = s->weight * s->h_start;
+    if (open_push(&s->open, (Entry){key_of(h), (float)h, start}) < 0) goto nomem;
     for (Py_ssize_t stage = 0;; stage++) {
         const int found = paged ? run_paged(s, goal) : run_dense(s, goal);
         if (found != 2 || stage == nfallback) return found;
@@ -697,7 +867,8 @@ static PyObject *py_search(PyObject *self, PyObject *args, PyObject *kwargs) {
     int found = 0;
     uint32_t goal = 0;
     if (!cell_blocked(&s, sx, sy, sz) && !cell_blocked(&s, gx, gy, gz)) {
-        s.open.f0 = weight * heuristic(kind, gx - sx, gy - sy, gz - sz);
+        s.h_start = heuristic(kind, gx - sx, gy - sy, gz - sz);
+        open_init(&s.open, weight, s.h_start, weight * s.h_start);
         if (paged) {
             if (reserve(&s.st, 3) < 0) {
                 PyErr_NoMemory();
