@@ -2,7 +2,7 @@
 
     python benchmarks/bench_fine_map.py [--routes 2,5,10] [--resolutions 1,2] [--repeat 3] [--cities synthetic,boston]
 
-The real command in a fresh process, ``python -m missionplan --geojson CITY --start ... --goal ...
+The real command in a fresh process, ``python -m missionplan --city CITY --start ... --goal ...
 --algo astar --max-range 20000 --resolution R --json -``, over the two cities and the routes that
 ``bench_city_scale.py`` builds (the synthetic 8 km city of 55k buildings, and Boston's real
 footprints tiled 6 x 7). Printed per case: the median wall time of ``--repeat`` runs, that run's
@@ -39,7 +39,7 @@ def run(city: Path, start: list[float], goal: list[float], resolution: float) ->
         sys.executable,
         "-m",
         "missionplan",
-        "--geojson",
+        "--city",
         str(city),
         "--start",
         ",".join(map(str, start)),
@@ -125,12 +125,26 @@ def compare(route: str, by_res: dict[float, dict[str, Any]]) -> str | None:
     )
 
 
+def as_parquet(geojson: Path) -> Path:
+    """The city converted to GeoParquet once (beside its GeoJSON, in the benchmark's cache)."""
+    out = geojson.with_suffix(".parquet")
+    if not out.exists() or out.stat().st_mtime < geojson.stat().st_mtime:
+        subprocess.run([sys.executable, "-m", "missionplan", "city", "convert", str(geojson), str(out)], check=True)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--routes", default="2,5,10", help="route lengths in km")
     ap.add_argument("--resolutions", default="1,2", help="map resolutions in metres")
     ap.add_argument("--repeat", type=int, default=3, help="runs per case (the median is printed)")
     ap.add_argument("--cities", default="synthetic,boston", help="synthetic, boston, or both")
+    ap.add_argument(
+        "--format",
+        choices=("geojson", "parquet"),
+        default="geojson",
+        help="plan from the GeoJSON, or from it converted to GeoParquet (missionplan city convert), read by region",
+    )
     args = ap.parse_args()
     city_scale.CACHE.mkdir(parents=True, exist_ok=True)
     km = [float(k) for k in args.routes.split(",")]
@@ -142,11 +156,12 @@ def main() -> None:
     summary: list[str] = []
     for key in args.cities.split(","):
         title, make, alt = cities[key]
-        city = make()
-        print(f"\n{title} ({city.stat().st_size / 1e6:.1f} MB); medians of {args.repeat}")
+        geojson = make()
+        city = geojson if args.format == "geojson" else as_parquet(geojson)
+        print(f"\n{title}, {city.name} ({city.stat().st_size / 1e6:.1f} MB); medians of {args.repeat}")
         print(HEADER)
         summary.append(title)
-        for label, start, goal in city_scale.routes(city, km, alt):
+        for label, start, goal in city_scale.routes(geojson, km, alt):
             route = label.replace(" ", "")
             by_res = {}
             for resolution in resolutions:
