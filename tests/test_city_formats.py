@@ -302,6 +302,14 @@ def polygon(ring: list[list[float]]) -> dict[str, Any]:
     return {"type": "Polygon", "coordinates": [ring]}
 
 
+def test_an_osm_xml_file_reads_as_its_pbf(tmp_path: Path) -> None:
+    features = [(shapely.Polygon(square(LON + 0.001 * k, LAT)), {"height": 10.0 + k}) for k in range(3)]
+    pbf, xml = write_pbf(features, tmp_path / "c.osm.pbf"), write_pbf(features, tmp_path / "c.osm")
+    assert xml.read_bytes().lstrip().startswith(b"<?xml")
+    assert canonical(load_city(xml)) == canonical(load_city(pbf))
+    assert load_city(xml).report.file_format == "OSM XML"
+
+
 def test_a_pbf_multipolygon_with_an_inner_ring_and_ways_sharing_nodes(tmp_path: Path) -> None:
     court = shapely.Polygon(square(LON, LAT, 0.0006), [square(LON + 0.0002, LAT + 0.0002, 0.0002)])
     left = shapely.Polygon(square(LON + 0.001, LAT, 0.0002))

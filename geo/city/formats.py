@@ -22,7 +22,7 @@ from geo.city.footprints import Footprints
 from geo.city.heights import HeightRules
 from geo.city.model import City, EndPoint, LonLatBox
 
-GEOJSON, GEOJSONSEQ, GEOPARQUET, FLATGEOBUF, GEOPACKAGE, SHAPEFILE, OSM_PBF = (
+GEOJSON, GEOJSONSEQ, GEOPARQUET, FLATGEOBUF, GEOPACKAGE, SHAPEFILE, OSM_PBF, OSM_XML = (
     "GeoJSON",
     "GeoJSON sequence",
     "GeoParquet",
@@ -30,6 +30,7 @@ GEOJSON, GEOJSONSEQ, GEOPARQUET, FLATGEOBUF, GEOPACKAGE, SHAPEFILE, OSM_PBF = (
     "GeoPackage",
     "Shapefile",
     "OSM PBF",
+    "OSM XML",
 )
 EXTENSIONS = {
     ".geojson": GEOJSON,
@@ -44,10 +45,11 @@ EXTENSIONS = {
     ".gpkg": GEOPACKAGE,
     ".shp": SHAPEFILE,
     ".pbf": OSM_PBF,
+    ".osm": OSM_XML,
 }
 _KNOWN = (
     "GeoJSON (.geojson, .json), GeoJSON sequences (.geojsonl), GeoParquet (.parquet), FlatGeobuf (.fgb), "
-    "GeoPackage (.gpkg), Shapefile (.shp) and OSM PBF (.osm.pbf)"
+    "GeoPackage (.gpkg), Shapefile (.shp) and OpenStreetMap (.osm.pbf, .osm)"
 )
 _SUGGEST_CONVERT_BYTES = 50_000_000  # a GeoJSON this large: the report suggests GeoParquet
 
@@ -86,6 +88,8 @@ def _content(head: bytes) -> str | None:
     if len(head) > 8 and b"OSMHeader" in head[:24]:
         return OSM_PBF
     text = head.lstrip(b"\xef\xbb\xbf \t\r\n")
+    if text.startswith((b"<?xml", b"<osm")):
+        return OSM_XML
     if text.startswith(b"\x1e"):
         return GEOJSONSEQ
     if text.startswith((b"{", b"[")):
@@ -103,7 +107,8 @@ def read_file(path: Path, region: LonLatBox | None = None) -> FileRead:
     readers: dict[str, Callable[[], FileRead]] = {
         GEOJSON: lambda: _geojson(path),
         GEOPARQUET: lambda: _geoparquet(path, region),
-        OSM_PBF: lambda: _osm(path, region),
+        OSM_PBF: lambda: _osm(path, kind, region),
+        OSM_XML: lambda: _osm(path, kind, region),
     }
     return readers.get(kind, lambda: _ogr(path, kind, region))()
 
@@ -244,10 +249,10 @@ def _geoparquet(path: Path, region: LonLatBox | None) -> FileRead:
     return read_geoparquet(path, region)
 
 
-def _osm(path: Path, region: LonLatBox | None) -> FileRead:
+def _osm(path: Path, kind: str, region: LonLatBox | None) -> FileRead:
     from geo.city.osm import read_osm
 
-    return read_osm(path, region)
+    return read_osm(path, kind, region)
 
 
 def _ogr(path: Path, kind: str, region: LonLatBox | None) -> FileRead:

@@ -24,8 +24,8 @@ from geo.city.model import LonLatBox
 _BUILDING_KEYS = ("building", "building:part")
 
 
-def read_osm(path: Path, region: LonLatBox | None) -> FileRead:
-    """The buildings and building parts of an OSM PBF (or .osm XML) file."""
+def read_osm(path: Path, file_format: str, region: LonLatBox | None) -> FileRead:
+    """The buildings and building parts of an OSM PBF or XML file (``file_format`` says which, for the report)."""
     import osmium
 
     wkb_factory = osmium.geom.WKBFactory()
@@ -86,7 +86,7 @@ def read_osm(path: Path, region: LonLatBox | None) -> FileRead:
         properties=properties,
         index=np.asarray(index, np.int64),
         features=features,
-        file_format="OSM PBF",
+        file_format=file_format,
         extent=(extent[0], extent[1], extent[2], extent[3]) if np.isfinite(extent).all() else None,
     )
 
