@@ -4,7 +4,9 @@ from setuptools import Extension, setup
 
 setup(
     ext_modules=[
-        Extension("geo._raycast", ["geo/_raycast.c"], extra_compile_args=["-O3"]),
+        Extension(
+            "geo._raycast", ["geo/_raycast.c"], extra_compile_args=["-O3", "-pthread"], extra_link_args=["-pthread"]
+        ),
         Extension("geo._raster", ["geo/_raster.c"], extra_compile_args=["-O3"]),
         # no fused multiply-adds: the lattice must round as numpy does (tests compare bit for bit);
         # no trapping math (changes no value, lets the clamps and selects vectorise)

@@ -20,7 +20,10 @@
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <math.h>
+#include <pthread.h>
+#include <stdatomic.h>
 #include <stdint.h>
+#include <unistd.h>
 
 #define TIE_CELLS 1e-9 /* how close two boundary crossings count as one; see segment_free */
 
@@ -185,6 +188,36 @@ SPECIALISED double blocked_length(const Columns *g, const double *a, const doubl
     return total;
 }
 
+/* Work is split over a few threads when there is enough of it (each segment's answer is
+ * independent of the others, so the split changes no result). */
+#define MAX_THREADS 4
+#define PARALLEL_SEGMENTS 2048 /* segments_* calls with fewer run on the calling thread */
+#define PARALLEL_POINTS 128    /* farthest_free calls with fewer candidates run on the calling thread */
+
+static int thread_count(void) {
+    static int count = 0;
+    if (count == 0) {
+        long n = sysconf(_SC_NPROCESSORS_ONLN);
+        count = n < 1 ? 1 : (n > MAX_THREADS ? MAX_THREADS : (int)n);
+    }
+    return count;
+}
+
+/* Run work(job[t]) for t < n, job[0] on the calling thread; a thread that cannot be started runs
+ * its part there too. */
+static void run_parallel(void *(*work)(void *), void *jobs, size_t job_size, int n) {
+    pthread_t threads[MAX_THREADS];
+    int started[MAX_THREADS] = {0};
+    for (int t = 1; t < n; t++) started[t] = pthread_create(&threads[t], NULL, work, (char *)jobs + t * job_size) == 0;
+    work(jobs);
+    for (int t = 1; t < n; t++) {
+        if (started[t])
+            pthread_join(threads[t], NULL);
+        else
+            work((char *)jobs + t * job_size);
+    }
+}
+
 /* The three questions, each answered per segment as a double. */
 typedef double (*Kernel)(const Columns *, const double *, const double *);
 
@@ -194,6 +227,31 @@ static double reach_flat(const Columns *g, const double *a, const double *b) { r
 static double reach_top(const Columns *g, const double *a, const double *b) { return reach(g, a, b, 1); }
 static double blocked_flat(const Columns *g, const double *a, const double *b) { return blocked_length(g, a, b, 0); }
 static double blocked_top(const Columns *g, const double *a, const double *b) { return blocked_length(g, a, b, 1); }
+
+/* Segments first, first + stride, ... of M, each answered into out. */
+typedef struct {
+    const Columns *g;
+    Kernel kernel;
+    const double *s;
+    double *out;
+    const double *origin;
+    double res, scale;
+    Py_ssize_t first, stride, m;
+} SegmentJob;
+
+static void *segment_work(void *arg) {
+    const SegmentJob *job = arg;
+    const double *s = job->s, *origin = job->origin;
+    for (Py_ssize_t i = job->first; i < job->m; i += job->stride) {
+        double a[3], b[3];
+        for (int k = 0; k < 3; k++) {
+            a[k] = (s[6 * i + k] - origin[k]) / job->res;
+            b[k] = (s[6 * i + 3 + k] - origin[k]) / job->res;
+        }
+        job->out[i] = job->kernel(job->g, a, b) * job->scale;
+    }
+    return NULL;
+}
 
 /* Parse (lo, hi, shape, ground, origin, resolution, segments, top=None), run the kernel (the one
  * with the ceiling test when top is given) on every segment in cell coordinates, and return M
@@ -237,20 +295,108 @@ static PyObject *run_kernel(PyObject *args, PyObject *kwargs, Kernel flat, Kerne
     const double *s = (const double *)seg.buf;
     double origin[3] = {ox, oy, oz};
     double scale = in_metres ? res : 1.0;
+    int n = m >= PARALLEL_SEGMENTS ? thread_count() : 1;
+    SegmentJob jobs[MAX_THREADS];
+    for (int t = 0; t < n; t++)
+        jobs[t] = (SegmentJob){&g, kernel, s, out, origin, res, scale, t, n, m};
     Py_BEGIN_ALLOW_THREADS;
-    for (Py_ssize_t i = 0; i < m; i++) {
-        double a[3], b[3];
-        for (int k = 0; k < 3; k++) {
-            a[k] = (s[6 * i + k] - origin[k]) / res;
-            b[k] = (s[6 * i + 3 + k] - origin[k]) / res;
-        }
-        out[i] = kernel(&g, a, b) * scale;
-    }
+    run_parallel(segment_work, jobs, sizeof(SegmentJob), n);
     Py_END_ALLOW_THREADS;
 done:
     PyBuffer_Release(&lo);
     PyBuffer_Release(&hi);
     PyBuffer_Release(&seg);
+    if (top.obj) PyBuffer_Release(&top);
+    return result;
+}
+
+typedef _Atomic Py_ssize_t atomic_ssize;
+
+/* Candidates j = last, last - stride, ... > first, from the far end: the first free one is raised
+ * into *best, and the scan stops there or once *best is beyond j (another thread found a farther
+ * free one), so the largest free j over all threads is the answer of a single scan. */
+typedef struct {
+    const Columns *g;
+    const double *s, *origin;
+    double res;
+    Py_ssize_t first, last, stride;
+    atomic_ssize *best;
+} FarJob;
+
+static void *far_work(void *arg) {
+    const FarJob *job = arg;
+    const double *s = job->s, *origin = job->origin;
+    double a[3];
+    for (int k = 0; k < 3; k++) a[k] = (s[3 * job->first + k] - origin[k]) / job->res;
+    for (Py_ssize_t j = job->last; j > job->first; j -= job->stride) {
+        if (atomic_load_explicit(job->best, memory_order_relaxed) > j) break;
+        double b[3];
+        for (int k = 0; k < 3; k++) b[k] = (s[3 * j + k] - origin[k]) / job->res;
+        if (job->g->top ? segment_free(job->g, a, b, 1) : segment_free(job->g, a, b, 0)) {
+            Py_ssize_t seen = atomic_load(job->best);
+            while (seen < j && !atomic_compare_exchange_weak(job->best, &seen, j)) {
+            }
+            break;
+        }
+    }
+    return NULL;
+}
+
+/* farthest_free(lo, hi, shape, ground, origin, resolution, points, first, top=None) -> int
+ *   points : C-contiguous float64 buffer of N*3 values (a path)
+ * The largest j > first such that the segment points[first]-points[j] is free (as segments_free
+ * answers it, bit for bit), else -1. Asked from the far end back, one segment at a time, so no
+ * free sight line behind the answer is traversed (line-of-sight pruning of a raw grid path). */
+static PyObject *py_farthest_free(PyObject *self, PyObject *args, PyObject *kwargs) {
+    static char *keywords[] = {"lo", "hi", "shape", "ground", "origin", "resolution", "points", "first", "top", NULL};
+    Py_buffer lo, hi, pts, top = {0};
+    PyObject *top_obj = Py_None;
+    Columns g;
+    double ox, oy, oz, res;
+    Py_ssize_t first;
+    if (!PyArg_ParseTupleAndKeywords(args, kwargs, "y*y*(nnn)n(ddd)dy*n|$O", keywords, &lo, &hi, &g.nx, &g.ny, &g.nz,
+                                     &g.ground, &ox, &oy, &oz, &res, &pts, &first, &top_obj))
+        return NULL;
+    PyObject *result = NULL;
+    Py_ssize_t columns = g.nx * g.ny * (Py_ssize_t)sizeof(uint16_t);
+    g.top = NULL;
+    if (top_obj != Py_None) {
+        if (PyObject_GetBuffer(top_obj, &top, PyBUF_C_CONTIGUOUS) < 0) goto done;
+        g.top = (const uint16_t *)top.buf;
+    }
+    if (g.nx <= 0 || g.ny <= 0 || g.nz <= 0 || lo.len != columns || hi.len != columns ||
+        (g.top && top.len != columns)) {
+        PyErr_SetString(PyExc_ValueError, "column buffers do not match shape");
+        goto done;
+    }
+    g.lo = (const uint16_t *)lo.buf, g.hi = (const uint16_t *)hi.buf;
+    if (!(res > 0)) {
+        PyErr_SetString(PyExc_ValueError, "resolution must be positive");
+        goto done;
+    }
+    if (pts.len % (3 * (Py_ssize_t)sizeof(double)) != 0) {
+        PyErr_SetString(PyExc_ValueError, "points buffer must hold N*3 float64 values");
+        goto done;
+    }
+    Py_ssize_t m = pts.len / (3 * (Py_ssize_t)sizeof(double));
+    if (first < 0 || first >= m) {
+        PyErr_SetString(PyExc_IndexError, "first is not a point of the path");
+        goto done;
+    }
+    const double *s = (const double *)pts.buf;
+    double origin[3] = {ox, oy, oz};
+    atomic_ssize best = -1;
+    int n = m - 1 - first >= PARALLEL_POINTS ? thread_count() : 1;
+    FarJob jobs[MAX_THREADS];
+    for (int t = 0; t < n; t++) jobs[t] = (FarJob){&g, s, origin, res, first, m - 1 - t, n, &best};
+    Py_BEGIN_ALLOW_THREADS;
+    run_parallel(far_work, jobs, sizeof(FarJob), n);
+    Py_END_ALLOW_THREADS;
+    result = PyLong_FromSsize_t(atomic_load(&best));
+done:
+    PyBuffer_Release(&lo);
+    PyBuffer_Release(&hi);
+    PyBuffer_Release(&pts);
     if (top.obj) PyBuffer_Release(&top);
     return result;
 }
@@ -268,6 +414,8 @@ static PyObject *py_segments_blocked(PyObject *self, PyObject *args, PyObject *k
 #define KW (PyCFunction)(void (*)(void))
 static PyMethodDef methods[] = {
     {"segments_free", KW py_segments_free, METH_VARARGS | METH_KEYWORDS, "Which segments pass only through free cells."},
+    {"farthest_free", KW py_farthest_free, METH_VARARGS | METH_KEYWORDS,
+     "The last point of a path that a given point of it sees, or -1."},
     {"segments_reach", KW py_segments_reach, METH_VARARGS | METH_KEYWORDS,
      "Fraction of each segment before its first blocked cell."},
     {"segments_blocked", KW py_segments_blocked, METH_VARARGS | METH_KEYWORDS,

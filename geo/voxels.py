@@ -243,6 +243,19 @@ class VoxelMap:
     def segment_free(self, a: npt.ArrayLike, b: npt.ArrayLike) -> bool:
         return bool(self.segments_free(a, b)[0])
 
+    def farthest_free(self, points: npt.ArrayLike, first: int) -> int:
+        """The largest j > ``first`` whose segment from points[first] to points[j] is free, else -1.
+
+        The same answer as ``segments_free`` asked of every later point, found from the far end back (in C,
+        on several threads for long paths), so that the free sight lines behind it are never traversed.
+        """
+        pts = np.ascontiguousarray(points, np.float64)
+        origin = tuple(self.origin.tolist())
+        found: int = _raycast.farthest_free(
+            self.lo, self.hi, self.shape, self.ground, origin, self.resolution, pts, first, top=self.top
+        )
+        return found
+
     def path_free(self, path: npt.ArrayLike) -> bool:
         pts = np.asarray(path, float)
         return len(pts) < 2 or bool(self.segments_free(pts[:-1], pts[1:]).all())

@@ -2,7 +2,8 @@ import numpy as np
 import pytest
 
 from geo import VoxelMap
-from missionplan.planning.constraints import Limits, prune, pull_taut, relieve_sharp_turns, violations
+from missionplan.planning import constraints
+from missionplan.planning.constraints import Limits, post_process, prune, pull_taut, relieve_sharp_turns, violations
 from missionplan.planning.metrics import compute_metrics, interior_angles_deg, path_length, turn_angles
 
 SQUARE = np.array([[0, 0, 10], [10, 0, 10], [10, 10, 10], [0, 10, 10]], float)
@@ -67,6 +68,42 @@ def test_prune_jumps_to_the_farthest_point_in_view(seed: int) -> None:
         i = i + 1 + (int(np.flatnonzero(visible)[-1]) if visible.any() else 0)
         keep.append(i)
     assert np.array_equal(prune(path, space), path[keep])
+
+
+@pytest.mark.parametrize("ceiling", [False, True])
+def test_farthest_point_and_batches_agree_with_single_segments(ceiling: bool) -> None:
+    """The C scan for the farthest point in view (threaded on long paths) and a batch large enough
+    to be split over threads answer as one segment at a time does, with and without a ceiling."""
+    rng = np.random.default_rng(7)
+    top = rng.integers(6, 12, (60, 60)) if ceiling else None
+    space = VoxelMap.empty((60, 60, 12), np.zeros(3), 1.0, 1.0, 2.0, 12.0, top=top)
+    for i, j in rng.integers(5, 55, (40, 2)):
+        space.block(int(i), int(i) + 2, int(j), int(j) + 2, 0, int(rng.integers(4, 12)))
+    pts = rng.uniform([0.5, 0.5, 2.5], [59.5, 59.5, 11.5], (3000, 3))
+    single = np.array([space.segment_free(pts[0], p) for p in pts])
+    assert np.array_equal(space.segments_free(pts[0], pts), single)
+    for first in (0, 1500, 2990):
+        found = space.farthest_free(pts, first)
+        seen = np.flatnonzero(space.segments_free(pts[first], pts[first + 1 :]))
+        assert found == (first + 1 + int(seen[-1]) if len(seen) else -1)
+
+
+def test_post_process_remembers_segments_without_changing_answers() -> None:
+    """Within post_process each distinct segment is traversed once; the answers are the map's."""
+    rng = np.random.default_rng(3)
+    space = open_space(60, 60, 12)
+    for i, j in rng.integers(5, 55, (40, 2)):
+        space.block(int(i), int(i) + 2, int(j), int(j) + 2, 0, int(rng.integers(4, 12)))
+    path = np.array([[1.5, 1.5, 3.5], [1.5, 58.5, 3.5], [58.5, 58.5, 3.5], [58.5, 1.5, 3.5]])
+    assert space.path_free(path)
+    plain = pull_taut(path, space)
+    token = constraints._SIGHT.set(constraints._Sight(space))
+    try:
+        remembered = pull_taut(path, space)
+    finally:
+        constraints._SIGHT.reset(token)
+    assert np.array_equal(plain, remembered)
+    assert np.array_equal(post_process(path, space, 30.0), post_process(path, space, 30.0))
 
 
 def test_sharp_turn_is_cut_by_a_free_chamfer() -> None:

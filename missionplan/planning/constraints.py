@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator, Sequence
+from contextvars import ContextVar
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,10 +37,41 @@ class Limits:
     clearance_m: float = 1.0  # the safety distance plus any tracking margin
 
 
+class _Sight:
+    """One map's single-segment checks, remembered for the length of one ``post_process``.
+
+    The same segment is asked again and again there (each pass of ``pull_taut`` retries the legs
+    of points that did not move, and every variant is polished the same way): the map does not
+    change meanwhile, so each distinct segment is traversed once.
+    """
+
+    def __init__(self, space: VoxelMap) -> None:
+        self.space = space
+        self.known: dict[bytes, bool] = {}
+
+    def free(self, a: FloatArray, b: FloatArray) -> bool:
+        key = a.tobytes() + b.tobytes()
+        found = self.known.get(key)
+        if found is None:
+            found = self.known[key] = self.space.segment_free(a, b)
+        return found
+
+
+_SIGHT: ContextVar[_Sight | None] = ContextVar("_SIGHT", default=None)
+
+
+def _segment_free(space: VoxelMap, a: FloatArray, b: FloatArray) -> bool:
+    """``space.segment_free(a, b)`` for two float64 points, remembered within ``post_process``."""
+    sight = _SIGHT.get()
+    if sight is None or sight.space is not space:
+        return space.segment_free(a, b)
+    return sight.free(a, b)
+
+
 def prune(path: npt.ArrayLike, space: VoxelMap) -> FloatArray:
     """Line-of-sight pruning: from each kept waypoint jump to the farthest one still in view."""
     pts = np.asarray(path, float)
-    pts = pts[np.r_[True, np.any(np.diff(pts, axis=0) != 0, axis=1)]]  # drop repeated points
+    pts = np.ascontiguousarray(pts[np.r_[True, np.any(np.diff(pts, axis=0) != 0, axis=1)]])  # drop repeated points
     if len(pts) <= 2:
         return pts
     keep = [0]
@@ -54,19 +86,13 @@ def prune(path: npt.ArrayLike, space: VoxelMap) -> FloatArray:
 def _farthest_visible(pts: FloatArray, i: int, space: VoxelMap) -> int:
     """The last point after ``i`` that ``i`` sees on the map, else the next one.
 
-    Asked from the far end back, a batch at a time (each twice the last), stopping at the first
-    batch with a free segment: the answer is the same as checking every point, but the long free
-    sight lines behind that one are never traversed (a raw 1 m grid path has thousands of points).
+    Asked from the far end back (``VoxelMap.farthest_free``): the answer is the same as checking
+    every point with ``segments_free``, but the long free sight lines behind that one are never
+    traversed (a raw 1 m grid path has thousands of points).
     """
-    end, size = len(pts), 16
-    while end > i + 1:
-        first = max(i + 1, end - size)
-        visible = space.segments_free(pts[i], pts[first:end])
-        if visible.any():
-            return first + int(np.flatnonzero(visible)[-1])
-        end, size = first, 2 * size
+    found = space.farthest_free(pts, i)
     # the planner's own next step is free by contract, even if a rounding tie says otherwise
-    return i + 1
+    return found if found > i else i + 1
 
 
 def random_shortcuts(path: npt.ArrayLike, space: VoxelMap, rounds: int = 1000, seed: int = 0) -> FloatArray:
@@ -89,7 +115,7 @@ def random_shortcuts(path: npt.ArrayLike, space: VoxelMap, rounds: int = 1000, s
             continue
         a = pts[i] + (pts[i + 1] - pts[i]) * ((t1 - along[i]) / max(legs[i], 1e-12))
         b = pts[j] + (pts[j + 1] - pts[j]) * ((t2 - along[j]) / max(legs[j], 1e-12))
-        if np.linalg.norm(b - a) < t2 - t1 - 1e-6 and space.segment_free(a, b):
+        if np.linalg.norm(b - a) < t2 - t1 - 1e-6 and _segment_free(space, a, b):
             pts = np.vstack([pts[: i + 1], a, b, pts[j + 1 :]])
     return prune(pts, space)
 
@@ -113,7 +139,7 @@ def pull_taut(path: npt.ArrayLike, space: VoxelMap, passes: int = 40, tolerance_
             lo, hi = 0.0, 1.0
             for _step in range(10):
                 candidate = p + hi * (target - p)
-                if space.segment_free(a, candidate) and space.segment_free(candidate, b):
+                if _segment_free(space, a, candidate) and _segment_free(space, candidate, b):
                     lo = hi
                     break
                 hi = (lo + hi) / 2
@@ -143,7 +169,7 @@ def relieve_sharp_turns(path: npt.ArrayLike, space: VoxelMap, min_turn_angle_deg
         u, v = u / np.linalg.norm(u), v / np.linalg.norm(v)
         for fraction in CHAMFER_FRACTIONS:
             a, b = pts[i] + u * reach * fraction, pts[i] + v * reach * fraction
-            if space.segment_free(a, b):
+            if _segment_free(space, a, b):
                 pts[i : i + 1] = [a, b]
                 break
         i += 1  # past the chamfer (or the corner that could not be cut; the check reports it)
@@ -213,6 +239,14 @@ def post_process(path: npt.ArrayLike, space: VoxelMap, min_turn_angle_deg: float
     pruning, random shortcuts and pulling taut; the same for the route at other altitudes, keeping
     the shortest; then other ways round (``reroute``), kept only where the result is shorter; then
     chamfers for corners sharper than the limit."""
+    token = _SIGHT.set(_Sight(space))
+    try:
+        return _post_process(path, space, min_turn_angle_deg)
+    finally:
+        _SIGHT.reset(token)
+
+
+def _post_process(path: npt.ArrayLike, space: VoxelMap, min_turn_angle_deg: float) -> FloatArray:
     best = _shortest_at_any_altitude(path, space)
     rerouted = best
     for variant in rerouted_copies(best, space):  # other ways round, which the grid priced wrongly
