@@ -1,4 +1,4 @@
-"""Cities for planning: GeoJSON buildings, the local ENU frame, voxel maps and exact clearance.
+"""Cities for planning: buildings from city files (`geo.city`), the local ENU frame, voxel maps and exact clearance.
 
 ``geo`` knows nothing of planners or MAVLink.
 """
