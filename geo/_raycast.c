@@ -253,6 +253,29 @@ static void *segment_work(void *arg) {
     return NULL;
 }
 
+/* The grid's columns from the parsed buffers (and the ceiling, when top_obj is not None), checked
+ * against the shape; 0, or -1 with the exception set (the caller still releases every buffer). */
+static int open_columns(Columns *g, const Py_buffer *lo, const Py_buffer *hi, Py_buffer *top, PyObject *top_obj,
+                        double res) {
+    Py_ssize_t columns = g->nx * g->ny * (Py_ssize_t)sizeof(uint16_t);
+    g->top = NULL;
+    if (top_obj != Py_None) {
+        if (PyObject_GetBuffer(top_obj, top, PyBUF_C_CONTIGUOUS) < 0) return -1;
+        g->top = (const uint16_t *)top->buf;
+    }
+    if (g->nx <= 0 || g->ny <= 0 || g->nz <= 0 || lo->len != columns || hi->len != columns ||
+        (g->top && top->len != columns)) {
+        PyErr_SetString(PyExc_ValueError, "column buffers do not match shape");
+        return -1;
+    }
+    g->lo = (const uint16_t *)lo->buf, g->hi = (const uint16_t *)hi->buf;
+    if (!(res > 0)) {
+        PyErr_SetString(PyExc_ValueError, "resolution must be positive");
+        return -1;
+    }
+    return 0;
+}
+
 /* Parse (lo, hi, shape, ground, origin, resolution, segments, top=None), run the kernel (the one
  * with the ceiling test when top is given) on every segment in cell coordinates, and return M
  * float64 values (times the resolution when they are lengths). */
@@ -266,24 +289,8 @@ static PyObject *run_kernel(PyObject *args, PyObject *kwargs, Kernel flat, Kerne
                                      &g.ground, &ox, &oy, &oz, &res, &seg, &top_obj))
         return NULL;
     PyObject *result = NULL;
-    Kernel kernel = flat;
-    Py_ssize_t columns = g.nx * g.ny * (Py_ssize_t)sizeof(uint16_t);
-    g.top = NULL;
-    if (top_obj != Py_None) {
-        if (PyObject_GetBuffer(top_obj, &top, PyBUF_C_CONTIGUOUS) < 0) goto done;
-        g.top = (const uint16_t *)top.buf;
-        kernel = with_top;
-    }
-    if (g.nx <= 0 || g.ny <= 0 || g.nz <= 0 || lo.len != columns || hi.len != columns ||
-        (g.top && top.len != columns)) {
-        PyErr_SetString(PyExc_ValueError, "column buffers do not match shape");
-        goto done;
-    }
-    g.lo = (const uint16_t *)lo.buf, g.hi = (const uint16_t *)hi.buf;
-    if (!(res > 0)) {
-        PyErr_SetString(PyExc_ValueError, "resolution must be positive");
-        goto done;
-    }
+    if (open_columns(&g, &lo, &hi, &top, top_obj, res) < 0) goto done;
+    Kernel kernel = g.top ? with_top : flat;
     if (seg.len % (6 * (Py_ssize_t)sizeof(double)) != 0) {
         PyErr_SetString(PyExc_ValueError, "segments buffer must hold M*6 float64 values");
         goto done;
@@ -358,22 +365,7 @@ static PyObject *py_farthest_free(PyObject *self, PyObject *args, PyObject *kwar
                                      &g.ground, &ox, &oy, &oz, &res, &pts, &first, &top_obj))
         return NULL;
     PyObject *result = NULL;
-    Py_ssize_t columns = g.nx * g.ny * (Py_ssize_t)sizeof(uint16_t);
-    g.top = NULL;
-    if (top_obj != Py_None) {
-        if (PyObject_GetBuffer(top_obj, &top, PyBUF_C_CONTIGUOUS) < 0) goto done;
-        g.top = (const uint16_t *)top.buf;
-    }
-    if (g.nx <= 0 || g.ny <= 0 || g.nz <= 0 || lo.len != columns || hi.len != columns ||
-        (g.top && top.len != columns)) {
-        PyErr_SetString(PyExc_ValueError, "column buffers do not match shape");
-        goto done;
-    }
-    g.lo = (const uint16_t *)lo.buf, g.hi = (const uint16_t *)hi.buf;
-    if (!(res > 0)) {
-        PyErr_SetString(PyExc_ValueError, "resolution must be positive");
-        goto done;
-    }
+    if (open_columns(&g, &lo, &hi, &top, top_obj, res) < 0) goto done;
     if (pts.len % (3 * (Py_ssize_t)sizeof(double)) != 0) {
         PyErr_SetString(PyExc_ValueError, "points buffer must hold N*3 float64 values");
         goto done;
