@@ -20,13 +20,18 @@ import numpy as np
 import numpy.typing as npt
 import shapely
 
-from geo.city.footprints import Footprints
+from geo.city.footprints import Footprints, shape_footprints
 from geo.city.heights import HeightRules, UnreadableExtent, VerticalExtent, read_extent, resolve_unreadable
 from geo.city.model import Buildings, City, EndPoint, LoadReport, LonLatBox
 from geo.city.parts import draw_by_parts
 from geo.geojson_read import GeoJSONError
 
 _MULTI_VALUED_EXAMPLES = 10
+_FOOTPRINT_TYPE_IDS = (
+    shapely.GeometryType.POLYGON,
+    shapely.GeometryType.MULTIPOLYGON,
+    shapely.GeometryType.GEOMETRYCOLLECTION,
+)
 
 
 class CityError(GeoJSONError):
@@ -216,3 +221,27 @@ def end_points(
             x, y = shapely.get_coordinates(geoms[i])[0]
             take_end_point(ends, int(index[i]), float(x), float(y), rows[i], source)
     return ends
+
+
+def shapes_read(
+    geoms: npt.NDArray[np.object_],
+    undecoded: npt.NDArray[np.bool_],
+    rows: Sequence[Mapping[str, Any]],
+    index: npt.ArrayLike,
+    source: str,
+    **about: Any,
+) -> FileRead:
+    """What a reader of decoded geometries (WKB: GeoParquet, GDAL's formats) hands on: its polygonal features,
+    with those whose geometry could not be decoded (``undecoded``: rejected, and listed), its role points
+    as the end points, and the rest counted as not polygons. ``about``: FileRead's other fields."""
+    polygonal = np.isin(shapely.get_type_id(geoms), _FOOTPRINT_TYPE_IDS) | undecoded
+    ends = end_points(geoms, rows, index, source)
+    take = np.flatnonzero(polygonal)
+    return FileRead(
+        footprints=shape_footprints(geoms[take]),
+        properties=[rows[i] for i in take.tolist()],
+        index=np.asarray(index, np.int64)[take],
+        skipped_non_polygon=int(len(geoms) - len(take) - len(ends)),
+        ends=ends,
+        **about,
+    )

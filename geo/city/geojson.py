@@ -10,7 +10,6 @@ footprints ``geo.city.footprints``', and the rest, for every format alike, ``geo
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, TypeGuard
@@ -19,7 +18,7 @@ import numpy as np
 
 from geo.city.assemble import FileRead, take_end_point
 from geo.city.footprints import FOOTPRINT_TYPES, POLYGONAL, build_footprints
-from geo.city.model import LonLatBox
+from geo.city.model import declared_box
 from geo.geojson_read import GeoJSONError, gc_paused, read_json, too_big
 
 __all__ = ["read_geojson", "read_geojson_doc"]
@@ -66,7 +65,7 @@ def read_geojson_doc(doc: Any, source: str) -> FileRead:
         index=np.asarray(candidates, np.int64),
         features=len(features),
         file_format="GeoJSON",
-        extent=_declared_bbox(doc),
+        extent=declared_box(doc.get("bbox")),
         skipped_non_polygon=skipped,
         ends=ends,
     )
@@ -121,17 +120,3 @@ def _point(geometry: Mapping[str, Any], index: int, props: Mapping[str, Any], so
         return float(coords[0]), float(coords[1])  # type: ignore[index]
     except (TypeError, ValueError, IndexError):
         raise GeoJSONError(f"{source}: feature {index} ({props['role']} point) has malformed coordinates") from None
-
-
-def _declared_bbox(doc: Mapping[str, Any]) -> LonLatBox | None:
-    """The file's own ``bbox`` member, if it has a usable one."""
-    declared = doc.get("bbox")
-    if isinstance(declared, list) and len(declared) in (4, 6):
-        try:
-            values = [float(v) for v in declared]
-        except (TypeError, ValueError):
-            return None
-        if all(math.isfinite(v) for v in values):
-            half = len(values) // 2
-            return values[0], values[1], values[half], values[half + 1]
-    return None

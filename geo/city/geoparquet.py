@@ -13,7 +13,6 @@ groups of ``ROWS_PER_GROUP`` rows: a route's region then reads a few groups of t
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -22,11 +21,10 @@ import numpy as np
 import numpy.typing as npt
 import shapely
 
-from geo.city.assemble import CityError, FileRead, end_points
+from geo.city.assemble import CityError, FileRead, shapes_read
 from geo.city.columns import READ_COLUMNS, rows_of
 from geo.city.crs import box_in, box_to_lonlat, is_lonlat, reprojected_note, to_lonlat
-from geo.city.footprints import shape_footprints
-from geo.city.model import LonLatBox
+from geo.city.model import LonLatBox, declared_box
 
 ROWS_PER_GROUP = 5_000
 _SIDES = ("xmin", "ymin", "xmax", "ymax")
@@ -81,7 +79,7 @@ def read_geoparquet(path: Path, region: LonLatBox | None) -> FileRead:
     wkb = table.column(column)
     geoms = shapely.from_wkb(np.asarray(wkb.to_numpy(zero_copy_only=False), dtype=object), on_invalid="ignore")
     raw_present = np.asarray(wkb.is_valid().to_numpy(zero_copy_only=False), bool)
-    extent = _declared_extent(spec)
+    extent = declared_box(spec.get("bbox"))
     if not lonlat:
         geoms = to_lonlat(geoms, crs_text)
         notes.append(reprojected_note(crs_text))
@@ -93,19 +91,15 @@ def read_geoparquet(path: Path, region: LonLatBox | None) -> FileRead:
         geoms, index, table = geoms[keep], index[keep], table.take(pa.array(keep))
         raw_present = raw_present[keep]
     rows = rows_of({name: table.column(name) for name in wanted}, len(geoms))
-    kinds = shapely.get_type_id(geoms)
-    polygonal = np.isin(kinds, (3, 6, 7)) | (raw_present & ~shapely.is_geometry(geoms))
-    ends = end_points(geoms, rows, index, str(path))
-    take = np.flatnonzero(polygonal)
-    return FileRead(
-        footprints=shape_footprints(geoms[take]),
-        properties=[rows[i] for i in take],
-        index=index[take],
+    return shapes_read(
+        geoms,
+        raw_present & ~shapely.is_geometry(geoms),
+        rows,
+        index,
+        str(path),
         features=int(parquet.metadata.num_rows),
         file_format="GeoParquet",
         extent=extent,
-        skipped_non_polygon=int(len(geoms) - len(take) - len(ends)),
-        ends=ends,
         notes=notes,
     )
 
@@ -188,16 +182,6 @@ def _rows_meeting(table: Any, covering: Sequence[tuple[str, str]], box: LonLatBo
 def _first_rows(parquet: Any) -> npt.NDArray[np.int64]:
     counts = [parquet.metadata.row_group(g).num_rows for g in range(parquet.num_row_groups)]
     return np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64) if counts else np.zeros(0, np.int64)
-
-
-def _declared_extent(spec: Mapping[str, Any]) -> LonLatBox | None:
-    bbox = spec.get("bbox")
-    if isinstance(bbox, list) and len(bbox) in (4, 6):
-        half = len(bbox) // 2
-        values = [float(bbox[0]), float(bbox[1]), float(bbox[half]), float(bbox[half + 1])]
-        if all(math.isfinite(v) for v in values):
-            return values[0], values[1], values[2], values[3]
-    return None
 
 
 def write_geoparquet(read: FileRead, out: Path, rows_per_group: int = ROWS_PER_GROUP) -> int:

@@ -3,6 +3,7 @@ mission's end points if the file names them, and a report of every feature that 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -13,6 +14,21 @@ import shapely
 from geo.frame import LocalFrame
 
 LonLatBox = tuple[float, float, float, float]  # lon_min, lat_min, lon_max, lat_max
+
+
+def declared_box(value: Any) -> LonLatBox | None:
+    """A box a file declares (GeoJSON's ``bbox``, GeoParquet's, GDAL's layer extent): 4 numbers, or 6 with
+    heights (min x, y, z, max x, y, z); None unless every one is a finite number."""
+    if not isinstance(value, (list, tuple, np.ndarray)) or len(value) not in (4, 6):
+        return None
+    try:
+        numbers = [float(v) for v in value]
+    except (TypeError, ValueError):
+        return None
+    if not all(math.isfinite(v) for v in numbers):
+        return None
+    half = len(numbers) // 2
+    return numbers[0], numbers[1], numbers[half], numbers[half + 1]
 
 
 @dataclass(frozen=True)

@@ -9,16 +9,14 @@ reprojected to lon/lat, and the report says from what.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import shapely
 
-from geo.city.assemble import CityError, FileRead, end_points
+from geo.city.assemble import CityError, FileRead, shapes_read
 from geo.city.columns import READ_COLUMNS, rows_of
 from geo.city.crs import box_in, box_to_lonlat, is_lonlat, reprojected_note, to_lonlat
-from geo.city.footprints import shape_footprints
-from geo.city.model import LonLatBox
+from geo.city.model import LonLatBox, declared_box
 
 _POLYGONAL_LAYERS = ("Polygon", "MultiPolygon", "GeometryCollection", "Unknown")
 # a Shapefile's field names hold 10 characters: what GDAL's laundering makes of the longer ones read
@@ -53,26 +51,22 @@ def read_ogr(path: Path, file_format: str, region: LonLatBox | None) -> FileRead
         raise CityError(f"{path} ({file_format}) cannot be read: {_first_line(exc)}") from None
     notes = [f"layer {layer!r} read; also in the file: {', '.join(others)}"] if others else []
     geoms = shapely.from_wkb(wkb, on_invalid="ignore")
-    extent = _extent(info.get("total_bounds"))
+    extent = declared_box(info.get("total_bounds"))
     if not lonlat:
         geoms = to_lonlat(geoms, crs)
         notes.append(reprojected_note(crs))
         extent = None if extent is None else box_to_lonlat(extent, crs)
     rows = rows_of({names.get(c, c): data for c, data in zip(columns, field_data, strict=True)}, len(geoms))
-    kinds = shapely.get_type_id(geoms)
-    unreadable = ~shapely.is_geometry(geoms) & np.fromiter((w is not None for w in wkb), bool, len(wkb))
-    polygonal = np.isin(kinds, (3, 6, 7)) | unreadable
-    ends = end_points(geoms, rows, fids, str(path))
-    take = np.flatnonzero(polygonal)
-    return FileRead(
-        footprints=shape_footprints(geoms[take]),
-        properties=[rows[i] for i in take],
-        index=np.asarray(fids, np.int64)[take],
+    undecoded = ~shapely.is_geometry(geoms) & np.fromiter((w is not None for w in wkb), bool, len(wkb))
+    return shapes_read(
+        geoms,
+        undecoded,
+        rows,
+        fids,
+        str(path),
         features=int(info["features"]),
         file_format=file_format,
         extent=extent,
-        skipped_non_polygon=int(len(geoms) - len(take) - len(ends)),
-        ends=ends,
         notes=notes,
     )
 
@@ -89,13 +83,6 @@ def _layer(path: Path, file_format: str) -> tuple[str, list[str]]:
     named = [name for name in polygonal if "build" in name.lower()]
     chosen = (named or polygonal)[0]
     return chosen, [name for name, _ in layers if name != chosen]
-
-
-def _extent(bounds: Any) -> LonLatBox | None:
-    if bounds is None:
-        return None
-    values = [float(v) for v in bounds]
-    return None if not np.all(np.isfinite(values)) else (values[0], values[1], values[2], values[3])
 
 
 def _first_line(exc: BaseException) -> str:
