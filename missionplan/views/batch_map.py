@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from matplotlib import colormaps
 
-from geo.city import City, GeoJSONError, load_city
+from geo.city import City
 from geo.city.heights import HeightRules
 from missionplan.batch.run import DECONFLICT, RESULTS, intent_path, read_results
 from missionplan.errors import BadInput
@@ -40,6 +40,7 @@ from missionplan.views.scene import (
     check_document,
     height_fraction,
     height_range,
+    read_plan_city,
 )
 from missionplan.views.source import height_source, source_features
 
@@ -272,13 +273,7 @@ def _city(city: City | str | os.PathLike[str] | None, docs: Sequence[Mapping[str
     source = city if city is not None else (docs[0].get("input") or {}).get("source")
     if not source:
         raise ViewError("the plans do not name their city: give its file")
-    params = docs[0].get("params") or {}
-    rules = HeightRules(float(params.get("meters_per_level", 3.0)), float(params.get("default_height", 10.0)))
-    region = (docs[0].get("input") or {}).get("region")
-    try:
-        return load_city(source, rules, region=None if region is None else (region[0], region[1], region[2], region[3]))
-    except GeoJSONError as exc:
-        raise ViewError(str(exc)) from None
+    return read_plan_city(docs[0], source)
 
 
 def side_panel(data: Mapping[str, Any]) -> str:

@@ -9,6 +9,7 @@ them. Nothing here plans: a saved plan renders again from its document alone.
 from __future__ import annotations
 
 import math
+import os
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -18,7 +19,7 @@ import numpy as np
 import numpy.typing as npt
 import shapely
 
-from geo.city import Buildings, City
+from geo.city import Buildings, City, GeoJSONError, load_city
 from geo.city.heights import HeightRules
 from geo.frame import LocalFrame
 from geo.terrain.ground import GroundGrid
@@ -110,7 +111,7 @@ def build_scene(
     ground = _ground(params, frame, route, band + 10.0)
     if ground is not None and len(near_enu):  # as the plan saw them: standing on the DEM
         near_enu = on_the_ground(near_enu, ground)
-    rules = HeightRules(float(params.get("meters_per_level", 3.0)), float(params.get("default_height", 10.0)))
+    rules = plan_rules(params)
     how = [height_source(features, int(city.buildings.feature_index[b]), rules) for b in near]
     scene = Scene(
         doc=doc,
@@ -153,6 +154,25 @@ def check_document(doc: Any) -> None:
         ok = False
     if not ok:
         raise ViewError("not a missionplan --json result: its waypoints or frame origin are malformed")
+
+
+def plan_rules(params: Mapping[str, Any]) -> HeightRules:
+    """The height rules a plan's city was read with (its document's ``params``)."""
+    return HeightRules(float(params.get("meters_per_level", 3.0)), float(params.get("default_height", 10.0)))
+
+
+def read_plan_city(doc: Mapping[str, Any], path: str | os.PathLike[str]) -> City:
+    """The city file a plan was made over, read with the plan's own height rules and over the region it
+    read (its ``input.region``; the whole file for a plan that read it whole)."""
+    region = (doc.get("input") or {}).get("region")
+    try:
+        return load_city(
+            path,
+            plan_rules(doc.get("params") or {}),
+            region=None if region is None else (region[0], region[1], region[2], region[3]),
+        )
+    except GeoJSONError as exc:
+        raise ViewError(str(exc)) from None
 
 
 def check_city_matches(doc: Mapping[str, Any], city: City) -> None:

@@ -19,10 +19,9 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from geo.city import City, GeoJSONError, load_city
-from geo.city.heights import HeightRules
+from geo.city import City
 from missionplan.errors import ExitCode
-from missionplan.views.scene import ViewError, check_city_matches, check_document
+from missionplan.views.scene import ViewError, check_city_matches, check_document, read_plan_city
 
 VIEW_SUFFIXES = (".html", ".htm", ".png", ".svg", ".pdf")
 
@@ -129,14 +128,7 @@ def read_document(path: str | os.PathLike[str]) -> dict[str, Any]:
 
 
 def load_plan_city(doc: Mapping[str, Any], path: str | os.PathLike[str]) -> City:
-    """The city file, read with the plan's own height rules and over the region it read, checked to be the
-    plan's city."""
-    params = doc.get("params") or {}
-    rules = HeightRules(float(params.get("meters_per_level", 3.0)), float(params.get("default_height", 10.0)))
-    region = (doc.get("input") or {}).get("region")
-    try:
-        city = load_city(path, rules, region=None if region is None else (region[0], region[1], region[2], region[3]))
-    except GeoJSONError as exc:
-        raise ViewError(str(exc)) from None
+    """The city file, read as the plan read it (``scene.read_plan_city``), checked to be the plan's city."""
+    city = read_plan_city(doc, path)
     check_city_matches(doc, city)
     return city
