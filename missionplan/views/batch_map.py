@@ -24,7 +24,6 @@ import numpy as np
 from matplotlib import colormaps
 
 from geo.city import City
-from geo.city.heights import HeightRules
 from missionplan.batch.run import DECONFLICT, RESULTS, intent_path, read_results
 from missionplan.errors import BadInput
 from missionplan.traffic.intents import Intent, read_intents
@@ -40,6 +39,7 @@ from missionplan.views.scene import (
     check_document,
     height_fraction,
     height_range,
+    plan_rules,
     read_plan_city,
 )
 from missionplan.views.source import height_source, source_features
@@ -248,8 +248,7 @@ def _buildings(city: City, docs: Sequence[Mapping[str, Any]], near_m: float) -> 
     index = np.array(sorted(near), np.int64)
     scale = height_range(b)  # the file's buildings: the same colour means the same height
     cmap = colormaps[HEIGHT_COLOURS]
-    params = docs[0].get("params") or {}
-    rules = HeightRules(float(params.get("meters_per_level", 3.0)), float(params.get("default_height", 10.0)))
+    rules = plan_rules(docs[0].get("params") or {})
     features = source_features(None, city)
     return [
         [
